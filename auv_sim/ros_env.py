@@ -1,0 +1,79 @@
+"""Environment for every ROS 2 process this project starts: localhost-only DDS, own domain.
+
+No rclpy import: the launcher and tests build child environments with this before any
+process starts.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import random
+from pathlib import Path
+
+from auv_sim.paths import config_dir
+
+#: Domain ids handed out automatically (0 is the ROS default; stay clear of it).
+AUTO_DOMAIN_RANGE = range(101, 230)
+_LOCK_DIR = Path(os.environ.get('AUV_ETC_DOMAIN_LOCK_DIR', '/tmp/auv_etc_domains'))
+
+
+def fastdds_profile() -> Path:
+    """The project's localhost-only Fast DDS profile."""
+    return config_dir() / 'fastdds_localhost.xml'
+
+
+class DomainLease:
+    """A ROS_DOMAIN_ID held for this process's lifetime by an flock on a lock file.
+
+    Two runs at once (tests in parallel, two users) never pick the same id; the lock goes
+    away with the process even if it is killed.
+    """
+
+    def __init__(self, domain_id: int, handle) -> None:
+        self.domain_id = domain_id
+        self._handle = handle
+
+    def release(self) -> None:
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None
+
+    def __enter__(self) -> 'DomainLease':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def lease_domain(domain_id: int | None = None) -> DomainLease:
+    """Pin ``domain_id`` (no lock) or pick a free one from :data:`AUTO_DOMAIN_RANGE`."""
+    if domain_id is not None:
+        if not 0 <= domain_id <= 232:
+            raise ValueError(f'ROS_DOMAIN_ID must be in 0..232, got {domain_id}')
+        return DomainLease(domain_id, None)
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    candidates = list(AUTO_DOMAIN_RANGE)
+    random.shuffle(candidates)
+    for candidate in candidates:
+        handle = open(_LOCK_DIR / f'{candidate}.lock', 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        return DomainLease(candidate, handle)
+    raise RuntimeError(f'no free ROS_DOMAIN_ID in {AUTO_DOMAIN_RANGE}')
+
+
+def ros_environment(domain_id: int, base: dict | None = None) -> dict:
+    """Child-process environment: the localhost-only profile and the given domain."""
+    env = dict(os.environ if base is None else base)
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(fastdds_profile())
+    env['FASTDDS_DEFAULT_PROFILES_FILE'] = str(fastdds_profile())
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
