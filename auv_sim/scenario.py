@@ -41,7 +41,16 @@ YAML layout of a scenario file (``config/<name>.yaml``)::
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import copy
+import math
+import re
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import yaml
+
+from auv_sim.paths import config_dir
 
 
 class AuvEtcError(Exception):
@@ -158,7 +167,594 @@ class Scenario:
         return tuple(v for v in self.vehicles if v.is_follower)
 
 
+class ScenarioWarning(UserWarning):
+    """A scenario is valid but suspicious (e.g. both model forms given and they disagree)."""
+
+
+# --------------------------------------------------------------------------- YAML
+
+class _Loader(yaml.SafeLoader):
+    """Safe loader that rejects duplicate keys and reads ``1e-3`` as a float (YAML 1.2)."""
+
+
+_FLOAT_RE = re.compile(r'''^(?:[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$''', re.X)
+_Loader.add_implicit_resolver('tag:yaml.org,2002:float', _FLOAT_RE, list('-+0123456789.'))
+# Integers must still win over floats: re-add int resolvers first in each bucket.
+for _ch, _resolvers in _Loader.yaml_implicit_resolvers.items():
+    _Loader.yaml_implicit_resolvers[_ch] = sorted(
+        _resolvers, key=lambda tr: 0 if tr[0] == 'tag:yaml.org,2002:int' else 1)
+
+
+def _construct_mapping(loader, node, deep=False):
+    loader.flatten_mapping(node)
+    seen = {}
+    for key_node, _value in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f'duplicate key {key!r}', key_node.start_mark)
+        seen[key] = True
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _yaml_load(text: str):
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+
+
+# --------------------------------------------------------------------------- presets
+
+def preset_names() -> list[str]:
+    """Names of the scenario presets shipped in :func:`auv_sim.paths.config_dir`.
+
+    Returns
+    -------
+    list of str
+        Sorted file stems of ``config/*.yaml`` files that carry a ``scenario`` key.
+    """
+    names = []
+    for path in sorted(config_dir().glob('*.yaml')):
+        try:
+            tree = _yaml_load(path.read_text(encoding='utf-8'))
+        except (OSError, yaml.YAMLError):
+            continue
+        if isinstance(tree, dict) and 'scenario' in tree:
+            names.append(path.stem)
+    return names
+
+
+def resolve_preset(name: str) -> Path:
+    """Path of a scenario given by preset name or by file path.
+
+    Parameters
+    ----------
+    name : str
+        A preset name (``formation_etc``) or a path to a YAML file.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ScenarioError
+        If neither a preset nor a file of that name exists.
+    """
+    path = Path(name).expanduser()
+    looks_like_path = path.suffix in ('.yaml', '.yml') or '/' in name or path.is_file()
+    if looks_like_path:
+        if path.is_file():
+            return path
+        raise ScenarioError(f'{name}: scenario file not found')
+    preset = config_dir() / f'{name}.yaml'
+    if preset.is_file():
+        return preset
+    raise ScenarioError(
+        f'{name!r}: no such scenario preset or file (presets: {", ".join(preset_names())})')
+
+
+# --------------------------------------------------------------------------- overrides
+
+_SEG_RE = re.compile(r'([^.\[\]]+)|\[(\d+)\]')
+
+
+def _split_key(key: str) -> list[str | int]:
+    """``a.b[0].c`` / ``a.b.0.c`` -> ``['a', 'b', 0, 'c']`` (digits become indices)."""
+    parts: list[str | int] = []
+    pos = 0
+    for m in _SEG_RE.finditer(key):
+        gap = key[pos:m.start()]
+        if gap not in ('', '.') or (gap == '' and pos and m.group(1)):
+            raise ValueError(key)
+        pos = m.end()
+        if m.group(2) is not None:
+            parts.append(int(m.group(2)))
+        elif m.group(1).isdigit():
+            parts.append(int(m.group(1)))
+        else:
+            parts.append(m.group(1))
+    if pos != len(key) or not parts or isinstance(parts[0], int):
+        raise ValueError(key)
+    return parts
+
+
+def _dotted(parts) -> str:
+    out = ''
+    for p in parts:
+        out += f'[{p}]' if isinstance(p, int) else (f'.{p}' if out else p)
+    return out
+
+
+def apply_override(tree: dict, override: str) -> tuple[str, object]:
+    """Apply one ``key.path=value`` override to a scenario tree in place.
+
+    Parameters
+    ----------
+    tree : dict
+        Scenario tree as read from YAML.
+    override : str
+        ``key.path=value``; the value is parsed as YAML (``0.005``, ``[-4, -4]``,
+        ``relative``); list elements are addressed as ``C.0`` or ``C[0]``. Missing
+        mapping levels are created (validation then rejects unknown keys).
+
+    Returns
+    -------
+    (str, object)
+        The normalized dotted key and the parsed value.
+
+    Raises
+    ------
+    ScenarioError
+        Malformed override, unparsable value, or an index/key path that does not fit.
+    """
+    key, sep, text = override.partition('=')
+    key = key.strip()
+    if not sep or not key:
+        raise ScenarioError(f'--set {override!r}: expected key.path=value')
+    try:
+        parts = _split_key(key)
+    except ValueError:
+        raise ScenarioError(f'--set {override!r}: malformed key {key!r}') from None
+    try:
+        value = _yaml_load(text) if text.strip() else None
+    except yaml.YAMLError as err:
+        raise ScenarioError(f'--set {override!r}: value {text!r} is not valid YAML') from err
+    node = tree
+    for i, part in enumerate(parts[:-1]):
+        nxt = parts[i + 1]
+        if isinstance(part, int):
+            if not isinstance(node, list) or not -len(node) <= part < len(node):
+                raise ScenarioError(
+                    f'--set {override!r}: key {_dotted(parts[:i + 1])!r}: no such list element')
+            node = node[part]
+            continue
+        if not isinstance(node, dict):
+            raise ScenarioError(
+                f'--set {override!r}: key {_dotted(parts[:i])!r} is not a mapping')
+        if node.get(part) is None:
+            node[part] = [] if isinstance(nxt, int) else {}
+        node = node[part]
+    last = parts[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or not -len(node) <= last <= len(node):
+            raise ScenarioError(f'--set {override!r}: key {key!r}: no such list element')
+        if last == len(node):
+            node.append(value)
+        else:
+            node[last] = value
+    else:
+        if not isinstance(node, dict):
+            raise ScenarioError(
+                f'--set {override!r}: key {_dotted(parts[:-1])!r} is not a mapping')
+        node[last] = value
+    return _dotted(parts), value
+
+
+# --------------------------------------------------------------------------- validation
+
+_TOP_KEYS = ('scenario', 'description', 'dt', 'duration', 'model', 'limits', 'gains',
+             'reference', 'vehicles', 'actuator_trigger', 'communication_trigger', 'formation')
+_NORMALIZED = ('a', 'b', 'c', 'd', 'kappa')
+_PHYSICAL = ('m11', 'm22', 'm33', 'd11', 'd22', 'd33')
+_ACTUATOR_KINDS = ('continuous', 'relative', 'periodic')
+_COMM_KINDS = ('continuous', 'joint', 'periodic')
+_REFERENCE_KINDS = ('trajectory', 'goal')
+_FOLLOWER_RE = re.compile(r'follower_[1-9][0-9]*$')
+#: Relative tolerance when comparing the normalized model with the physical one (the
+#: thesis prints 3 significant figures).
+MODEL_RTOL = 0.01
+
+
+def model_from_physical(m11: float, m22: float, m33: float,
+                        d11: float, d22: float, d33: float) -> ModelConfig:
+    """Normalized coefficients (40) from masses and linear dampings (39).
+
+    ``a = d11/m11, b = d22/m22, c = m11/m22, d = d33/m33, kappa = (m11 - m22)/m33``.
+    """
+    return ModelConfig(a=d11 / m11, b=d22 / m22, c=m11 / m22, d=d33 / m33,
+                       kappa=(m11 - m22) / m33)
+
+
+class _Ctx:
+    """Where the tree came from, to name file, key and value in every message."""
+
+    def __init__(self, source: str, overridden: dict[str, str]):
+        self.source = source or '<scenario>'
+        self.overridden = overridden
+
+    def fail(self, key: str, value, why: str):
+        origin = self.source
+        for okey, text in self.overridden.items():
+            if key == okey or key.startswith(okey + '.') or key.startswith(okey + '['):
+                origin = f'{self.source} (--set {text})'
+                break
+        shown = '<missing>' if value is _MISSING else repr(value)
+        raise ScenarioError(f'{origin}: key {key!r} = {shown}: {why}')
+
+
+_MISSING = object()
+
+
+def _mapping(ctx: _Ctx, key: str, value, allowed: tuple[str, ...]) -> dict:
+    if not isinstance(value, dict):
+        ctx.fail(key, value, 'must be a mapping')
+    for k in value:
+        if not isinstance(k, str) or k not in allowed:
+            sub = f'{key}.{k}' if key else str(k)
+            ctx.fail(sub, value[k], f'unknown key (allowed here: {", ".join(allowed)})')
+    return value
+
+
+def _number(ctx: _Ctx, key: str, value, *, low=None, low_open=False, high=None) -> float:
+    if value is _MISSING:
+        ctx.fail(key, value, 'required')
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        ctx.fail(key, value, 'must be a number')
+    x = float(value)
+    if not math.isfinite(x):
+        ctx.fail(key, value, 'must be finite')
+    if low is not None and (x <= low if low_open else x < low):
+        ctx.fail(key, value, f'must be {">" if low_open else ">="} {low:g}')
+    if high is not None and x > high:
+        ctx.fail(key, value, f'must be <= {high:g}')
+    return x
+
+
+def _vector(ctx: _Ctx, key: str, value, n: int | tuple[int, ...], **bounds) -> tuple[float, ...]:
+    sizes = (n,) if isinstance(n, int) else n
+    if value is _MISSING:
+        ctx.fail(key, value, 'required')
+    if not isinstance(value, (list, tuple)) or len(value) not in sizes:
+        ctx.fail(key, value, f'must be a list of {" or ".join(map(str, sizes))} numbers')
+    return tuple(_number(ctx, f'{key}[{i}]', x, **bounds) for i, x in enumerate(value))
+
+
+def _string(ctx: _Ctx, key: str, value, choices: tuple[str, ...] | None = None) -> str:
+    if not isinstance(value, str):
+        ctx.fail(key, value, 'must be a string')
+    if choices is not None and value not in choices:
+        ctx.fail(key, value, f'must be one of {", ".join(choices)}')
+    return value
+
+
+def _model(ctx: _Ctx, tree) -> ModelConfig:
+    m = _mapping(ctx, 'model', tree, _NORMALIZED + _PHYSICAL)
+    normal = [k for k in _NORMALIZED if k in m]
+    phys = [k for k in _PHYSICAL if k in m]
+    if normal and len(normal) < len(_NORMALIZED):
+        missing = next(k for k in _NORMALIZED if k not in m)
+        ctx.fail(f'model.{missing}', _MISSING,
+                 'the normalized form needs all of a, b, c, d, kappa')
+    if phys and len(phys) < len(_PHYSICAL):
+        missing = next(k for k in _PHYSICAL if k not in m)
+        ctx.fail(f'model.{missing}', _MISSING,
+                 'the physical form needs all of m11, m22, m33, d11, d22, d33')
+    if not normal and not phys:
+        ctx.fail('model', m, 'give a, b, c, d, kappa or m11, m22, m33, d11, d22, d33')
+    physical = None
+    if phys:
+        p = {k: _number(ctx, f'model.{k}', m[k], low=0.0, low_open=True) for k in _PHYSICAL}
+        physical = model_from_physical(**p)
+    if normal:
+        vals = {k: _number(ctx, f'model.{k}', m[k], low=0.0, low_open=True)
+                for k in ('a', 'b', 'c', 'd')}
+        vals['kappa'] = _number(ctx, 'model.kappa', m['kappa'])
+        model = ModelConfig(**vals)
+        if physical is not None:
+            bad = []
+            for k in _NORMALIZED:
+                mine, theirs = getattr(model, k), getattr(physical, k)
+                if abs(mine - theirs) > MODEL_RTOL * max(abs(mine), abs(theirs)):
+                    bad.append(f'{k} = {mine:g} but the masses/dampings give {theirs:.4g}')
+            if bad:
+                warnings.warn(
+                    f'{ctx.source}: model gives both normalized coefficients and physical '
+                    f'masses/dampings and they disagree ({"; ".join(bad)}); using the '
+                    'normalized coefficients', ScenarioWarning, stacklevel=4)
+        return model
+    return physical
+
+
+def _reference(ctx: _Ctx, tree) -> ReferenceConfig:
+    r = _mapping(ctx, 'reference', tree, ('kind', 'start', 'segments', 'goal'))
+    kind = _string(ctx, 'reference.kind', r.get('kind', _MISSING), _REFERENCE_KINDS)
+    start = _vector(ctx, 'reference.start', r.get('start', [0.0, 0.0, 0.0]), 3)
+    raw_segments = r.get('segments', [])
+    if raw_segments is None:
+        raw_segments = []
+    if not isinstance(raw_segments, (list, tuple)):
+        ctx.fail('reference.segments', raw_segments, 'must be a list of [t_end, u_d, r_d]')
+    segments = []
+    previous = 0.0
+    for i, seg in enumerate(raw_segments):
+        key = f'reference.segments[{i}]'
+        t_end, u_d, r_d = _vector(ctx, key, seg, 3)
+        if t_end <= previous:
+            ctx.fail(f'{key}[0]', seg[0],
+                     f'segment end times must be increasing and > 0 (previous: {previous:g})')
+        previous = t_end
+        segments.append((t_end, u_d, r_d))
+    goal_raw = r.get('goal')
+    goal = None if goal_raw is None else _vector(ctx, 'reference.goal', goal_raw, 3)
+    if kind == 'trajectory':
+        if not segments:
+            ctx.fail('reference.segments', raw_segments,
+                     'a trajectory needs at least one [t_end, u_d, r_d] segment')
+        if goal is not None:
+            ctx.fail('reference.goal', goal_raw, 'only for kind goal')
+    else:
+        if goal is None:
+            ctx.fail('reference.goal', _MISSING, 'kind goal needs goal: [x, y, psi]')
+        if segments:
+            ctx.fail('reference.segments', raw_segments, 'only for kind trajectory')
+    return ReferenceConfig(kind=kind, start=start, segments=tuple(segments), goal=goal)
+
+
+def _vehicles(ctx: _Ctx, tree) -> tuple[VehicleConfig, ...]:
+    if not isinstance(tree, dict) or not tree:
+        ctx.fail('vehicles', tree, 'must be a non-empty mapping of vehicle name to settings')
+    names = list(tree)
+    for name in names:
+        if not isinstance(name, str) or not (
+                name in ('auv', 'leader') or _FOLLOWER_RE.match(name)):
+            ctx.fail(f'vehicles.{name}', tree[name],
+                     'vehicle names are auv (alone), or leader and follower_1, follower_2, ...')
+    followers = [n for n in names if n != 'leader' and n != 'auv']
+    if 'auv' in names and len(names) > 1:
+        ctx.fail('vehicles', names, "'auv' is the single-vehicle name; formations use "
+                 'leader, follower_1, ...')
+    if 'leader' in names and not followers:
+        ctx.fail('vehicles', names, "a 'leader' needs at least one follower_N "
+                 "(single-vehicle scenarios name their vehicle 'auv')")
+    if followers and 'leader' not in names:
+        ctx.fail('vehicles.leader', _MISSING, 'followers need a leader')
+    ordered = [n for n in names if n in ('auv', 'leader')] + followers
+    out = []
+    for name in ordered:
+        key = f'vehicles.{name}'
+        v = _mapping(ctx, key, tree[name], ('initial_state', 'offset'))
+        state = _vector(ctx, f'{key}.initial_state', v.get('initial_state', _MISSING), (3, 6))
+        if len(state) == 3:
+            state = state + (0.0, 0.0, 0.0)
+        offset = None
+        if name.startswith('follower_'):
+            offset = _vector(ctx, f'{key}.offset', v.get('offset', _MISSING), 2)
+        elif v.get('offset') is not None:
+            ctx.fail(f'{key}.offset', v['offset'], 'only followers have an offset')
+        out.append(VehicleConfig(name=name, initial_state=state, offset=offset))
+    return tuple(out)
+
+
+def _actuator(ctx: _Ctx, tree) -> ActuatorTriggerConfig:
+    if tree is None:
+        return ActuatorTriggerConfig()
+    d = ActuatorTriggerConfig()
+    t = _mapping(ctx, 'actuator_trigger', tree, ('kind', 'C', 'D', 'period', 'min_interval'))
+    return ActuatorTriggerConfig(
+        kind=_string(ctx, 'actuator_trigger.kind', t.get('kind', d.kind), _ACTUATOR_KINDS),
+        C=_vector(ctx, 'actuator_trigger.C', t.get('C', list(d.C)), 2, low=0.0),
+        D=_vector(ctx, 'actuator_trigger.D', t.get('D', list(d.D)), 2, low=0.0),
+        period=_number(ctx, 'actuator_trigger.period', t.get('period', d.period),
+                       low=0.0, low_open=True),
+        min_interval=_number(ctx, 'actuator_trigger.min_interval',
+                             t.get('min_interval', d.min_interval), low=0.0))
+
+
+def _communication(ctx: _Ctx, tree) -> CommunicationTriggerConfig:
+    if tree is None:
+        return CommunicationTriggerConfig()
+    d = CommunicationTriggerConfig()
+    t = _mapping(ctx, 'communication_trigger', tree,
+                 ('kind', 'A', 'B', 'period', 'min_interval'))
+    return CommunicationTriggerConfig(
+        kind=_string(ctx, 'communication_trigger.kind', t.get('kind', d.kind), _COMM_KINDS),
+        A=_vector(ctx, 'communication_trigger.A', t.get('A', list(d.A)), 3, low=0.0),
+        B=_vector(ctx, 'communication_trigger.B', t.get('B', list(d.B)), 3, low=0.0),
+        period=_number(ctx, 'communication_trigger.period', t.get('period', d.period),
+                       low=0.0, low_open=True),
+        min_interval=_number(ctx, 'communication_trigger.min_interval',
+                             t.get('min_interval', d.min_interval), low=0.0))
+
+
+def _los(ctx: _Ctx, tree) -> LosConfig:
+    if tree is None:
+        return LosConfig()
+    f = _mapping(ctx, 'formation', tree, ('los',))
+    if f.get('los') is None:
+        return LosConfig()
+    los = _mapping(ctx, 'formation.los', f['los'], ('k_D1', 'k_D2'))
+    d = LosConfig()
+    k_d1 = _number(ctx, 'formation.los.k_D1', los.get('k_D1', d.k_D1), low=0.0, low_open=True)
+    k_d2 = _number(ctx, 'formation.los.k_D2', los.get('k_D2', d.k_D2), low=0.0)
+    if k_d2 >= k_d1:
+        ctx.fail('formation.los.k_D2', los.get('k_D2', d.k_D2),
+                 f'must be < k_D1 = {k_d1:g} so that Delta = k_D1 + k_D2*sgn(.) stays > 0')
+    return LosConfig(k_D1=k_d1, k_D2=k_d2)
+
+
+def _validate(tree, ctx: _Ctx, default_name: str) -> Scenario:
+    if not isinstance(tree, dict):
+        raise ScenarioError(f'{ctx.source}: a scenario must be a YAML mapping, '
+                            f'got {type(tree).__name__}')
+    _mapping(ctx, '', tree, _TOP_KEYS)
+    name = _string(ctx, 'scenario', tree.get('scenario', default_name or 'scenario'))
+    if not name:
+        ctx.fail('scenario', name, 'must not be empty')
+    description = tree.get('description', '')
+    description = '' if description is None else _string(ctx, 'description', description)
+    dt = _number(ctx, 'dt', tree.get('dt', _MISSING), low=0.0, low_open=True)
+    duration = _number(ctx, 'duration', tree.get('duration', _MISSING), low=0.0)
+    if duration < dt:
+        ctx.fail('duration', tree['duration'], f'must be >= dt = {dt:g}')
+    steps = duration / dt
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        warnings.warn(f'{ctx.source}: duration {duration:g} s is not a whole number of steps '
+                      f'dt = {dt:g} s; the run has N = {round(steps)} steps',
+                      ScenarioWarning, stacklevel=3)
+    model = _model(ctx, tree.get('model', _MISSING))
+    lim = _mapping(ctx, 'limits', tree.get('limits', _MISSING),
+                   ('surge_force_limit', 'yaw_moment_limit'))
+    limits = LimitsConfig(**{k: _number(ctx, f'limits.{k}', lim.get(k, _MISSING),
+                                        low=0.0, low_open=True)
+                             for k in ('surge_force_limit', 'yaw_moment_limit')})
+    gain_names = ('k_r', 'k_u', 'k_delta', 'C_delta', 'k_h', 'k_g')
+    g = _mapping(ctx, 'gains', tree.get('gains', _MISSING), gain_names)
+    gains = GainsConfig(**{
+        k: _number(ctx, f'gains.{k}', g.get(k, _MISSING), low=0.0, low_open=k in ('k_r', 'k_u'))
+        for k in gain_names})
+    reference = _reference(ctx, tree.get('reference', _MISSING))
+    vehicles = _vehicles(ctx, tree.get('vehicles', _MISSING))
+    actuator = _actuator(ctx, tree.get('actuator_trigger'))
+    communication = _communication(ctx, tree.get('communication_trigger'))
+    is_formation = any(v.is_follower for v in vehicles)
+    if not is_formation and communication.kind != 'continuous':
+        ctx.fail('communication_trigger.kind', communication.kind,
+                 'a communication trigger needs a formation (leader and followers)')
+    los = _los(ctx, tree.get('formation'))
+    return Scenario(name=name, dt=dt, duration=duration, model=model, limits=limits,
+                    gains=gains, reference=reference, vehicles=vehicles,
+                    actuator_trigger=actuator, communication_trigger=communication, los=los,
+                    description=description, source=ctx.source if ctx.source != '<scenario>'
+                    else '')
+
+
+# --------------------------------------------------------------------------- public API
+
+def scenario_from_dict(tree: dict, *, source: str = '',
+                       _overridden: dict[str, str] | None = None) -> Scenario:
+    """Validate a scenario tree (the YAML layout of the module docstring).
+
+    Parameters
+    ----------
+    tree : dict
+        Scenario tree; not modified.
+    source : str
+        Where it came from (file path), named in error messages and kept in
+        ``Scenario.source``.
+
+    Returns
+    -------
+    Scenario
+        With ``raw`` set to the complete, normalized tree (:func:`scenario_to_dict`).
+
+    Raises
+    ------
+    ScenarioError
+        Unknown key, wrong type, non-finite or out-of-range value; the message names the
+        source, the key and the value.
+    """
+    ctx = _Ctx(source, _overridden or {})
+    scenario = _validate(copy.deepcopy(tree), ctx, Path(source).stem if source else '')
+    return replace(scenario, raw=scenario_to_dict(scenario))
+
+
+def scenario_to_dict(scenario: Scenario) -> dict:
+    """The complete tree of a scenario, in the YAML layout; plain lists, floats and strings.
+
+    ``scenario_from_dict(scenario_to_dict(s), source=s.source) == s`` holds exactly. The
+    model is written in its normalized form.
+    """
+    r = scenario.reference
+    a = scenario.actuator_trigger
+    c = scenario.communication_trigger
+    vehicles = {}
+    for v in scenario.vehicles:
+        entry = {'initial_state': [float(x) for x in v.initial_state]}
+        if v.offset is not None:
+            entry['offset'] = [float(x) for x in v.offset]
+        vehicles[v.name] = entry
+    return {
+        'scenario': scenario.name,
+        'description': scenario.description,
+        'dt': float(scenario.dt),
+        'duration': float(scenario.duration),
+        'model': {k: float(getattr(scenario.model, k)) for k in _NORMALIZED},
+        'limits': {'surge_force_limit': float(scenario.limits.surge_force_limit),
+                   'yaw_moment_limit': float(scenario.limits.yaw_moment_limit)},
+        'gains': {k: float(getattr(scenario.gains, k))
+                  for k in ('k_r', 'k_u', 'k_delta', 'C_delta', 'k_h', 'k_g')},
+        'reference': {
+            'kind': r.kind,
+            'start': [float(x) for x in r.start],
+            'segments': [[float(x) for x in seg] for seg in r.segments],
+            'goal': None if r.goal is None else [float(x) for x in r.goal],
+        },
+        'vehicles': vehicles,
+        'actuator_trigger': {'kind': a.kind, 'C': [float(x) for x in a.C],
+                             'D': [float(x) for x in a.D], 'period': float(a.period),
+                             'min_interval': float(a.min_interval)},
+        'communication_trigger': {'kind': c.kind, 'A': [float(x) for x in c.A],
+                                  'B': [float(x) for x in c.B], 'period': float(c.period),
+                                  'min_interval': float(c.min_interval)},
+        'formation': {'los': {'k_D1': float(scenario.los.k_D1),
+                              'k_D2': float(scenario.los.k_D2)}},
+    }
+
+
 def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Load a preset (``config/<name>.yaml``) or a path, apply ``key.path=value`` overrides,
-    validate, and return the typed scenario. Raises :class:`ScenarioError`."""
-    raise NotImplementedError
+    """Load a preset (``config/<name>.yaml``) or a path, apply overrides, validate.
+
+    Parameters
+    ----------
+    name_or_path : str
+        Preset name (see :func:`preset_names`) or path to a YAML file.
+    overrides : sequence of str
+        ``key.path=value`` items (``dt=0.005``, ``vehicles.follower_1.offset=[-4,-4]``,
+        ``actuator_trigger.C.0=0.2``), applied in order; values are parsed as YAML.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        File missing or unreadable, YAML syntax error, bad override, or any validation
+        failure; the message names the file, the key and the value.
+    """
+    path = resolve_preset(name_or_path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(f'{source}: cannot read scenario file: {err}') from err
+    try:
+        tree = _yaml_load(text)
+    except yaml.YAMLError as err:
+        raise ScenarioError(f'{source}: invalid YAML: {err}') from err
+    if not isinstance(tree, dict):
+        raise ScenarioError(f'{source}: a scenario must be a YAML mapping, '
+                            f'got {type(tree).__name__}')
+    overridden: dict[str, str] = {}
+    for item in overrides:
+        try:
+            key, _value = apply_override(tree, item)
+        except ScenarioError as err:
+            raise ScenarioError(f'{source}: {err}') from err
+        overridden[key] = item
+    return scenario_from_dict(tree, source=source, _overridden=overridden)
