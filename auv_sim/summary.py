@@ -1,0 +1,224 @@
+"""Summaries of a run: the numbers ``auv-etc sim --json`` prints, and a readable table.
+
+Everything here takes a :class:`auv_sim.record.RunRecord` only, so the in-process engine,
+the ROS graph and a replayed bag give the same keys. The JSON layout (issue 2)::
+
+    {"scenario": str, "dt": float, "duration": float, "steps": int,
+     "vehicles": {name: {"final_error": [e_x, e_y, e_psi],          # m, m, rad, (49)
+                         "final_distance_m": float,                  # |p - p_d| at t_N
+                         "max_abs_tau": [tau1, tau2],                # held command, unsaturated
+                         "max_abs_tau_continuous": [tau1, tau2],     # controller output
+                         "saturated_fraction": [f1, f2],             # null if limits unknown
+                         "actuator_updates": {"tau_u": {"count", "max_interval",
+                                                        "min_interval", "last_time"},
+                                              "tau_r": {...}}}},     # only with actuator ETC
+     "formation": {follower: {"final_error_m", "mean_error_m_after_150s"}},   # formations
+     "communication": {"leader_velocity": {"messages", "max_interval", "min_interval",
+                                           "last_time", "triggered", "bytes"}}}
+
+Intervals are in s between consecutive events (``null`` with fewer than two events).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from auv_sim.record import CHANNELS, RunRecord
+
+#: Start of the averaging window of ``mean_error_m_after_150s`` (s).
+FORMATION_SETTLE_TIME = 150.0
+
+
+def record_limits(record: RunRecord) -> tuple[float, float] | None:
+    """Actuator limits (|tau1|, |tau2|) of a run, from ``record.meta``, if recorded.
+
+    Looks at ``meta['limits']`` (a pair, or a mapping with ``surge_force_limit`` and
+    ``yaw_moment_limit``) and then at ``meta['scenario']['limits']`` (the scenario tree).
+
+    Returns
+    -------
+    tuple of float or None
+    """
+    meta = record.meta or {}
+    candidates = [meta.get('limits')]
+    tree = meta.get('scenario')
+    if isinstance(tree, dict):
+        candidates.append(tree.get('limits'))
+    for lim in candidates:
+        if isinstance(lim, dict):
+            try:
+                return float(lim['surge_force_limit']), float(lim['yaw_moment_limit'])
+            except (KeyError, TypeError, ValueError):
+                continue
+        if isinstance(lim, (list, tuple, np.ndarray)) and len(lim) == 2:
+            return float(lim[0]), float(lim[1])
+    return None
+
+
+def _f(x) -> float | None:
+    """JSON-safe float: ``None`` for NaN/inf."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def event_stats(steps: np.ndarray, dt: float) -> dict:
+    """Count and inter-event intervals of a list of event step indices.
+
+    Parameters
+    ----------
+    steps : array of int
+        Step indices k of the events (k = 0 included), increasing.
+    dt : float
+        Step, s.
+
+    Returns
+    -------
+    dict
+        ``count``, ``max_interval``, ``min_interval``, ``last_time`` (s; ``None`` when
+        undefined).
+    """
+    steps = np.asarray(steps, dtype=np.int64)
+    out = {'count': int(steps.size), 'max_interval': None, 'min_interval': None,
+           'last_time': None}
+    if steps.size:
+        out['last_time'] = _f(round(steps[-1] * dt, 10))
+    if steps.size >= 2:
+        gaps = np.diff(steps) * dt
+        out['max_interval'] = _f(round(gaps.max(), 10))
+        out['min_interval'] = _f(round(gaps.min(), 10))
+    return out
+
+
+def summarize(record: RunRecord) -> dict:
+    """The summary of a run as a JSON-ready dict (layout in the module docstring).
+
+    Parameters
+    ----------
+    record : RunRecord
+
+    Returns
+    -------
+    dict
+        Plain Python types only (``json.dumps`` works without a custom encoder).
+    """
+    limits = record_limits(record)
+    out: dict = {
+        'scenario': record.scenario,
+        'dt': float(record.dt),
+        'duration': float(record.duration),
+        'steps': int(record.steps),
+        'vehicles': {},
+    }
+    for name, v in record.vehicles.items():
+        held = np.asarray(v.tau_held, dtype=float)
+        cont = np.asarray(v.tau_continuous, dtype=float)
+        pos_err = np.asarray(v.state, float)[-1, :2] - np.asarray(v.reference, float)[-1, :2]
+        entry = {
+            'final_error': [_f(x) for x in np.asarray(v.error, float)[-1]],
+            'final_distance_m': _f(np.hypot(*pos_err)),
+            'max_abs_tau': [_f(x) for x in np.abs(held).max(axis=0)],
+            'max_abs_tau_continuous': [_f(x) for x in np.abs(cont).max(axis=0)],
+            'saturated_fraction': None,
+        }
+        if limits is not None:
+            entry['saturated_fraction'] = [
+                _f(np.mean(np.abs(held[:, i]) > limits[i])) for i in range(2)]
+        if v.actuator_trigger:
+            entry['actuator_updates'] = {
+                ch: event_stats(v.events.get(ch, np.zeros(0, int)), record.dt)
+                for ch in CHANNELS}
+        out['vehicles'][name] = entry
+    if record.formation is not None:
+        fm = record.formation
+        out['formation'] = {}
+        for name, link in fm.followers.items():
+            v = record.vehicles[name]
+            dist = np.hypot(*(np.asarray(v.state, float)[:, :2]
+                              - np.asarray(link.slot, float)).T)
+            late = np.asarray(v.t) >= FORMATION_SETTLE_TIME - 1e-9
+            out['formation'][name] = {
+                'final_error_m': _f(dist[-1]),
+                'mean_error_m_after_150s': _f(dist[late].mean()) if late.any() else None,
+                'max_error_m_after_150s': _f(dist[late].max()) if late.any() else None,
+                'broadcasts_received': int(np.asarray(link.received_steps).size),
+            }
+        link_stats = event_stats(fm.broadcast_steps, record.dt)
+        out['communication'] = {'leader_velocity': {
+            'messages': link_stats['count'],
+            'max_interval': link_stats['max_interval'],
+            'min_interval': link_stats['min_interval'],
+            'last_time': link_stats['last_time'],
+            'triggered': bool(fm.communication_trigger),
+            'bytes': None if fm.broadcast_bytes is None else int(fm.broadcast_bytes),
+        }}
+    return out
+
+
+def _num(x, fmt: str = '.4g') -> str:
+    return '-' if x is None else format(x, fmt)
+
+
+def _grid(headers: list[str], rows: list[list[str]]) -> list[str]:
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
+              for i, h in enumerate(headers)]
+    line = '  '.join(h.ljust(w) if i == 0 else h.rjust(w)
+                     for i, (h, w) in enumerate(zip(headers, widths)))
+    out = [line, '  '.join('-' * w for w in widths)]
+    for r in rows:
+        out.append('  '.join(c.ljust(w) if i == 0 else c.rjust(w)
+                             for i, (c, w) in enumerate(zip(r, widths))))
+    return out
+
+
+def format_table(summary: dict) -> str:
+    """A readable plain-text rendering of :func:`summarize`'s output.
+
+    Parameters
+    ----------
+    summary : dict
+
+    Returns
+    -------
+    str
+        Several aligned tables (vehicles, actuator updates, formation, communication),
+        no trailing newline.
+    """
+    lines = [f"scenario {summary['scenario']}: {summary['duration']:g} s at "
+             f"dt = {summary['dt']:g} s ({summary.get('steps', '?')} steps)", '']
+    rows = []
+    for name, v in summary['vehicles'].items():
+        e = v['final_error']
+        sat = v.get('saturated_fraction')
+        rows.append([name, _num(e[0], '.4f'), _num(e[1], '.4f'), _num(e[2], '.4f'),
+                     _num(v['max_abs_tau'][0], '.3f'), _num(v['max_abs_tau'][1], '.3f'),
+                     '-' if sat is None else f'{100 * sat[0]:.1f}',
+                     '-' if sat is None else f'{100 * sat[1]:.1f}'])
+    lines += _grid(['vehicle', 'x_e [m]', 'y_e [m]', 'psi_e [rad]', 'max|tau1|', 'max|tau2|',
+                    'sat1 [%]', 'sat2 [%]'], rows)
+    rows = []
+    for name, v in summary['vehicles'].items():
+        upd = v.get('actuator_updates')
+        if not upd:
+            continue
+        for ch, st in upd.items():
+            rows.append([f'{name} {ch}', str(st['count']), _num(st['min_interval']),
+                         _num(st['max_interval']), _num(st['last_time'])])
+    if rows:
+        lines += ['', 'actuator updates (events at k = 0 included)']
+        lines += _grid(['channel', 'updates', 'min gap [s]', 'max gap [s]', 'last [s]'], rows)
+    if 'formation' in summary:
+        rows = [[name, _num(f['final_error_m'], '.4f'),
+                 _num(f['mean_error_m_after_150s'], '.4f'),
+                 _num(f.get('max_error_m_after_150s'), '.4f')]
+                for name, f in summary['formation'].items()]
+        lines += ['', 'formation: distance follower to its slot (112)']
+        lines += _grid(['follower', 'final [m]', 'mean t>=150s [m]', 'max t>=150s [m]'], rows)
+    if 'communication' in summary:
+        c = summary['communication']['leader_velocity']
+        mode = 'event-triggered' if c.get('triggered') else 'every step'
+        lines += ['', f'communication: /formation/leader_velocity ({mode})']
+        lines += _grid(['link', 'messages', 'min gap [s]', 'max gap [s]', 'last [s]'],
+                       [['leader_velocity', str(c['messages']), _num(c.get('min_interval')),
+                         _num(c['max_interval']), _num(c['last_time'])]])
+    return '\n'.join(lines)
