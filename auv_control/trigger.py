@@ -1,0 +1,253 @@
+"""Trigger rules: when a held value is re-sampled.
+
+Every rule works on the control-step grid k = 0..N (t_k = k dt) and holds a value vector
+``held`` (one entry per channel). At each step, :meth:`update` is given the current
+continuous values; the rule decides per channel whether to re-sample, updates ``held`` and
+records the event step. Common to all rules:
+
+- k = 0 always fires on every channel (t_{i,0} = 0 in (97) and (124)).
+- ``min_interval`` (s): a channel cannot fire again before ``ceil(min_interval/dt)`` steps
+  have passed since its last event (the sampled Zeno guard, NOTES item 8; 0 means one
+  sample, the natural minimum of a sampled implementation).
+- Thresholds fire at equality (``>=``), as (97) and (124) write them.
+
+Rules:
+
+- :class:`RelativeTrigger` (97): channel i fires when
+  ``abs(value_i - held_i) >= C_i abs(held_i) + D_i``; channels are independent.
+- :class:`JointTrigger` (124)-(126): the same test per channel with (A_i, B_i); when any
+  channel fires, all are re-sampled (one message carries them all).
+- :class:`PeriodicTrigger`: all channels fire every ``round(period/dt)`` steps.
+- :class:`ContinuousTrigger`: every step fires (no ETC).
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from auv_sim.scenario import AuvEtcError
+
+
+class TriggerError(AuvEtcError):
+    """Invalid trigger configuration."""
+
+
+def _steps_of(seconds: float, dt: float, what: str, at_least_one: bool = True) -> int:
+    if not (math.isfinite(seconds) and seconds >= 0.0):
+        raise TriggerError(f'{what} must be finite and >= 0, got {seconds!r}')
+    # 1e-9 absorbs the rounding of e.g. 0.3 / 0.1 = 2.9999999999999996.
+    n = int(math.ceil(seconds / dt - 1e-9))
+    return max(n, 1) if at_least_one else n
+
+
+class Trigger:
+    """Base class: held values, event bookkeeping.
+
+    Parameters
+    ----------
+    n : int
+        Number of channels.
+    dt : float
+        Control step, s.
+    names : sequence of str, optional
+        Channel names (for records), default ``ch0, ch1, ...``.
+    min_interval : float
+        Minimum inter-event interval per channel, s.
+    """
+
+    kind = 'base'
+    is_event_triggered = True
+
+    def __init__(self, n: int, dt: float, names: Sequence[str] | None = None,
+                 min_interval: float = 0.0) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise TriggerError(f'dt must be finite and > 0, got {dt!r}')
+        self.n = int(n)
+        self.dt = float(dt)
+        self.names = tuple(names) if names is not None else tuple(f'ch{i}' for i in range(n))
+        if len(self.names) != self.n:
+            raise TriggerError(f'{self.n} channels but names {self.names!r}')
+        self.min_steps = _steps_of(min_interval, dt, 'min_interval')
+        self.held: tuple[float, ...] = (0.0,) * self.n
+        self.events: list[list[int]] = [[] for _ in range(self.n)]
+        self._last = [None] * self.n
+        self._k_prev: int | None = None
+
+    @property
+    def counts(self) -> tuple[int, ...]:
+        """Events per channel so far (k = 0 included)."""
+        return tuple(len(e) for e in self.events)
+
+    def event_steps(self, channel: int | str = 0) -> np.ndarray:
+        """Event step indices of one channel, shape (M,), int."""
+        i = self.names.index(channel) if isinstance(channel, str) else channel
+        return np.asarray(self.events[i], dtype=int)
+
+    def event_times(self, channel: int | str = 0) -> np.ndarray:
+        """Event times t = k dt of one channel, shape (M,), s."""
+        return self.event_steps(channel) * self.dt
+
+    def _fire(self, k: int, i: int) -> None:
+        self.events[i].append(k)
+        self._last[i] = k
+
+    def _check_k(self, k: int) -> None:
+        if self._k_prev is not None and k <= self._k_prev:
+            raise TriggerError(f'steps must increase: got {k} after {self._k_prev}')
+        self._k_prev = k
+
+    def update(self, k: int, values: Sequence[float]) -> tuple[tuple[float, ...],
+                                                                tuple[bool, ...]]:
+        """Decide the events of step k.
+
+        Parameters
+        ----------
+        k : int
+            Control step (strictly increasing between calls).
+        values : sequence of n float
+            Current continuous values.
+
+        Returns
+        -------
+        held : tuple of n float
+            Held values after this step's decision.
+        fired : tuple of n bool
+            Which channels were re-sampled at k.
+        """
+        raise NotImplementedError
+
+
+class ContinuousTrigger(Trigger):
+    """Every step is an event on every channel (no ETC)."""
+
+    kind = 'continuous'
+    is_event_triggered = False
+
+    def update(self, k, values):
+        self._check_k(k)
+        held = tuple(float(v) for v in values)
+        for i in range(self.n):
+            self.events[i].append(k)
+        self.held = held
+        return held, (True,) * self.n
+
+
+class RelativeTrigger(Trigger):
+    """Per-channel relative + absolute threshold (97).
+
+    Parameters
+    ----------
+    C, D : sequence of n float
+        Relative and absolute thresholds (>= 0); channel i fires when
+        ``abs(value_i - held_i) >= C_i abs(held_i) + D_i``.
+    """
+
+    kind = 'relative'
+
+    def __init__(self, C, D, dt, names=None, min_interval=0.0):
+        C = tuple(float(c) for c in C)
+        D = tuple(float(d) for d in D)
+        if len(C) != len(D):
+            raise TriggerError(f'C and D need the same length, got {C!r} and {D!r}')
+        for name, vals in (('C', C), ('D', D)):
+            if not all(math.isfinite(v) and v >= 0.0 for v in vals):
+                raise TriggerError(f'{name} must be finite and >= 0, got {vals!r}')
+        super().__init__(len(C), dt, names, min_interval)
+        self.C, self.D = C, D
+
+    def _tests(self, k, values):
+        fired = []
+        for i in range(self.n):
+            v = values[i]
+            h = self.held[i]
+            last = self._last[i]
+            if last is None:
+                fired.append(True)
+            elif k - last < self.min_steps:
+                fired.append(False)
+            else:
+                fired.append(abs(v - h) >= self.C[i] * abs(h) + self.D[i])
+        return fired
+
+    def update(self, k, values):
+        self._check_k(k)
+        fired = self._tests(k, values)
+        held = list(self.held)
+        for i, f in enumerate(fired):
+            if f:
+                held[i] = float(values[i])
+                self._fire(k, i)
+        self.held = tuple(held)
+        return self.held, tuple(fired)
+
+
+class JointTrigger(RelativeTrigger):
+    """Joint trigger (124)-(126): the per-channel test of (97) with (A_i, B_i); any
+    channel firing re-samples all of them (one broadcast carries u, v and r).
+
+    ``min_interval`` applies to the joint event (all channels share their last event).
+    """
+
+    kind = 'joint'
+
+    def update(self, k, values):
+        self._check_k(k)
+        if any(self._tests(k, values)):
+            self.held = tuple(float(v) for v in values)
+            for i in range(self.n):
+                self._fire(k, i)
+            return self.held, (True,) * self.n
+        return self.held, (False,) * self.n
+
+
+class PeriodicTrigger(Trigger):
+    """Time-triggered sampling: all channels every ``max(1, round(period/dt))`` steps."""
+
+    kind = 'periodic'
+
+    def __init__(self, period, dt, n, names=None, min_interval=0.0):
+        super().__init__(n, dt, names, min_interval)
+        if not (math.isfinite(period) and period > 0.0):
+            raise TriggerError(f'period must be finite and > 0, got {period!r}')
+        self.period = float(period)
+        self.period_steps = max(1, int(round(period / dt)), self.min_steps)
+
+    def update(self, k, values):
+        self._check_k(k)
+        last = self._last[0]
+        if last is None or k - last >= self.period_steps:
+            self.held = tuple(float(v) for v in values)
+            for i in range(self.n):
+                self._fire(k, i)
+            return self.held, (True,) * self.n
+        return self.held, (False,) * self.n
+
+
+ACTUATOR_CHANNELS = ('tau_u', 'tau_r')
+COMMUNICATION_CHANNELS = ('u', 'v', 'r')
+
+
+def actuator_trigger_from_config(cfg, dt: float) -> Trigger:
+    """Actuator trigger of one vehicle from an ``ActuatorTriggerConfig``."""
+    if cfg.kind == 'continuous':
+        return ContinuousTrigger(2, dt, ACTUATOR_CHANNELS)
+    if cfg.kind == 'relative':
+        return RelativeTrigger(cfg.C, cfg.D, dt, ACTUATOR_CHANNELS, cfg.min_interval)
+    if cfg.kind == 'periodic':
+        return PeriodicTrigger(cfg.period, dt, 2, ACTUATOR_CHANNELS, cfg.min_interval)
+    raise TriggerError(f'actuator_trigger.kind must be continuous, relative or periodic, '
+                       f'got {cfg.kind!r}')
+
+
+def communication_trigger_from_config(cfg, dt: float) -> Trigger:
+    """The leader's communication trigger from a ``CommunicationTriggerConfig``."""
+    if cfg.kind == 'continuous':
+        return ContinuousTrigger(3, dt, COMMUNICATION_CHANNELS)
+    if cfg.kind == 'joint':
+        return JointTrigger(cfg.A, cfg.B, dt, COMMUNICATION_CHANNELS, cfg.min_interval)
+    if cfg.kind == 'periodic':
+        return PeriodicTrigger(cfg.period, dt, 3, COMMUNICATION_CHANNELS, cfg.min_interval)
+    raise TriggerError(f'communication_trigger.kind must be continuous, joint or periodic, '
+                       f'got {cfg.kind!r}')

@@ -1,0 +1,162 @@
+"""Follower guidance: slot (112), LOS heading (113)-(116), virtual structure (122).
+
+For follower i with offset L = (L_x, L_y) in the leader's body frame, at step k:
+
+- slot (112)/(117), NOTES item 3: ``p_fd = p_l + R(psi_l) L`` (world frame, m);
+- LOS errors (113)/(114): ``(e_x, e_y) = R(psi_l)^T (p_f - p_l) - L``, the follower's
+  position error in the leader frame (m);
+- LOS heading (115)/(116): ``psi_fd = psi_l - atan(e_y / Delta)``,
+  ``Delta = k_D1 + k_D2 sgn(e_x - e_y)`` (sgn(0) = 0), which needs k_D1 > k_D2 >= 0;
+- virtual structure (122), NOTES item 4: ``u_fd = sqrt(u_l^2 + v_l^2 + r_l^2 |L|^2 - v_fd^2)``
+  (radicand clipped at 0), ``r_fd = r_l``, ``vdot_fd = -c u_fd r_fd - b v_fd``.
+
+(u_l, v_l, r_l) is the last broadcast the follower has received (design.md step 3); it is
+piecewise constant, so the guidance treats it as held over each step. The desired sway
+v_fd is the guidance's own state (v_fd(0) = 0), advanced to step k + 1 by one RK4 step of
+``vdot_fd = -c r_l sqrt(S - v_fd^2) - b v_fd`` with ``S = u_l^2 + v_l^2 + r_l^2 |L|^2`` held.
+
+Accelerations handed to the controller (deterministic from the guidance state, no
+numerical differentiation): ``rdot_fd = 0`` (r_l held), ``vdot_fd`` from (122), and
+``udot_fd = d/dt sqrt(S - v_fd^2) = -v_fd vdot_fd / u_fd`` with S held (0 when u_fd = 0).
+The jumps of u_fd at broadcast instants are not differentiated.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from auv_control.reference import Reference
+from auv_sim.scenario import AuvEtcError
+
+
+class GuidanceError(AuvEtcError):
+    """Invalid follower set-up."""
+
+
+class GuidanceOutput(NamedTuple):
+    """One guidance step.
+
+    Attributes
+    ----------
+    reference : Reference
+        Follower reference at step k (x_fd, y_fd = slot; psi_fd; u_fd, v_fd, r_fd; accels),
+        before the quaternion round trip of psi_fd that the topic applies.
+    slot : (float, float)
+        Desired position (112), m.
+    los_error : (float, float)
+        (e_x, e_y) of (114), m.
+    leader_velocity : (float, float, float)
+        (u_l_hat, v_l_hat, r_l_hat) used, m/s, m/s, rad/s.
+    """
+
+    reference: Reference
+    slot: tuple[float, float]
+    los_error: tuple[float, float]
+    leader_velocity: tuple[float, float, float]
+
+
+def slot_position(leader_pose, offset) -> tuple[float, float]:
+    """(112): leader position plus the offset rotated by the leader heading (m)."""
+    xl, yl, pl = leader_pose
+    Lx, Ly = offset
+    c, s = math.cos(pl), math.sin(pl)
+    return xl + c * Lx - s * Ly, yl + s * Lx + c * Ly
+
+
+def los_heading(leader_pose, follower_xy, offset, k_D1: float, k_D2: float
+                ) -> tuple[float, float, float]:
+    """(113)-(116): returns (psi_fd, e_x, e_y) (rad, m, m)."""
+    xl, yl, pl = leader_pose
+    Lx, Ly = offset
+    c, s = math.cos(pl), math.sin(pl)
+    dx, dy = follower_xy[0] - xl, follower_xy[1] - yl
+    e_x = c * dx + s * dy - Lx
+    e_y = -s * dx + c * dy - Ly
+    diff = e_x - e_y
+    sgn = 1.0 if diff > 0.0 else (-1.0 if diff < 0.0 else 0.0)
+    return pl - math.atan(e_y / (k_D1 + k_D2 * sgn)), e_x, e_y
+
+
+class FollowerGuidance:
+    """Guidance of one follower; holds the desired-sway state v_fd.
+
+    Parameters
+    ----------
+    scenario : auv_sim.scenario.Scenario
+    follower_name : str
+        ``follower_<i>`` with an ``offset`` in the scenario.
+    """
+
+    def __init__(self, scenario, follower_name: str) -> None:
+        by_name = {v.name: v for v in scenario.vehicles}
+        v = by_name.get(follower_name)
+        if v is None or not v.is_follower:
+            raise GuidanceError(f'{follower_name!r} is not a follower of scenario '
+                                f'{scenario.name!r}')
+        if v.offset is None:
+            raise GuidanceError(f'vehicles.{follower_name}.offset is required')
+        self.name = follower_name
+        self.offset = (float(v.offset[0]), float(v.offset[1]))
+        self.k_D1, self.k_D2 = float(scenario.los.k_D1), float(scenario.los.k_D2)
+        if not (self.k_D2 >= 0.0 and self.k_D1 - self.k_D2 > 0.0):
+            raise GuidanceError(f'los: need k_D1 > k_D2 >= 0 so that Delta > 0, got '
+                                f'k_D1={self.k_D1!r}, k_D2={self.k_D2!r}')
+        self.b, self.c = float(scenario.model.b), float(scenario.model.c)
+        self.dt = float(scenario.dt)
+        self.L2 = self.offset[0] ** 2 + self.offset[1] ** 2
+        self.v_fd = 0.0
+        self._k_next = 0
+
+    def step(self, k: int, own_measured_state, leader_measured_pose,
+             leader_velocity_hat=(0.0, 0.0, 0.0)) -> GuidanceOutput:
+        """Guidance of step k, then v_fd advances to step k + 1.
+
+        Parameters
+        ----------
+        k : int
+            Control step, 0, 1, 2, ... in order.
+        own_measured_state : sequence of >= 2 float
+            Follower's measured state (only x, y are used), m.
+        leader_measured_pose : (float, float, float)
+            Leader (x, y, psi) from the sonar at step k.
+        leader_velocity_hat : (float, float, float)
+            Last received broadcast (u_l, v_l, r_l); (0, 0, 0) before the first.
+        """
+        if k != self._k_next:
+            raise GuidanceError(f'{self.name}: expected step {self._k_next}, got {k}')
+        xl, yl, pl = leader_measured_pose
+        Lx, Ly = self.offset
+        cl, sl = math.cos(pl), math.sin(pl)
+        x_fd = xl + cl * Lx - sl * Ly
+        y_fd = yl + sl * Lx + cl * Ly
+        dx, dy = own_measured_state[0] - xl, own_measured_state[1] - yl
+        e_x = cl * dx + sl * dy - Lx
+        e_y = -sl * dx + cl * dy - Ly
+        diff = e_x - e_y
+        sgn = 1.0 if diff > 0.0 else (-1.0 if diff < 0.0 else 0.0)
+        psi_fd = pl - math.atan(e_y / (self.k_D1 + self.k_D2 * sgn))
+        u_l, v_l, r_l = leader_velocity_hat
+        S = u_l * u_l + v_l * v_l + r_l * r_l * self.L2
+        v_fd = self.v_fd
+        b, c = self.b, self.c
+        q = S - v_fd * v_fd
+        u_fd = math.sqrt(q) if q > 0.0 else 0.0
+        vdot_fd = -c * u_fd * r_l - b * v_fd
+        udot_fd = -v_fd * vdot_fd / u_fd if u_fd > 0.0 else 0.0
+        ref = Reference(x_fd, y_fd, psi_fd, u_fd, v_fd, r_l, udot_fd, vdot_fd, 0.0)
+        # RK4 of the desired sway with S and r_l held over [t_k, t_{k+1}).
+        dt = self.dt
+        h2 = 0.5 * dt
+        sqrt = math.sqrt
+
+        def f(v):
+            q = S - v * v
+            return -c * (sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
+
+        k1 = vdot_fd
+        k2 = f(v_fd + h2 * k1)
+        k3 = f(v_fd + h2 * k2)
+        k4 = f(v_fd + dt * k3)
+        self.v_fd = v_fd + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self._k_next = k + 1
+        return GuidanceOutput(ref, (x_fd, y_fd), (e_x, e_y), (u_l, v_l, r_l))

@@ -1,0 +1,375 @@
+"""Plant model of the underactuated AUV in the horizontal plane, (38) and (40).
+
+State ``x = (x, y, psi, u, v, r)``: world position (m), heading (rad, unwrapped), body
+surge u (m/s), sway v (m/s), yaw rate r (rad/s). Input ``tau = (tau1, tau2)``: the
+normalized surge force ``tau1 = tau_u / m11`` (m/s^2) and yaw moment
+``tau2 = tau_r / m33`` (rad/s^2) of (40); there is no sway input (underactuated).
+
+The per-step code (:func:`rk4_plant_step`, :class:`Plant`) is written in scalar Python
+(``math`` and tuples) because the engine calls it 3 x 40 000 times per formation run; the
+numpy-shaped :func:`plant_dynamics` and the generic :func:`rk4_step` are the readable
+reference the fast path is tested against.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from auv_sim.scenario import AuvEtcError
+
+State = tuple[float, float, float, float, float, float]
+
+
+class ModelError(AuvEtcError):
+    """Invalid plant parameters (non-finite, non-positive where the physics needs it)."""
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Normalized coefficients of (40) and the actuator limits.
+
+    Attributes
+    ----------
+    a : float
+        Surge damping d11/m11 (1/s).
+    b : float
+        Sway damping d22/m22 (1/s).
+    c : float
+        Mass ratio m11/m22 (-).
+    d : float
+        Yaw damping d33/m33 (1/s).
+    kappa : float
+        (m11 - m22)/m33 (1/m^2 in normalized units).
+    tau1_max, tau2_max : float
+        Saturation limits of abs(tau1) (m/s^2) and abs(tau2) (rad/s^2).
+    """
+
+    a: float
+    b: float
+    c: float
+    d: float
+    kappa: float
+    tau1_max: float = math.inf
+    tau2_max: float = math.inf
+
+    def __post_init__(self) -> None:
+        for name in ('a', 'b', 'c', 'd', 'kappa'):
+            if not math.isfinite(getattr(self, name)):
+                raise ModelError(f'model.{name} must be finite, got {getattr(self, name)!r}')
+        for name in ('b', 'c'):
+            # rho = c / b and the division by c in (72) need both strictly positive.
+            if getattr(self, name) <= 0.0:
+                raise ModelError(f'model.{name} must be > 0, got {getattr(self, name)!r}')
+        for name in ('tau1_max', 'tau2_max'):
+            value = getattr(self, name)
+            if math.isnan(value) or value < 0.0:
+                raise ModelError(f'limits: {name} must be >= 0, got {value!r}')
+
+    @property
+    def rho(self) -> float:
+        """rho = c / b (s), the choice that cancels the v_e term of (70) (1 - b*rho/c = 0)."""
+        return self.c / self.b
+
+    @classmethod
+    def from_normalized(cls, a: float, b: float, c: float, d: float, kappa: float,
+                        limits: Sequence[float] | object | None = None) -> 'VehicleParams':
+        """Build from the normalized coefficients of (40).
+
+        Parameters
+        ----------
+        a, b, c, d, kappa : float
+            Coefficients of (40).
+        limits : (tau1_max, tau2_max), LimitsConfig or None
+            Actuator limits; None means unsaturated.
+        """
+        t1, t2 = _limits_tuple(limits)
+        return cls(float(a), float(b), float(c), float(d), float(kappa), t1, t2)
+
+    @classmethod
+    def from_physical(cls, m11: float, m22: float, m33: float, d11: float, d22: float,
+                      d33: float, limits: Sequence[float] | object | None = None
+                      ) -> 'VehicleParams':
+        """Build from masses (kg, kg m^2) and linear dampings (kg/s, kg m^2/s) of (39).
+
+        ``a = d11/m11, b = d22/m22, c = m11/m22, d = d33/m33, kappa = (m11 - m22)/m33``
+        (the definitions under (40); NOTES item 1: the thesis's printed masses do not give
+        its own c and d, see :func:`physical_disagreement`).
+        """
+        n = normalized_from_physical(m11, m22, m33, d11, d22, d33)
+        return cls.from_normalized(limits=limits, **n)
+
+    @classmethod
+    def from_scenario(cls, scenario) -> 'VehicleParams':
+        """Parameters of a :class:`auv_sim.scenario.Scenario` (all vehicles share them)."""
+        m = scenario.model
+        return cls.from_normalized(m.a, m.b, m.c, m.d, m.kappa, scenario.limits)
+
+
+def _limits_tuple(limits) -> tuple[float, float]:
+    if limits is None:
+        return math.inf, math.inf
+    if hasattr(limits, 'surge_force_limit'):
+        return float(limits.surge_force_limit), float(limits.yaw_moment_limit)
+    try:
+        t1, t2 = limits
+    except (TypeError, ValueError) as err:
+        raise ModelError(f'limits must be (tau1_max, tau2_max), got {limits!r}') from err
+    return float(t1), float(t2)
+
+
+def normalized_from_physical(m11: float, m22: float, m33: float, d11: float, d22: float,
+                             d33: float) -> dict[str, float]:
+    """Normalized coefficients ``{a, b, c, d, kappa}`` from physical masses and dampings."""
+    values = dict(m11=m11, m22=m22, m33=m33, d11=d11, d22=d22, d33=d33)
+    for name, value in values.items():
+        try:
+            value = float(value)
+        except (TypeError, ValueError) as err:
+            raise ModelError(f'model.{name} must be a number, got {value!r}') from err
+        if not math.isfinite(value) or (name.startswith('m') and value <= 0.0):
+            raise ModelError(f'model.{name} must be finite (masses > 0), got {value!r}')
+        values[name] = value
+    m11, m22, m33 = values['m11'], values['m22'], values['m33']
+    return dict(a=values['d11'] / m11, b=values['d22'] / m22, c=m11 / m22,
+                d=values['d33'] / m33, kappa=(m11 - m22) / m33)
+
+
+def physical_disagreement(normalized: dict | object, physical: dict, rtol: float = 0.01
+                          ) -> list[str]:
+    """Where physical masses/dampings disagree with given normalized coefficients.
+
+    Parameters
+    ----------
+    normalized : mapping or object with attributes a, b, c, d, kappa
+        The normalized coefficients (e.g. a ``ModelConfig``).
+    physical : mapping
+        ``m11, m22, m33, d11, d22, d33``.
+    rtol : float
+        Relative tolerance; the thesis prints 3 significant digits, so 1 % by default.
+
+    Returns
+    -------
+    list of str
+        One human-readable line per disagreeing coefficient, empty when they agree. With
+        the thesis's printed values it names c (0.694 vs 0.604) and d (1.0 vs 0.126).
+    """
+    derived = normalized_from_physical(**{k: physical[k] for k in
+                                          ('m11', 'm22', 'm33', 'd11', 'd22', 'd33')})
+    out = []
+    for name, value in derived.items():
+        given = normalized[name] if isinstance(normalized, dict) else getattr(normalized, name)
+        given = float(given)
+        if abs(value - given) > rtol * max(abs(given), abs(value)):
+            out.append(f'model.{name} = {given:g} but the physical masses/dampings give '
+                       f'{value:.4g}')
+    return out
+
+
+def saturate(value: float, limit: float) -> float:
+    """Clip ``value`` to ``[-limit, limit]`` (scalar; limit >= 0, inf means none)."""
+    if value > limit:
+        return limit
+    if value < -limit:
+        return -limit
+    return value
+
+
+def plant_dynamics(t: float, x, u, params: VehicleParams) -> np.ndarray:
+    """Right-hand side of (38)/(40), python-control shaped ``f(t, x, u, params)``.
+
+    Parameters
+    ----------
+    t : float
+        Time in s (the plant is time invariant; kept for the solver signature).
+    x : array_like, shape (6,)
+        State (x m, y m, psi rad, u m/s, v m/s, r rad/s).
+    u : array_like, shape (2,)
+        Input (tau1 m/s^2, tau2 rad/s^2), applied as given (saturate before if needed).
+    params : VehicleParams
+
+    Returns
+    -------
+    ndarray, shape (6,)
+        ``(xdot, ydot, psidot, udot, vdot, rdot)``.
+    """
+    _, _, psi, su, sv, sr = (float(s) for s in x)
+    tau1, tau2 = float(u[0]), float(u[1])
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array([
+        su * cp - sv * sp,
+        su * sp + sv * cp,
+        sr,
+        sv * sr / params.c - params.a * su + tau1,
+        -params.c * su * sr - params.b * sv,
+        params.kappa * su * sv - params.d * sr + tau2,
+    ])
+
+
+def rk4_step(f: Callable, t: float, x, u, dt: float, params) -> np.ndarray:
+    """One classical Runge-Kutta step of ``f(t, x, u, params)`` with ``u`` held (ZOH).
+
+    Parameters
+    ----------
+    f : callable
+        ``f(t, x, u, params) -> dx/dt`` (array_like, same shape as x).
+    t : float
+        Step start time, s.
+    x : array_like, shape (n,)
+    u : array_like
+        Input held over ``[t, t + dt)``.
+    dt : float
+        Step, s.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        State at ``t + dt``.
+    """
+    x = np.asarray(x, dtype=float)
+    k1 = np.asarray(f(t, x, u, params), dtype=float)
+    k2 = np.asarray(f(t + dt / 2, x + dt / 2 * k1, u, params), dtype=float)
+    k3 = np.asarray(f(t + dt / 2, x + dt / 2 * k2, u, params), dtype=float)
+    k4 = np.asarray(f(t + dt, x + dt * k3, u, params), dtype=float)
+    return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def rk4_plant_step(x: State, tau1: float, tau2: float, dt: float, a: float, b: float,
+                   c: float, d: float, kappa: float) -> State:
+    """Fast scalar RK4 step of (38)/(40) with (tau1, tau2) held; same maths as
+    ``rk4_step(plant_dynamics, ...)`` (tested), inlined for speed.
+
+    Parameters
+    ----------
+    x : tuple of 6 float
+        State at t_k.
+    tau1, tau2 : float
+        Applied (already saturated) inputs, m/s^2 and rad/s^2.
+    dt : float
+        Step, s.
+    a, b, c, d, kappa : float
+        Coefficients of (40).
+
+    Returns
+    -------
+    tuple of 6 float
+        State at t_k + dt.
+    """
+    cos, sin = math.cos, math.sin
+    X, Y, P, U, V, R = x
+    h2 = 0.5 * dt
+    ic = 1.0 / c
+    # stage 1
+    cp, sp = cos(P), sin(P)
+    k1x = U * cp - V * sp
+    k1y = U * sp + V * cp
+    k1p = R
+    k1u = V * R * ic - a * U + tau1
+    k1v = -c * U * R - b * V
+    k1r = kappa * U * V - d * R + tau2
+    # stage 2
+    p2 = P + h2 * k1p
+    u2 = U + h2 * k1u
+    v2 = V + h2 * k1v
+    r2 = R + h2 * k1r
+    cp, sp = cos(p2), sin(p2)
+    k2x = u2 * cp - v2 * sp
+    k2y = u2 * sp + v2 * cp
+    k2p = r2
+    k2u = v2 * r2 * ic - a * u2 + tau1
+    k2v = -c * u2 * r2 - b * v2
+    k2r = kappa * u2 * v2 - d * r2 + tau2
+    # stage 3
+    p3 = P + h2 * k2p
+    u3 = U + h2 * k2u
+    v3 = V + h2 * k2v
+    r3 = R + h2 * k2r
+    cp, sp = cos(p3), sin(p3)
+    k3x = u3 * cp - v3 * sp
+    k3y = u3 * sp + v3 * cp
+    k3p = r3
+    k3u = v3 * r3 * ic - a * u3 + tau1
+    k3v = -c * u3 * r3 - b * v3
+    k3r = kappa * u3 * v3 - d * r3 + tau2
+    # stage 4
+    p4 = P + dt * k3p
+    u4 = U + dt * k3u
+    v4 = V + dt * k3v
+    r4 = R + dt * k3r
+    cp, sp = cos(p4), sin(p4)
+    k4x = u4 * cp - v4 * sp
+    k4y = u4 * sp + v4 * cp
+    k4p = r4
+    k4u = v4 * r4 * ic - a * u4 + tau1
+    k4v = -c * u4 * r4 - b * v4
+    k4r = kappa * u4 * v4 - d * r4 + tau2
+    s = dt / 6.0
+    return (X + s * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
+            Y + s * (k1y + 2.0 * k2y + 2.0 * k3y + k4y),
+            P + s * (k1p + 2.0 * k2p + 2.0 * k3p + k4p),
+            U + s * (k1u + 2.0 * k2u + 2.0 * k3u + k4u),
+            V + s * (k1v + 2.0 * k2v + 2.0 * k3v + k4v),
+            R + s * (k1r + 2.0 * k2r + 2.0 * k3r + k4r))
+
+
+class Plant:
+    """Every vehicle's true state, stepped with held saturated commands over one dt.
+
+    Parameters
+    ----------
+    params : VehicleParams
+        Shared by all vehicles (the thesis's formation uses one vehicle type).
+    initial_states : mapping of str to tuple of 6 float
+        Vehicle name -> state at t = 0.
+    dt : float
+        Integration step, s.
+    """
+
+    def __init__(self, params: VehicleParams, initial_states: dict, dt: float) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ModelError(f'dt must be finite and > 0, got {dt!r}')
+        self.params = params
+        self.dt = float(dt)
+        self.states: dict[str, State] = {}
+        for name, x in initial_states.items():
+            x = tuple(float(s) for s in x)
+            if len(x) != 6 or not all(math.isfinite(s) for s in x):
+                raise ModelError(f'{name}: initial_state must be 6 finite numbers, got {x!r}')
+            self.states[name] = x
+        self.k = 0
+
+    @classmethod
+    def from_scenario(cls, scenario) -> 'Plant':
+        return cls(VehicleParams.from_scenario(scenario),
+                   {v.name: v.initial_state for v in scenario.vehicles}, scenario.dt)
+
+    def state(self, name: str) -> State:
+        """True state of one vehicle at the current step."""
+        return self.states[name]
+
+    def applied(self, tau_hat: tuple[float, float]) -> tuple[float, float]:
+        """What the thrusters deliver for a held command: ``sat(tau_hat)``."""
+        p = self.params
+        return saturate(tau_hat[0], p.tau1_max), saturate(tau_hat[1], p.tau2_max)
+
+    def step(self, tau_hat: dict) -> None:
+        """Integrate every vehicle from step k to k + 1 holding ``sat(tau_hat[name])``.
+
+        Parameters
+        ----------
+        tau_hat : mapping of str to (tau1, tau2)
+            Held (unsaturated) commands per vehicle; each is saturated here.
+        """
+        p = self.params
+        a, b, c, d, kappa = p.a, p.b, p.c, p.d, p.kappa
+        t1m, t2m = p.tau1_max, p.tau2_max
+        dt = self.dt
+        states = self.states
+        for name, x in states.items():
+            t1, t2 = tau_hat[name]
+            t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
+            t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+            states[name] = rk4_plant_step(x, t1, t2, dt, a, b, c, d, kappa)
+        self.k += 1
