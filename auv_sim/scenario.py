@@ -203,7 +203,7 @@ def _construct_mapping(loader, node, deep=False):
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
-def _yaml_load(text: str):
+def _yaml_load(text):
     return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
 
 
@@ -740,11 +740,10 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
     path = resolve_preset(name_or_path)
     source = str(path)
     try:
-        text = path.read_text(encoding='utf-8')
+        with open(path, encoding='utf-8') as stream:
+            tree = _yaml_load(stream)  # a file stream: YAML errors name the file
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(f'{source}: cannot read scenario file: {err}') from err
-    try:
-        tree = _yaml_load(text)
     except yaml.YAMLError as err:
         raise ScenarioError(f'{source}: invalid YAML: {err}') from err
     if not isinstance(tree, dict):

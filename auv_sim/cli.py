@@ -1,0 +1,264 @@
+"""``auv-etc``: the command-line front end.
+
+Subcommands
+-----------
+``sim SCENARIO [--set k=v ...] [--json] [--plots DIR] [--out FILE]``
+    Run a scenario in-process (:func:`auv_sim.engine.run_scenario`), print the summary table
+    (or exactly one JSON object with ``--json``), optionally write PNG figures and the full
+    time series (``.npz`` or ``.csv``).
+``list``
+    The scenario presets.
+``show SCENARIO [--set k=v ...]``
+    The validated, complete scenario as YAML (what a run would use).
+``run``, ``replay``, ``report``
+    The ROS 2 graph, bag replay and bag report: dispatched to ``auv_sim.launcher``,
+    ``auv_sim.replay`` and ``auv_sim.report`` (``main(argv) -> int``).
+
+Exit codes: 0 success, 1 runtime failure, 2 invalid input (scenario, override, option).
+Progress and warnings go to stderr; with ``--json`` stdout carries the JSON object only.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import json
+import sys
+import time
+import warnings
+
+from auv_sim.scenario import AuvEtcError, ScenarioError
+
+PROG = 'auv-etc'
+#: Subcommands implemented elsewhere: name -> module with ``main(argv) -> int``.
+DELEGATED = {
+    'run': ('auv_sim.launcher', 'run a scenario as a ROS 2 graph and record a bag'),
+    'replay': ('auv_sim.replay', 'replay a recorded bag'),
+    'report': ('auv_sim.report', 'summarize (and plot) a recorded bag'),
+}
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+
+
+class Progress:
+    """Progress on stderr, shown only once a run has taken longer than ``delay`` seconds.
+
+    Callable as ``progress(done, total)`` (steps) or ``progress(fraction)``.
+    """
+
+    def __init__(self, label: str, stream=None, delay: float = 1.0, every: float = 0.5):
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.delay = delay
+        self.every = every
+        self.start = time.monotonic()
+        self.last = None
+        self.shown = False
+        self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
+
+    def __call__(self, done, total=None) -> None:
+        now = time.monotonic()
+        elapsed = now - self.start
+        if elapsed < self.delay:
+            return
+        interval = self.every if self.tty else max(self.every, 5.0)
+        if self.last is not None and now - self.last < interval:
+            return
+        self.last = now
+        fraction = float(done) / float(total) if total else float(done)
+        fraction = min(max(fraction, 0.0), 1.0)
+        eta = elapsed * (1.0 - fraction) / fraction if fraction > 0 else float('nan')
+        text = f'{self.label}: {100 * fraction:5.1f} %  {elapsed:6.1f} s elapsed'
+        if eta == eta:  # not NaN
+            text += f', ~{eta:.0f} s left'
+        if self.tty:
+            self.stream.write('\r' + text)
+        else:
+            self.stream.write(text + '\n')
+        self.stream.flush()
+        self.shown = True
+
+    def finish(self) -> None:
+        if self.shown:
+            elapsed = time.monotonic() - self.start
+            end = '\r' if self.tty else ''
+            self.stream.write(f'{end}{self.label}: done in {elapsed:.1f} s' + ' ' * 20 + '\n')
+            self.stream.flush()
+
+
+def _warning_to_stderr(message, category, filename, lineno, file=None, line=None):
+    sys.stderr.write(f'{PROG}: warning: {message}\n')
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG, description='Event-triggered control of underactuated AUVs and AUV '
+        'formations (thesis reproduction, ROS 2 Jazzy).')
+    sub = p.add_subparsers(dest='command', metavar='COMMAND', required=True)
+    sim = sub.add_parser('sim', help='run a scenario in-process and summarize it',
+                         description='Run a scenario in-process (deterministic engine).')
+    sim.add_argument('scenario', metavar='SCENARIO',
+                     help='preset name (see "auv-etc list") or path to a scenario YAML file')
+    sim.add_argument('--set', dest='overrides', action='append', default=[],
+                     metavar='KEY=VALUE',
+                     help='override a field, e.g. dt=0.005, actuator_trigger.C=[0.2,0.2], '
+                     'vehicles.follower_1.offset=[-4,-4] (repeatable; values are YAML)')
+    sim.add_argument('--json', action='store_true',
+                     help='print exactly one JSON object on stdout instead of the table')
+    sim.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
+    sim.add_argument('--out', metavar='FILE',
+                     help='save the full time series (.npz, or .csv)')
+    show = sub.add_parser('show', help='print the validated scenario as YAML')
+    show.add_argument('scenario', metavar='SCENARIO')
+    show.add_argument('--set', dest='overrides', action='append', default=[],
+                      metavar='KEY=VALUE')
+    sub.add_parser('list', help='list the scenario presets')
+    for name, (_module, text) in DELEGATED.items():
+        sub.add_parser(name, help=text, add_help=False)
+    return p
+
+
+def _delegate(name: str, argv: list[str]) -> int:
+    module_name = DELEGATED[name][0]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name == module_name:
+            print(f'{PROG} {name}: not available in this installation ({module_name} is '
+                  'missing)', file=sys.stderr)
+            return EXIT_FAIL
+        print(f'{PROG} {name}: cannot import {module_name}: {err}', file=sys.stderr)
+        return EXIT_FAIL
+    code = module.main(argv)
+    return EXIT_OK if code is None else int(code)
+
+
+def _fill_meta(record, scenario) -> None:
+    """Make sure the record carries what summaries/plots need from the scenario."""
+    from auv_sim.scenario import scenario_to_dict
+
+    meta = record.meta if record.meta is not None else {}
+    meta.setdefault('limits', [scenario.limits.surge_force_limit,
+                               scenario.limits.yaw_moment_limit])
+    if scenario.reference.goal is not None:
+        meta.setdefault('goal', list(scenario.reference.goal))
+    meta.setdefault('scenario', scenario_to_dict(scenario))
+    meta.setdefault('source', scenario.source)
+    record.meta = meta
+
+
+def _sim(args) -> int:
+    from auv_sim.export import SUFFIXES
+    from auv_sim.scenario import load_scenario
+
+    if args.out is not None and not args.out.lower().endswith(SUFFIXES):
+        print(f'{PROG} sim: --out {args.out}: unsupported suffix (use .npz or .csv)',
+              file=sys.stderr)
+        return EXIT_USAGE
+    scenario = load_scenario(args.scenario, args.overrides)
+    from auv_sim.engine import run_scenario
+
+    progress = Progress(f'{scenario.name} ({scenario.duration:g} s, dt = {scenario.dt:g} s)')
+    # Keep stdout for the result: anything the engine prints goes to stderr.
+    with contextlib.redirect_stdout(sys.stderr):
+        record = run_scenario(scenario, progress=progress)
+    progress.finish()
+    _fill_meta(record, scenario)
+    from auv_sim.summary import format_table, summarize
+
+    summary = summarize(record)
+    files: dict = {}
+    if args.plots:
+        from auv_sim.plots import plot_all
+
+        with contextlib.redirect_stdout(sys.stderr):
+            files['plots'] = [str(p) for p in plot_all(record, args.plots)]
+    if args.out:
+        from auv_sim.export import save_timeseries
+
+        files['out'] = str(save_timeseries(record, args.out, summary))
+    if args.json:
+        payload = dict(summary)
+        if files:
+            payload['files'] = files
+        sys.stdout.write(json.dumps(payload, allow_nan=False) + '\n')
+    else:
+        print(format_table(summary))
+        for path in files.get('plots', []):
+            print(f'plot: {path}')
+        if 'out' in files:
+            print(f'time series: {files["out"]}')
+    return EXIT_OK
+
+
+def _show(args) -> int:
+    import yaml
+
+    from auv_sim.scenario import load_scenario, scenario_to_dict
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    sys.stdout.write(f'# {scenario.source}\n')
+    sys.stdout.write(yaml.safe_dump(scenario_to_dict(scenario), sort_keys=False,
+                                    default_flow_style=None))
+    return EXIT_OK
+
+
+def _list() -> int:
+    from auv_sim.scenario import load_scenario, preset_names
+
+    for name in preset_names():
+        try:
+            description = load_scenario(name).description
+        except ScenarioError as err:
+            description = f'(invalid: {err})'
+        print(f'{name:16s} {description}')
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``auv-etc`` console script.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 1 runtime failure, 2 invalid input.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in DELEGATED:
+        return _delegate(argv[0], argv[1:])
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as err:  # argparse: --help (0) or a usage error (2)
+        return EXIT_USAGE if err.code is None else int(err.code) if isinstance(
+            err.code, int) else EXIT_USAGE
+    with warnings.catch_warnings():
+        warnings.showwarning = _warning_to_stderr
+        warnings.simplefilter('default')
+        try:
+            if args.command == 'sim':
+                return _sim(args)
+            if args.command == 'show':
+                return _show(args)
+            if args.command == 'list':
+                return _list()
+        except ScenarioError as err:
+            print(f'{PROG}: invalid scenario: {err}', file=sys.stderr)
+            return EXIT_USAGE
+        except AuvEtcError as err:
+            print(f'{PROG}: error: {err}', file=sys.stderr)
+            return EXIT_FAIL
+        except OSError as err:
+            print(f'{PROG}: error: {err}', file=sys.stderr)
+            return EXIT_FAIL
+        except KeyboardInterrupt:
+            print(f'{PROG}: interrupted', file=sys.stderr)
+            return 130
+    return EXIT_USAGE  # pragma: no cover - argparse requires a command
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())
