@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+from signal import SIGINT
 import subprocess
 import sys
 import time
@@ -91,7 +92,7 @@ class RosProcess:
         except TimeoutError as err:
             raise TimeoutError(f'{err}\n--- {self.name} log ---\n{self.tail()}') from None
 
-    def signal(self, sig: int) -> None:
+    def send_signal(self, sig: int) -> None:
         """Send ``sig`` to the process only (not its group)."""
         if self.alive():
             os.kill(self.pid, sig)
@@ -103,10 +104,10 @@ class RosProcess:
             raise TimeoutError(f'{self.name} still running after {timeout} s:\n'
                                f'{self.tail()}') from err
 
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
+    def stop(self, sig: int = SIGINT, timeout: float = 15.0) -> int:
         """Signal, wait up to ``timeout``, then SIGKILL the whole group. Returns the code."""
         if self.alive():
-            self.signal(sig)
+            self.send_signal(sig)
             try:
                 self.popen.wait(timeout)
             except subprocess.TimeoutExpired:

@@ -1,0 +1,282 @@
+"""Recorder node: every configured topic, raw, into a rosbag2/MCAP bag (:mod:`auv_sim.bag`).
+
+Parameters (``--ros-args -p name:=value`` or ``--params-file``):
+
+``topics`` (string[])
+    Absolute topic names to record.
+``types`` (string[], optional)
+    Their types, same order (``nav_msgs/msg/Odometry``). When empty, each type is taken
+    from the graph once a publisher of the topic appears.
+``output`` (string)
+    Bag directory to create (must not exist, or be empty). Default ``bag_<unix time>``.
+``qos_depth`` (int, 1000)
+    KEEP_LAST depth of the RELIABLE, VOLATILE subscriptions (design.md).
+``min_publishers`` (int, 1)
+    Ready when every subscription has matched at least this many publishers.
+``status_subscribers`` (int, 0)
+    ... and the status publisher has matched at least this many subscriptions.
+``drain_quiet`` (double, 0.5) / ``drain_max`` (double, 10.0)
+    On SIGINT/SIGTERM: keep taking messages until none arrived for ``drain_quiet`` s
+    (at most ``drain_max`` s), then close the bag.
+``chunk_size`` (int, 4 MiB) / ``compression_level`` (int, 3)
+    MCAP chunking and zstd level.
+``executor`` (string, ``events``)
+    ``events`` (rclpy's C++ EventsExecutor: much lower per-message overhead) or ``single``.
+
+Readiness (design.md start rule): once every subscription exists and has matched
+``min_publishers`` publishers (and the status publisher ``status_subscribers``
+subscriptions), the node publishes one ``sensor_msgs/JointState`` on
+``/sim/recorder/status`` with ``name = [step, topics]``, ``position = [-1, n_topics]``,
+and logs ``recorder ready``. The launcher waits for either.
+
+Every message's log time is its header stamp read straight from the raw CDR (bytes 4..11:
+``Header.stamp`` or ``Clock.clock``), i.e. simulated time. The offered QoS and RIHS01 type
+hash of each topic come from ``get_publishers_info_by_topic`` when the first message of the
+topic is written (or at close for topics that got none).
+
+SIGINT/SIGTERM: rclpy's own signal handlers are off (they would shut the context down
+before the drain); ours set a flag, the spin loop drains and the bag is closed with its
+summary and metadata.yaml. A second signal skips the drain. ``kill -9`` leaves a bag
+without summary or metadata; every closed chunk is on disk and :func:`auv_sim.bag.open_bag`
+recovers it.
+"""
+from __future__ import annotations
+
+import signal
+import struct
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from auv_sim.bag import BagError, BagWriter, QosProfile, normalize_type
+
+STATUS_TOPIC = '/sim/recorder/status'
+_STAMP = struct.Struct('<iI')
+_STAMP_BE = struct.Struct('>iI')
+
+
+def _import_type(msgtype: str):
+    pkg, sub, name = normalize_type(msgtype).split('/')
+    try:
+        module = __import__(f'{pkg}.{sub}', fromlist=[name])
+        return getattr(module, name)
+    except (ImportError, AttributeError) as err:
+        raise BagError(f'unknown message type {msgtype!r}: no Python module for it') from err
+
+
+def _duration(value) -> tuple[int, int]:
+    ns = int(getattr(value, 'nanoseconds', value))
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def offered_qos(profile) -> QosProfile:
+    """rclpy QoSProfile (as publishers offer it) -> rosbag2 v9 profile."""
+    def name(policy):
+        return policy.name.lower() if hasattr(policy, 'name') else str(policy).lower()
+
+    return QosProfile(
+        history=name(profile.history), depth=int(profile.depth),
+        reliability=name(profile.reliability), durability=name(profile.durability),
+        deadline=_duration(profile.deadline), lifespan=_duration(profile.lifespan),
+        liveliness=name(profile.liveliness),
+        liveliness_lease_duration=_duration(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+class Recorder(Node):
+    """Raw subscriptions on the configured topics, written to one bag."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        topics = self.declare_parameter('topics', ['']).value
+        types = self.declare_parameter('types', ['']).value
+        output = self.declare_parameter('output', '').value
+        self.qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.declare_parameter('qos_depth', 1000).value,
+            reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        self.min_publishers = self.declare_parameter('min_publishers', 1).value
+        self.status_subscribers = self.declare_parameter('status_subscribers', 0).value
+        self.drain_quiet = self.declare_parameter('drain_quiet', 0.5).value
+        self.drain_max = self.declare_parameter('drain_max', 10.0).value
+        chunk_size = self.declare_parameter('chunk_size', 4 * 2**20).value
+        level = self.declare_parameter('compression_level', 3).value
+        self.executor_kind = self.declare_parameter('executor', 'events').value
+        self.topics = [t for t in topics if t]
+        if not self.topics:
+            raise BagError('recorder: parameter "topics" is empty')
+        bad = [t for t in self.topics if not t.startswith('/')]
+        if bad:
+            raise BagError(f'recorder: topics must be absolute names: {bad}')
+        types = [t for t in types if t]
+        if types and len(types) != len(self.topics):
+            raise BagError(f'recorder: {len(types)} types for {len(self.topics)} topics')
+        self.types: dict[str, str] = {}
+        for topic, msgtype in zip(self.topics, types):
+            self.types[topic] = normalize_type(msgtype)
+        output = output or f'bag_{int(time.time())}'
+        self.bag = BagWriter(output, chunk_size=chunk_size, compression_level=level)
+        self._cids: dict[str, int] = {}
+        self.subs = {}
+        self.last_message = time.monotonic()
+        self.ready = False
+        self.status_pub = None
+        from sensor_msgs.msg import JointState
+
+        self._joint_state = JointState
+        self.status_pub = self.create_publisher(JointState, STATUS_TOPIC, self.qos)
+        for topic in self.topics:
+            if topic in self.types:
+                self._subscribe(topic)
+        self.timer = self.create_timer(0.05, self._tick)
+        self.get_logger().info(f'recording {len(self.topics)} topics to {self.bag.path}')
+
+    # -- subscriptions ------------------------------------------------------------------
+    def _subscribe(self, topic: str) -> None:
+        msg_class = _import_type(self.types[topic])
+        self.subs[topic] = self.create_subscription(
+            msg_class, topic, self._callback_for(topic), self.qos, raw=True)
+
+    def _callback_for(self, topic: str):
+        write = self.bag.write
+        little = _STAMP.unpack_from
+        big = _STAMP_BE.unpack_from
+        cids = self._cids
+        node = self
+
+        def callback(data: bytes) -> None:
+            cid = cids.get(topic)
+            if cid is None:
+                cid = node._add_channel(topic)
+            sec, nsec = (little if data[1] & 1 else big)(data, 4)
+            write(cid, sec * 1_000_000_000 + nsec, data)
+            node.last_message = time.monotonic()
+
+        return callback
+
+    def _add_channel(self, topic: str) -> int:
+        """Add the topic to the bag with its publishers' offered QoS and type hash."""
+        infos = [i for i in self.get_publishers_info_by_topic(topic)
+                 if normalize_type(i.topic_type) == self.types[topic]]
+        qos = []
+        for info in infos:
+            profile = offered_qos(info.qos_profile)
+            if profile not in qos:
+                qos.append(profile)
+        type_hash = None
+        for info in infos:
+            h = info.topic_type_hash
+            if getattr(h, 'version', -1) == 1:
+                type_hash = str(h)
+                break
+        cid = self.bag.add_topic(topic, self.types[topic], offered_qos_profiles=qos,
+                                 type_hash=type_hash)
+        self._cids[topic] = cid
+        return cid
+
+    def _tick(self) -> None:
+        if len(self.subs) < len(self.topics):
+            graph = dict(self.get_topic_names_and_types())
+            for topic in self.topics:
+                if topic not in self.subs and graph.get(topic):
+                    self.types[topic] = normalize_type(graph[topic][0])
+                    self._subscribe(topic)
+        if self.ready or len(self.subs) < len(self.topics):
+            return
+        if any(s.get_publisher_count() < self.min_publishers for s in self.subs.values()):
+            return
+        if self.status_pub.get_subscription_count() < self.status_subscribers:
+            return
+        self.ready = True
+        msg = self._joint_state()
+        msg.name = ['step', 'topics']
+        msg.position = [-1.0, float(len(self.topics))]
+        self.status_pub.publish(msg)
+        self.get_logger().info('recorder ready: %d topics subscribed and matched'
+                               % len(self.topics))
+
+    # -- end ----------------------------------------------------------------------------
+    def close_bag(self) -> None:
+        """Add topics that never got a message, write summary and metadata.yaml."""
+        for topic in self.topics:
+            if topic not in self._cids and topic in self.types:
+                try:
+                    self._add_channel(topic)
+                except Exception as err:  # noqa: BLE001 - graph gone: defaults
+                    self.get_logger().warning(f'{topic}: publisher info unavailable ({err})')
+                    self._cids[topic] = self.bag.add_topic(topic, self.types[topic])
+        self.bag.close()
+        counts = self.bag.counts()
+        self.get_logger().info(
+            f'bag closed: {self.bag.path} ({sum(counts.values())} messages on '
+            f'{len(counts)} topics)')
+
+
+class _Stop:
+    """SIGINT/SIGTERM flag; the second signal also skips the drain."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def __call__(self, signum, frame) -> None:
+        self.count += 1
+
+    def __bool__(self) -> bool:
+        return self.count > 0
+
+
+def _make_executor(kind: str):
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except (ImportError, AttributeError):
+            pass
+    return SingleThreadedExecutor()
+
+
+def main(args=None) -> int:
+    stop = _Stop()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    code = 0
+    try:
+        node = Recorder()
+        executor = _make_executor(node.executor_kind)
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        if stop.count == 1:
+            # drain what is in flight, until quiet
+            node.last_message = time.monotonic()
+            deadline = time.monotonic() + node.drain_max
+            while (rclpy.ok() and stop.count == 1 and time.monotonic() < deadline
+                   and time.monotonic() - node.last_message < node.drain_quiet):
+                executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except BagError as err:
+        print(f'recorder: {err}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            try:
+                node.close_bag()
+            except BagError as err:
+                print(f'recorder: {err}', file=sys.stderr)
+                code = code or 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
