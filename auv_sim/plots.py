@@ -197,12 +197,13 @@ def plot_communication(record: RunRecord, path: Path) -> Path:
     bt = np.asarray(fm.broadcast_steps) * record.dt
     for i in range(3):
         ax = axes[i]
-        ax.plot(lead.t, lead.state[:, 3 + i], color='k', lw=1.0, label='leader (true)')
+        ax.plot(lead.t, lead.state[:, 3 + i], color='k', lw=1.0, zorder=3,
+                label='leader (true)')
         for name, link in fm.followers.items():
             ax.step(lead.t, link.leader_velocity_used[:, i], where='post', color=col[name],
-                    lw=1.0, alpha=0.8, label=f'used by {name}')
-        ax.plot(bt, fm.broadcast_values[:, i], '.', color='tab:red', ms=3,
-                label='broadcast samples')
+                    lw=1.4, ls='--', alpha=0.9, zorder=2, label=f'used by {name} (held)')
+        ax.plot(bt, fm.broadcast_values[:, i], 'x', color='tab:red', ms=3, mew=0.7,
+                zorder=4, label='broadcast samples')
         ax.set_ylabel(labels[i])
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8, loc='lower right', ncol=2)

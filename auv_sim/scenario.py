@@ -543,7 +543,10 @@ def _vehicles(ctx: _Ctx, tree) -> tuple[VehicleConfig, ...]:
             state = state + (0.0, 0.0, 0.0)
         offset = None
         if name.startswith('follower_'):
-            offset = _vector(ctx, f'{key}.offset', v.get('offset', _MISSING), 2)
+            if v.get('offset') is None and 'offset' not in v:
+                ctx.fail(f'{key}.offset', _MISSING, 'required: every follower needs its '
+                         'offset [L_x, L_y] (m) in the leader frame')
+            offset = _vector(ctx, f'{key}.offset', v['offset'], 2)
         elif v.get('offset') is not None:
             ctx.fail(f'{key}.offset', v['offset'], 'only followers have an offset')
         out.append(VehicleConfig(name=name, initial_state=state, offset=offset))
