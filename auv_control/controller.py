@@ -13,9 +13,13 @@ Per control step k (design.md step 4), for one vehicle:
    - (f1(delta) + (1 - a rho) u_e)/rho - k_u tanh(z1), f1 = u_d (1 - cos delta) + v_d sin delta;
 5. the actuator trigger decides per channel whether the held command is re-sampled
    (continuous: always; the held command is unsaturated, the plant saturates it);
-6. the auxiliary states (delta, deltadot, h, g, gdot) of (57)-(59) advance to step k + 1
-   by one RK4 step with z2, u_d and r_d held at their step-k values (zero-order hold, the
-   same hold the plant's input gets). h(0) = 1, g(0) = 1, every other state 0.
+6. the auxiliary states of (57)-(59) advance to step k + 1, with every sampled input
+   held over [t_k, t_{k+1}) (zero-order hold, as the plant's input is):
+   - (delta, deltadot): the forcing w_k = k_delta h_k tanh((g_k + u_d) z2_k) is held and
+     the linear filter (57) (double pole at -C_delta) is discretized exactly;
+   - h: exact, h_{k+1} = h_k exp(-k_h r_d^2 dt) (58);
+   - (g, gdot): one classical RK4 step of the linear (59) with u_d held.
+   h(0) = 1, g(0) = 1, every other state 0.
 
 The controller sees only measured values (psi from the odometry quaternion).
 """
@@ -117,15 +121,45 @@ class VehicleController:
                           else ScheduledReference.from_scenario(scenario))
         self.trigger = actuator_trigger_from_config(scenario.actuator_trigger, self.dt)
         self.aux = AuxState()
+        self._init_discretization()
         self._k_next = 0
 
     @property
     def event_counts(self) -> tuple[int, int]:
         return self.trigger.counts
 
+    @property
+    def aux(self) -> AuxState:
+        """Auxiliary states at the next step to be computed."""
+        return AuxState(self._delta, self._deltadot, self._h, self._g, self._gdot)
+
+    @aux.setter
+    def aux(self, value) -> None:
+        self._delta, self._deltadot, self._h, self._g, self._gdot = (float(v) for v in value)
+
+    def _init_discretization(self) -> None:
+        """Exact ZOH discretization of the delta filter (57): x' = A x + B w,
+        A = [[0, 1], [-C^2, -2C]], B = [0, 1]."""
+        C, T = self.C_delta, self.dt
+        if C > 0.0:
+            e = math.exp(-C * T)
+            self._phi = (e * (1.0 + C * T), e * T, -e * C * C * T, e * (1.0 - C * T))
+            self._gam = ((1.0 - e * (1.0 + C * T)) / (C * C), T * e)
+        else:                                  # C = 0: a double integrator
+            self._phi = (1.0, T, 0.0, 1.0)
+            self._gam = (0.5 * T * T, T)
+        self._h_rd = None
+        self._h_factor = 1.0
+        # Constants of the fast path, unpacked once per step. The expressions equal those
+        # of control_law (2.0 * C_delta, C_delta * C_delta, rho / c, 1.0 - a * rho).
+        self._consts = (self.rho, self.c, self.a, self.rho / self.c, 1.0 - self.a * self.rho,
+                        2.0 * C, C * C, self.k_delta, self.kappa, self.d, self.k_r, self.k_u,
+                        self.k_g, self.dt) + self._phi + self._gam
+
     def control_law(self, state, ref: Reference, aux: AuxState
                     ) -> tuple[float, float, float, float, float, float]:
-        """Continuous law (62), (72) at one instant.
+        """Continuous law (62), (72) at one instant (a readable, side-effect-free twin of
+        the fast path in :meth:`step`; tests check they agree).
 
         Returns
         -------
@@ -134,7 +168,37 @@ class VehicleController:
         X, Y, P, U, V, R = state
         x_d, y_d, psi_d, u_d, v_d, r_d, udot_d, _vdot_d, rdot_d = ref
         delta, deltadot, h, g, _gdot = aux
-        cp, sp = math.cos(P), math.sin(P)
+        x_e, y_e, psi_e = body_errors(state, x_d, y_d, psi_d)
+        u_e = U - u_d
+        rho, c, a = self.rho, self.c, self.a
+        z1 = x_e + rho * u_e
+        z2 = y_e + rho / c * (V - v_d)
+        C_delta = self.C_delta
+        deltaddot = (self.k_delta * h * math.tanh((g + u_d) * z2)
+                     - 2.0 * C_delta * deltadot - C_delta * C_delta * delta)    # (57)
+        psibar_e = psi_e + delta                                                # (60)
+        rbar_e = R - r_d + deltadot                                             # (61)
+        tau2 = (-self.kappa * U * V + rdot_d - deltaddot + self.d * (r_d - deltadot)
+                - self.k_r * math.tanh(rbar_e + psibar_e))                      # (62)
+        f1 = u_d * (1.0 - math.cos(delta)) + v_d * math.sin(delta)              # (71)
+        tau1 = (udot_d + a * u_d + (-r_d + deltadot) / c * v_d
+                - (f1 + (1.0 - a * rho) * u_e) / rho - self.k_u * math.tanh(z1))  # (72)
+        return tau1, tau2, x_e, y_e, psi_e, z2
+
+    def step_raw(self, k: int, state, ref) -> tuple:
+        """:meth:`step` returning a flat tuple ``(tau1, tau2, tau1_hat, tau2_hat, event_u,
+        event_r, x_e, y_e, psi_e)`` (the engine's fast path; same arithmetic)."""
+        if k != self._k_next:
+            raise ControllerError(f'{self.name}: expected step {self._k_next}, got {k}')
+        cos, sin, tanh = math.cos, math.sin, math.tanh
+        X, Y, P, U, V, R = state
+        x_d, y_d, psi_d, u_d, v_d, r_d, udot_d, _vdot_d, rdot_d = ref
+        delta, deltadot, h, g, gdot = (self._delta, self._deltadot, self._h, self._g,
+                                       self._gdot)
+        (rho, c, a, rho_c, one_m_arho, C2, CC, k_delta, kappa, d, k_r, k_u, k_g, dt,
+         p00, p01, p10, p11, g0, g1) = self._consts
+        # errors (49), psi_e wrapped; (51), (53)
+        cp, sp = cos(P), sin(P)
         dx, dy = X - x_d, Y - y_d
         x_e = cp * dx + sp * dy
         y_e = -sp * dx + cp * dy
@@ -142,49 +206,41 @@ class VehicleController:
         if not (-_PI < psi_e <= _PI):
             psi_e = psi_e - _TWO_PI * math.ceil((psi_e - _PI) / _TWO_PI)
         u_e = U - u_d
-        rho, c = self.rho, self.c
         z1 = x_e + rho * u_e
-        z2 = y_e + rho / c * (V - v_d)
-        C_delta = self.C_delta
-        deltaddot = (self.k_delta * h * math.tanh((g + u_d) * z2)
-                     - 2.0 * C_delta * deltadot - C_delta * C_delta * delta)
+        z2 = y_e + rho_c * (V - v_d)
+        w = k_delta * h * tanh((g + u_d) * z2)                           # forcing of (57)
+        deltaddot = w - C2 * deltadot - CC * delta
         psibar_e = psi_e + delta
         rbar_e = R - r_d + deltadot
-        tau2 = (-self.kappa * U * V + rdot_d - deltaddot + self.d * (r_d - deltadot)
-                - self.k_r * math.tanh(rbar_e + psibar_e))
-        f1 = u_d * (1.0 - math.cos(delta)) + v_d * math.sin(delta)
-        a = self.a
+        tau2 = (-kappa * U * V + rdot_d - deltaddot + d * (r_d - deltadot)
+                - k_r * tanh(rbar_e + psibar_e))
+        f1 = u_d * (1.0 - cos(delta)) + v_d * sin(delta)
         tau1 = (udot_d + a * u_d + (-r_d + deltadot) / c * v_d
-                - (f1 + (1.0 - a * rho) * u_e) / rho - self.k_u * math.tanh(z1))
-        return tau1, tau2, x_e, y_e, psi_e, z2
-
-    def advance_aux(self, aux: AuxState, z2: float, u_d: float, r_d: float) -> AuxState:
-        """RK4 step of (57)-(59) over dt with z2, u_d, r_d held."""
-        dt = self.dt
-        h2 = 0.5 * dt
-        kd, C, Cs = self.k_delta, self.C_delta, self.C_delta * self.C_delta
-        lam_h = self.k_h * r_d * r_d          # hdot = -lam_h h            (58)
-        lam_g = self.k_g * u_d * u_d          # gddot = -lam_g gdot - g    (59)
-        tanh = math.tanh
-        d0, e0, h0, g0, q0 = aux               # e = deltadot, q = gdot
-
-        def deriv(d, e, h, g, q):
-            return (e, kd * h * tanh((g + u_d) * z2) - 2.0 * C * e - Cs * d,
-                    -lam_h * h, q, -lam_g * q - g)
-
-        k1 = deriv(d0, e0, h0, g0, q0)
-        k2 = deriv(d0 + h2 * k1[0], e0 + h2 * k1[1], h0 + h2 * k1[2], g0 + h2 * k1[3],
-                   q0 + h2 * k1[4])
-        k3 = deriv(d0 + h2 * k2[0], e0 + h2 * k2[1], h0 + h2 * k2[2], g0 + h2 * k2[3],
-                   q0 + h2 * k2[4])
-        k4 = deriv(d0 + dt * k3[0], e0 + dt * k3[1], h0 + dt * k3[2], g0 + dt * k3[3],
-                   q0 + dt * k3[4])
-        s = dt / 6.0
-        return AuxState(d0 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-                        e0 + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-                        h0 + s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-                        g0 + s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-                        q0 + s * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]))
+                - (f1 + one_m_arho * u_e) / rho - k_u * tanh(z1))
+        # actuator trigger (97)
+        h1, h2, f1_, f2_ = self.trigger.update2(k, tau1, tau2)
+        # auxiliary states -> k + 1 (ZOH of w, z2, u_d, r_d)
+        self._delta = p00 * delta + p01 * deltadot + g0 * w
+        self._deltadot = p10 * delta + p11 * deltadot + g1 * w
+        if r_d != self._h_rd:
+            self._h_rd = r_d
+            self._h_factor = math.exp(-self.k_h * r_d * r_d * self.dt)
+        self._h = h * self._h_factor
+        lam = k_g * u_d * u_d
+        hs = 0.5 * dt
+        # RK4 of gdd = -lam gd - g (59)
+        a1, b1 = gdot, -lam * gdot - g
+        ga, qa = g + hs * a1, gdot + hs * b1
+        a2, b2 = qa, -lam * qa - ga
+        ga, qa = g + hs * a2, gdot + hs * b2
+        a3, b3 = qa, -lam * qa - ga
+        ga, qa = g + dt * a3, gdot + dt * b3
+        a4, b4 = qa, -lam * qa - ga
+        s6 = dt / 6.0
+        self._g = g + s6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        self._gdot = gdot + s6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        self._k_next = k + 1
+        return tau1, tau2, h1, h2, f1_, f2_, x_e, y_e, psi_e
 
     def step(self, k: int, measured_state, reference: Reference | None = None
              ) -> ControlOutput:
@@ -200,17 +256,12 @@ class VehicleController:
             Required for followers (guidance output of step k, psi_d as received);
             leader / single AUV: computed from the scenario when omitted.
         """
-        if k != self._k_next:
-            raise ControllerError(f'{self.name}: expected step {self._k_next}, got {k}')
         if reference is None:
             if self.reference is None:
                 raise ControllerError(f'{self.name}: a follower needs the guidance '
                                       f'reference at every step')
             reference = self.reference.at(k)
-        tau1, tau2, x_e, y_e, psi_e, z2 = self.control_law(measured_state, reference,
-                                                           self.aux)
-        held, fired = self.trigger.update(k, (tau1, tau2))
-        self.aux = self.advance_aux(self.aux, z2, reference[3], reference[5])
-        self._k_next = k + 1
-        return ControlOutput((tau1, tau2), held, fired, self.trigger.counts,
+        t1, t2, h1, h2, e1, e2, x_e, y_e, psi_e = self.step_raw(k, measured_state,
+                                                                reference)
+        return ControlOutput((t1, t2), (h1, h2), (e1, e2), self.trigger.counts,
                              (x_e, y_e, psi_e), (reference[0], reference[1], reference[2]))

@@ -129,9 +129,21 @@ class ContinuousTrigger(Trigger):
         self._check_k(k)
         held = tuple(float(v) for v in values)
         for i in range(self.n):
-            self.events[i].append(k)
+            self._fire(k, i)
         self.held = held
         return held, (True,) * self.n
+
+    def update2(self, k, v0, v1):
+        """Two-channel fast path of :meth:`update`: returns (held0, held1, fired0, fired1)."""
+        if self._k_prev is not None and k <= self._k_prev:
+            self._check_k(k)
+        self._k_prev = k
+        ev = self.events
+        ev[0].append(k)
+        ev[1].append(k)
+        self._last[0] = self._last[1] = k
+        self.held = (v0, v1)
+        return v0, v1, True, True
 
 
 class RelativeTrigger(Trigger):
@@ -149,38 +161,49 @@ class RelativeTrigger(Trigger):
     def __init__(self, C, D, dt, names=None, min_interval=0.0):
         C = tuple(float(c) for c in C)
         D = tuple(float(d) for d in D)
-        if len(C) != len(D):
-            raise TriggerError(f'C and D need the same length, got {C!r} and {D!r}')
+        if len(C) != len(D) or not C:
+            raise TriggerError(f'C and D need the same, non-zero length, got {C!r} and {D!r}')
         for name, vals in (('C', C), ('D', D)):
             if not all(math.isfinite(v) and v >= 0.0 for v in vals):
                 raise TriggerError(f'{name} must be finite and >= 0, got {vals!r}')
         super().__init__(len(C), dt, names, min_interval)
         self.C, self.D = C, D
 
-    def _tests(self, k, values):
-        fired = []
-        for i in range(self.n):
-            v = values[i]
-            h = self.held[i]
-            last = self._last[i]
-            if last is None:
-                fired.append(True)
-            elif k - last < self.min_steps:
-                fired.append(False)
-            else:
-                fired.append(abs(v - h) >= self.C[i] * abs(h) + self.D[i])
-        return fired
+    def _test(self, k, i, value):
+        """Whether channel i fires at step k (the threshold test of (97)/(124))."""
+        last = self._last[i]
+        if last is None:
+            return True                       # t_{i,0} = 0: the first step always fires
+        if k - last < self.min_steps:
+            return False
+        h = self.held[i]
+        return abs(value - h) >= self.C[i] * abs(h) + self.D[i]
 
     def update(self, k, values):
         self._check_k(k)
-        fired = self._tests(k, values)
+        fired = tuple(self._test(k, i, values[i]) for i in range(self.n))
         held = list(self.held)
-        for i, f in enumerate(fired):
-            if f:
+        for i in range(self.n):
+            if fired[i]:
                 held[i] = float(values[i])
                 self._fire(k, i)
         self.held = tuple(held)
-        return self.held, tuple(fired)
+        return self.held, fired
+
+    def update2(self, k, v0, v1):
+        """Two-channel fast path of :meth:`update` (same tests, same arithmetic)."""
+        self._check_k(k)
+        h0, h1 = self.held
+        f0 = self._test(k, 0, v0)
+        f1 = self._test(k, 1, v1)
+        if f0:
+            h0 = v0
+            self._fire(k, 0)
+        if f1:
+            h1 = v1
+            self._fire(k, 1)
+        self.held = (h0, h1)
+        return h0, h1, f0, f1
 
 
 class JointTrigger(RelativeTrigger):
@@ -194,16 +217,34 @@ class JointTrigger(RelativeTrigger):
 
     def update(self, k, values):
         self._check_k(k)
-        if any(self._tests(k, values)):
-            self.held = tuple(float(v) for v in values)
+        last = self._last[0]
+        if last is None:
+            fire = True                       # k = 0 (first call) always fires
+        elif k - last < self.min_steps:
+            fire = False
+        else:
+            fire = False
+            held, C, D = self.held, self.C, self.D
             for i in range(self.n):
-                self._fire(k, i)
+                h = held[i]
+                if abs(values[i] - h) >= C[i] * abs(h) + D[i]:
+                    fire = True
+                    break
+        if fire:
+            self.held = tuple(float(v) for v in values)
+            for j in range(self.n):
+                self._fire(k, j)
             return self.held, (True,) * self.n
         return self.held, (False,) * self.n
 
+    def update2(self, k, v0, v1):
+        held, fired = self.update(k, (v0, v1))
+        return held[0], held[1], fired[0], fired[1]
+
 
 class PeriodicTrigger(Trigger):
-    """Time-triggered sampling: all channels every ``max(1, round(period/dt))`` steps."""
+    """Time-triggered sampling: all channels every ``max(1, round(period/dt))`` steps
+    (and never more often than ``min_interval`` allows)."""
 
     kind = 'periodic'
 
@@ -223,6 +264,10 @@ class PeriodicTrigger(Trigger):
                 self._fire(k, i)
             return self.held, (True,) * self.n
         return self.held, (False,) * self.n
+
+    def update2(self, k, v0, v1):
+        held, fired = self.update(k, (v0, v1))
+        return held[0], held[1], fired[0], fired[1]
 
 
 ACTUATOR_CHANNELS = ('tau_u', 'tau_r')

@@ -148,15 +148,16 @@ class FollowerGuidance:
         dt = self.dt
         h2 = 0.5 * dt
         sqrt = math.sqrt
-
-        def f(v):
-            q = S - v * v
-            return -c * (sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
-
         k1 = vdot_fd
-        k2 = f(v_fd + h2 * k1)
-        k3 = f(v_fd + h2 * k2)
-        k4 = f(v_fd + dt * k3)
+        v = v_fd + h2 * k1
+        q = S - v * v
+        k2 = -c * (sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
+        v = v_fd + h2 * k2
+        q = S - v * v
+        k3 = -c * (sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
+        v = v_fd + dt * k3
+        q = S - v * v
+        k4 = -c * (sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
         self.v_fd = v_fd + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         self._k_next = k + 1
         return GuidanceOutput(ref, (x_fd, y_fd), (e_x, e_y), (u_l, v_l, r_l))

@@ -63,11 +63,8 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     guidances = [FollowerGuidance(scenario, f) for f in followers]
 
     nv = len(names)
-    rec_state = [[] for _ in range(nv)]
-    rec_ref = [[] for _ in range(nv)]
-    rec_err = [[] for _ in range(nv)]
-    rec_tc = [[] for _ in range(nv)]
-    rec_th = [[] for _ in range(nv)]
+    # one flat row per vehicle and step: state(6) ref pose(3) error(3) tau_c(2) tau_held(2)
+    rows = [[] for _ in range(nv)]
     nf = len(followers)
     rec_slot = [[] for _ in range(nf)]
     rec_used = [[] for _ in range(nf)]
@@ -77,63 +74,61 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     visible = (0.0, 0.0, 0.0)     # leader velocity the followers can use at this step
     states = plant.states
     tau_hat = {}
-    order = list(zip(names, controllers))
-    follower_pairs = list(zip(range(1, nv), ctrl_followers, guidances))
+    follower_pairs = [(i, names[i], ctrl, guid, rows[i], rec_slot[i - 1], rec_used[i - 1])
+                      for i, ctrl, guid in zip(range(1, nv), ctrl_followers, guidances)]
+    leader_ref = ctrl_leader.reference
+    leader_rows = rows[0]
     rt = roundtrip_yaw
+    step_leader = ctrl_leader.step_raw
+    plant_step = plant.step
     for k in range(N + 1):
         # 1. measurement (odometry carries psi as a quaternion)
         meas = []
         for n in names:
             s = states[n]
             meas.append((s[0], s[1], rt(s[2]), s[3], s[4], s[5]))
-        for i, n in enumerate(names):
-            rec_state[i].append(states[n])
         if formation:
             ml = meas[0]
             # 2. broadcaster: sampled now, visible from k + 1
             sent = broadcaster.step(k, ml)
             sonar = (ml[0], ml[1], ml[2])
-            # 3. guidance, 4. follower controllers
-            for j, (i, ctrl, guid) in enumerate(follower_pairs):
-                g = guid.step(k, meas[i], sonar, visible)
-                rec_slot[j].append(g.slot)
-                rec_used[j].append(visible)
-                ref = g.reference
-                ref = ref._replace(psi_d=rt(ref.psi_d))
-                out = ctrl.step(k, meas[i], ref)
-                tau_hat[names[i]] = out.tau_held
-                rec_ref[i].append(out.reference_pose)
-                rec_err[i].append(out.error)
-                rec_tc[i].append(out.tau_continuous)
-                rec_th[i].append(out.tau_held)
+            # 3. guidance, 4. follower controllers (reference psi_d as the topic carries it)
+            for i, n, ctrl, guid, row, slot_rows, used_rows in follower_pairs:
+                mi = meas[i]
+                g = guid.step(k, mi, sonar, visible)
+                slot_rows.append(g.slot)
+                used_rows.append(visible)
+                r = g.reference
+                ref = (r[0], r[1], rt(r[2])) + r[3:]     # Reference fields, as a plain tuple
+                o = ctrl.step_raw(k, mi, ref)
+                tau_hat[n] = (o[2], o[3])
+                row.append(states[n] + (ref[0], ref[1], ref[2], o[6], o[7], o[8],
+                                        o[0], o[1], o[2], o[3]))
             if sent is not None:
                 broadcast_values.append(sent)
                 if k < N:
                     received.append(k)
                 visible = sent
-        out = ctrl_leader.step(k, meas[0])
-        tau_hat[leader] = out.tau_held
-        rec_ref[0].append(out.reference_pose)
-        rec_err[0].append(out.error)
-        rec_tc[0].append(out.tau_continuous)
-        rec_th[0].append(out.tau_held)
+        # 4. leader / single AUV controller, reference from the scenario
+        ref = leader_ref.at(k)
+        o = step_leader(k, meas[0], ref)
+        tau_hat[leader] = (o[2], o[3])
+        leader_rows.append(states[leader] + (ref[0], ref[1], ref[2], o[6], o[7], o[8],
+                                             o[0], o[1], o[2], o[3]))
         # 5. plant
         if k < N:
-            plant.step(tau_hat)
+            plant_step(tau_hat)
         if progress is not None and (k % PROGRESS_EVERY == 0 or k == N):
             progress(k, N)
 
     t = np.arange(N + 1, dtype=float) * dt
     vehicles = {}
-    for i, (n, ctrl) in enumerate(order):
+    for i, (n, ctrl) in enumerate(zip(names, controllers)):
         trig = ctrl.trigger
+        m = np.array(rows[i], dtype=float)
         vehicles[n] = VehicleRecord(
-            name=n, t=t,
-            state=np.array(rec_state[i], dtype=float),
-            reference=np.array(rec_ref[i], dtype=float),
-            error=np.array(rec_err[i], dtype=float),
-            tau_continuous=np.array(rec_tc[i], dtype=float),
-            tau_held=np.array(rec_th[i], dtype=float),
+            name=n, t=t, state=m[:, 0:6], reference=m[:, 6:9], error=m[:, 9:12],
+            tau_continuous=m[:, 12:14], tau_held=m[:, 14:16],
             events={ch: trig.event_steps(j) for j, ch in enumerate(CHANNELS)},
             actuator_trigger=trig.is_event_triggered)
     formation_record = None

@@ -338,6 +338,7 @@ class Plant:
             if len(x) != 6 or not all(math.isfinite(s) for s in x):
                 raise ModelError(f'{name}: initial_state must be 6 finite numbers, got {x!r}')
             self.states[name] = x
+        self._names = tuple(self.states)
         self.k = 0
 
     @classmethod
@@ -367,9 +368,10 @@ class Plant:
         t1m, t2m = p.tau1_max, p.tau2_max
         dt = self.dt
         states = self.states
-        for name, x in states.items():
+        step = rk4_plant_step
+        for name in self._names:
             t1, t2 = tau_hat[name]
             t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
             t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
-            states[name] = rk4_plant_step(x, t1, t2, dt, a, b, c, d, kappa)
+            states[name] = step(states[name], t1, t2, dt, a, b, c, d, kappa)
         self.k += 1
