@@ -1110,7 +1110,7 @@ def make_decoder(msgtype: str, msgdef: str = ''):
             raise BagError(f'unknown message type {msgtype!r}: not a standard ROS 2 type and '
                            f'the bag holds no definition for it')
         from rosbags.typesys import get_types_from_msg
-        from rosbags.typesys.errors import TypesysError
+        from rosbags.typesys import TypesysError
 
         try:
             store.register(get_types_from_msg(msgdef, msgtype))
