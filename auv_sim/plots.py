@@ -63,10 +63,11 @@ def plot_trajectory(record: RunRecord, path: Path) -> Path:
     for name, v in record.vehicles.items():
         ax.plot(v.state[:, 0], v.state[:, 1], color=col[name], lw=1.6, label=f'{name}')
         is_follower = record.formation is not None and name in record.formation.followers
-        if not is_follower:
+        fixed = np.ptp(v.reference[:, :2], axis=0).max() < 1e-9  # a goal, not a path
+        if not is_follower and not fixed:
             ax.plot(v.reference[:, 0], v.reference[:, 1], color=col[name], ls='--', lw=1.0,
                     alpha=0.8, label=f'{name} reference')
-        else:
+        elif is_follower:
             slot = record.formation.followers[name].slot
             ax.plot(slot[:, 0], slot[:, 1], color=col[name], ls=':', lw=1.2,
                     label=f'{name} slot (112)')
