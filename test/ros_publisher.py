@@ -91,6 +91,9 @@ def main(argv=None) -> int:
     parser.add_argument('--rate', type=float, default=0.0, help='steps/s, 0: as fast as possible')
     parser.add_argument('--linger', type=float, default=60.0)
     parser.add_argument('--topics', default=','.join(TOPICS))
+    parser.add_argument('--watch-status', default='',
+                        help='also subscribe to this JointState status topic and log '
+                             '"status step <step>" for each message')
     args, ros_args = parser.parse_known_args(argv)
 
     import rclpy
@@ -105,6 +108,13 @@ def main(argv=None) -> int:
                      durability=DurabilityPolicy.VOLATILE)
     topics = [t for t in args.topics.split(',') if t]
     pubs = {t: node.create_publisher(_import_type(TOPICS[t]), t, qos) for t in topics}
+    if args.watch_status:
+        from sensor_msgs.msg import JointState
+
+        def on_status(msg):
+            print(f'status step {int(msg.position[0])}', flush=True)
+
+        node.create_subscription(JointState, args.watch_status, on_status, qos)
     try:
         deadline = time.monotonic() + 30
         while any(p.get_subscription_count() < args.wait_subs for p in pubs.values()):

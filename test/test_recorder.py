@@ -1,0 +1,132 @@
+"""Recorder node with real processes: a publisher process + the recorder process."""
+from __future__ import annotations
+
+import json
+import signal
+
+import pytest
+
+import ros_publisher as rp
+from auv_sim.bag import open_bag
+
+TOPICS = list(rp.TOPICS)
+
+
+def _list_param(values):
+    return json.dumps(values)
+
+
+def _start_recorder(rosprocs, out, *, with_types=True, extra=()):
+    args = ['--ros-args', '-p', f'topics:={_list_param(TOPICS)}', '-p', f'output:={out}']
+    if with_types:
+        args += ['-p', f'types:={_list_param([rp.TOPICS[t] for t in TOPICS])}']
+    rec = rosprocs.python('recorder', 'auv_sim.recorder_node', *args, *extra)
+    rec.wait_for_log('recording', 30)
+    return rec
+
+
+def _expected_raw(count):
+    """topic -> [(stamp ns, message object)] the publisher sent."""
+    out = {t: [] for t in TOPICS}
+    for k in range(count):
+        for topic, msg in rp.make_messages(k).items():
+            out[topic].append((k * rp.DT_NS, msg))
+    return out
+
+
+def _recorded(bag, topic):
+    """[(log time, message object)] of a topic, decoded with rclpy's own typesupport
+    (CDR padding bytes may differ between serializers; the values must not)."""
+    from rclpy.serialization import deserialize_message
+
+    from auv_sim.recorder_node import _import_type
+
+    cls = _import_type(rp.TOPICS[topic])
+    return [(t, deserialize_message(bytes(d), cls)) for _, t, d in bag.messages(topic)]
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_gives_complete_bag_with_equal_counts_and_contents(rosprocs, tmp_path, sig):
+    count = 600
+    out = tmp_path / 'bag'
+    rec = _start_recorder(rosprocs, out)
+    pub = rosprocs.python('publisher', 'test/ros_publisher.py', '--count', str(count),
+                          '--rate', '2000')
+    rec.wait_for_log('recorder ready', 30)
+    pub.wait_for_log(f'published {count} steps', 60)
+    assert rec.stop(sig, timeout=30) == 0, rec.tail()
+    assert 'bag closed' in rec.log()
+    with open_bag(out) as bag:
+        assert bag.complete, bag.describe()
+        assert bag.has_metadata
+        assert bag.counts() == rp.expected_counts(count)
+        expected = _expected_raw(count)
+        for topic in TOPICS:
+            got = _recorded(bag, topic)
+            assert got == expected[topic], topic                 # log time = header stamp
+            info = bag.topics[topic]
+            assert info.msgtype == rp.TOPICS[topic]
+            assert info.type_hash.startswith('RIHS01_')
+            qos = info.offered_qos_profiles
+            # as discovery reports the offer (rosbag2 records the same): reliability and
+            # durability are known, history/depth are not sent over DDS discovery
+            assert len(qos) == 1 and qos[0].reliability == 'reliable'
+            assert qos[0].durability == 'volatile'
+            assert (qos[0].history, qos[0].depth) == ('unknown', 0)
+    # the type hash the publisher offered is the standard one
+    from auv_sim.bag import message_definition
+
+    with open_bag(out) as bag:
+        assert bag.topics['/leader/odom'].type_hash == \
+            message_definition('nav_msgs/msg/Odometry')[1]
+
+
+def test_types_from_the_graph(rosprocs, tmp_path):
+    out = tmp_path / 'bag'
+    rec = _start_recorder(rosprocs, out, with_types=False)
+    pub = rosprocs.python('publisher', 'test/ros_publisher.py', '--count', '50',
+                          '--rate', '500')
+    rec.wait_for_log('recorder ready', 30)
+    pub.wait_for_log('published 50 steps', 60)
+    assert rec.stop(signal.SIGINT, timeout=30) == 0, rec.tail()
+    with open_bag(out) as bag:
+        assert bag.counts() == rp.expected_counts(50)
+        assert {t: i.msgtype for t, i in bag.topics.items()} == rp.TOPICS
+
+
+def test_ready_status_published(rosprocs, tmp_path):
+    """The recorder publishes /sim/recorder/status step -1 once subscribed and matched."""
+    out = tmp_path / 'bag'
+    rec = _start_recorder(rosprocs, out, extra=['-p', 'status_subscribers:=1'])
+    watcher = rosprocs.python('watcher', 'test/ros_publisher.py', '--count', '0',
+                              '--wait-subs', '1', '--linger', '30',
+                              '--watch-status', '/sim/recorder/status')
+    watcher.wait_for_log('status step -1', 30)
+    rec.wait_for_log('recorder ready', 5)
+    assert rec.stop(signal.SIGINT, timeout=30) == 0
+
+
+def test_kill_9_leaves_a_recoverable_bag(rosprocs, tmp_path):
+    count = 6000
+    out = tmp_path / 'bag'
+    rec = _start_recorder(rosprocs, out, extra=['-p', 'chunk_size:=65536'])
+    pub = rosprocs.python('publisher', 'test/ros_publisher.py', '--count', str(count),
+                          '--rate', '2000')
+    rec.wait_for_log('recorder ready', 30)
+    pub.wait_for_log(f'published {count} steps', 60)
+    rec.send_signal(signal.SIGKILL)
+    rec.wait(10)
+    assert not (out / 'metadata.yaml').exists()
+    with open_bag(out) as bag:
+        assert not bag.complete and bag.recovered
+        assert 'INCOMPLETE' in bag.describe()
+        counts = bag.counts()
+        expected = rp.expected_counts(count)
+        assert 0 < counts['/clock'] < count          # the unflushed chunk is lost, no more
+        total_expected = sum(expected.values())
+        assert bag.message_count > total_expected - 2 * 65536 // 60
+        raw = _expected_raw(count)
+        for topic in TOPICS:
+            got = _recorded(bag, topic)
+            assert got == raw[topic][:len(got)], topic          # an exact prefix
+            assert bag.topics[topic].msgtype == rp.TOPICS[topic]
