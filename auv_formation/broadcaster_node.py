@@ -1,0 +1,78 @@
+"""Leader broadcaster node: the communication trigger (124)-(126) on the acoustic link.
+
+Acts on step k when it has ``/<leader>/odom`` of step k: runs
+:class:`~auv_formation.broadcaster.LeaderBroadcaster` on the measured (u, v, r) and, only
+when the trigger fires (every step without the trigger: the baseline cost), publishes
+``/formation/leader_velocity`` (geometry_msgs/TwistStamped, frame ``<leader>/base_link``,
+``linear.x`` = u_l, ``linear.y`` = v_l, ``angular.z`` = r_l, stamp = sampling step). Then
+its status ``/sim/leader_broadcaster/status`` (layout
+:data:`auv_sim.ros_params.BROADCASTER_STATUS`); the guidance nodes use its cumulative
+``broadcasts`` count to tell a late broadcast from none.
+
+Parameters: ``scenario``, ``recording``.
+"""
+from __future__ import annotations
+
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+
+from auv_formation.broadcaster import LeaderBroadcaster
+from auv_sim import ros_params
+from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of, step_of
+
+
+class BroadcasterNode(LockstepNode):
+    role = 'broadcaster'
+
+    def __init__(self, node_name: str = 'leader_broadcaster', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        sc = self.scenario
+        if not sc.is_formation:
+            raise ros_params.GraphConfigError(
+                f'scenario {sc.name!r} has no followers: nothing to broadcast')
+        leader = sc.leader.name
+        self.broadcaster = LeaderBroadcaster(sc)
+        self.pub = self.plan_pub(ros_params.LEADER_VELOCITY_TOPIC, TwistStamped)
+        self.msg = TwistStamped()
+        self.msg.header.frame_id = f'{leader}/base_link'
+        self.make_status(ros_params.BROADCASTER_STATUS)
+        self.odom = {}
+        self.k = 0
+        self.plan_sub(f'/{leader}/odom', Odometry, self._odom_cb)
+
+    def _odom_cb(self, msg) -> None:
+        t = msg.twist.twist
+        self.odom[step_of(msg.header.stamp, self.dt_ns)] = (t.linear.x, t.linear.y,
+                                                             t.angular.z)
+        self.poll()
+
+    def poll(self) -> None:
+        if not self.announced:
+            super().poll()
+            return
+        k = self.k
+        if self.steps_done or k not in self.odom:
+            return
+        u, v, r = self.odom.pop(k)
+        sent = self.broadcaster.step(k, (0.0, 0.0, 0.0, u, v, r))
+        if sent is not None:
+            m = self.msg
+            stamp_of(k, self.dt_ns, m.header.stamp)
+            m.twist.linear.x = sent[0]
+            m.twist.linear.y = sent[1]
+            m.twist.angular.z = sent[2]
+            self.pub.publish(m)
+        h = self.broadcaster.held
+        self.publish_status(k, (1.0 if sent is not None else 0.0,
+                                float(self.broadcaster.broadcasts), h[0], h[1], h[2]))
+        self.k = k + 1
+        if k >= self.n_steps:
+            self.finish()
+
+
+def main(args=None) -> int:
+    return run_node(BroadcasterNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,150 @@
+"""Follower guidance node, one per follower: slot, LOS heading, virtual structure.
+
+Inputs: ``/<f>/odom`` (own measured state), ``/<f>/sonar/leader_pose`` (leader pose, free,
+every step), ``/formation/leader_velocity`` (broadcasts, event-triggered) and the
+broadcaster's status ``/sim/leader_broadcaster/status`` (its cumulative broadcast count).
+
+Acts on step k when it has odometry k, sonar k, and, for k >= 1, the broadcaster's status
+of step k - 1 together with as many broadcasts as that status counts: the last of those
+(sampled at a step <= k - 1) is the leader velocity used at k (design.md: one-sample
+latency; (0, 0, 0) before the first). At the last step N it also waits for the
+broadcaster's status N and every broadcast it counts, so that its final status tells how
+many broadcasts it received in all (equal to the number published).
+
+Outputs: ``/<f>/reference`` (trajectory_msgs/MultiDOFJointTrajectory, one point:
+transform (x_fd, y_fd, yaw psi_fd), velocity (u_fd, v_fd, r_fd), acceleration
+(udot_fd, vdot_fd, rdot_fd), frame ``world``) and ``/sim/<f>_guidance/status`` (layout
+:data:`auv_sim.ros_params.GUIDANCE_STATUS`).
+
+Parameters: ``scenario``, ``recording``, ``vehicle`` (the follower).
+"""
+from __future__ import annotations
+
+from geometry_msgs.msg import PoseStamped, Transform, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from auv_formation.guidance import FollowerGuidance
+from auv_sim import ros_params
+from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of, step_of
+from auv_sim.measurement import quaternion_from_yaw, yaw_from_quaternion
+
+
+class GuidanceNode(LockstepNode):
+    role = 'guidance'
+
+    def __init__(self, node_name: str = 'follower_guidance', vehicle: str | None = None,
+                 **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        if vehicle is not None:
+            self.vehicle = vehicle
+            self.plan_name = ros_params.plan_node_name(self.role, vehicle)
+        f = self.vehicle
+        followers = [v.name for v in self.scenario.followers]
+        if f not in followers:
+            raise ros_params.GraphConfigError(
+                f'node {self.get_name()}: parameter vehicle={f!r} is not one of {followers}')
+        self.guidance = FollowerGuidance(self.scenario, f)
+        self.ref_pub = self.plan_pub(f'/{f}/reference', MultiDOFJointTrajectory)
+        msg = MultiDOFJointTrajectory()
+        msg.header.frame_id = 'world'
+        msg.joint_names = [f]
+        point = MultiDOFJointTrajectoryPoint()
+        point.transforms = [Transform()]
+        point.velocities = [Twist()]
+        point.accelerations = [Twist()]
+        msg.points = [point]
+        self.ref_msg = msg
+        self.point = point
+        self.make_status(ros_params.GUIDANCE_STATUS)
+        self.odom = {}
+        self.sonar = {}
+        self.bcounts = {}         # broadcaster step -> cumulative broadcasts
+        self.broadcasts = []      # (u, v, r) in the order received (= sampling order)
+        self.k = 0
+        self.plan_sub(f'/{f}/odom', Odometry, self._odom_cb)
+        self.plan_sub(f'/{f}/sonar/leader_pose', PoseStamped, self._sonar_cb)
+        self.plan_sub(ros_params.LEADER_VELOCITY_TOPIC, TwistStamped, self._broadcast_cb)
+        self.plan_sub(ros_params.status_topic('leader_broadcaster'), JointState,
+                      self._bstatus_cb)
+
+    def _odom_cb(self, msg) -> None:
+        p = msg.pose.pose.position
+        self.odom[step_of(msg.header.stamp, self.dt_ns)] = (p.x, p.y)
+        self.poll()
+
+    def _sonar_cb(self, msg) -> None:
+        p = msg.pose
+        self.sonar[step_of(msg.header.stamp, self.dt_ns)] = (
+            p.position.x, p.position.y, yaw_from_quaternion(p.orientation.z, p.orientation.w))
+        self.poll()
+
+    def _broadcast_cb(self, msg) -> None:
+        t = msg.twist
+        self.broadcasts.append((t.linear.x, t.linear.y, t.angular.z))
+        self.poll()
+
+    def _bstatus_cb(self, msg) -> None:
+        p = msg.position
+        self.bcounts[int(p[0])] = int(p[2])
+        self.poll()
+
+    def poll(self) -> None:
+        if not self.announced:
+            super().poll()
+            return
+        k = self.k
+        if self.steps_done or k not in self.odom or k not in self.sonar:
+            return
+        bcounts = self.bcounts
+        if k >= 1:
+            visible_count = bcounts.get(k - 1)
+            if visible_count is None or len(self.broadcasts) < visible_count:
+                return
+        else:
+            visible_count = 0
+        final = k >= self.n_steps
+        received = visible_count
+        if final:
+            received = bcounts.get(k)
+            if received is None or len(self.broadcasts) < received:
+                return
+        visible = self.broadcasts[visible_count - 1] if visible_count else (0.0, 0.0, 0.0)
+        own = self.odom.pop(k)
+        sonar = self.sonar.pop(k)
+        bcounts.pop(k - 2, None)
+        g = self.guidance.step(k, own, sonar, visible)
+        r = g.reference
+        m = self.ref_msg
+        stamp_of(k, self.dt_ns, m.header.stamp)
+        pt = self.point
+        tr = pt.transforms[0]
+        tr.translation.x = r.x_d
+        tr.translation.y = r.y_d
+        qz, qw = quaternion_from_yaw(r.psi_d)
+        tr.rotation.z = qz
+        tr.rotation.w = qw
+        vel = pt.velocities[0]
+        vel.linear.x = r.u_d
+        vel.linear.y = r.v_d
+        vel.angular.z = r.r_d
+        acc = pt.accelerations[0]
+        acc.linear.x = r.udot_d
+        acc.linear.y = r.vdot_d
+        acc.angular.z = r.rdot_d
+        self.ref_pub.publish(m)
+        self.publish_status(k, (float(received), visible[0], visible[1], visible[2],
+                                g.slot[0], g.slot[1], r.x_d, r.y_d, r.psi_d,
+                                r.u_d, r.v_d, r.r_d))
+        self.k = k + 1
+        if final:
+            self.finish()
+
+
+def main(args=None) -> int:
+    return run_node(GuidanceNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

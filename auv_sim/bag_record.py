@@ -1,0 +1,276 @@
+"""A bag of ``auv-etc run`` read back into a :class:`~auv_sim.record.RunRecord`.
+
+No rclpy: reads with :func:`auv_sim.bag.open_bag` and decodes the few fixed-layout
+messages it needs with ``struct`` (CDR, little or big endian), about ten times faster than
+a generic deserializer on the ~10^5 messages of a formation run.
+
+What comes from where (design.md topic table):
+
+- ``state``: ``/<v>/odom`` (x, y, yaw of the quaternion, unwrapped, u, v, r);
+- ``reference``, ``error``, ``tau_continuous``, ``tau_held``:
+  ``/sim/<v>_controller/status``;
+- ``events``: the stamps of the messages on ``/<v>/thruster/surge_force`` and
+  ``/<v>/thruster/yaw_moment`` (one message per actuator update);
+- formation: broadcasts = the messages on ``/formation/leader_velocity``; per follower
+  slot, leader velocity used and broadcasts received from ``/sim/<f>_guidance/status``.
+
+``meta['leader_velocity_counts']`` holds the number of broadcasts as published (the
+broadcaster's last status), as received (each guidance node's last status) and as found in
+the bag; ``meta['topic_counts']`` every topic's message count.
+"""
+from __future__ import annotations
+
+import json
+import math
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from auv_sim import ros_params
+from auv_sim.record import CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord
+from auv_sim.scenario import AuvEtcError
+
+SCENARIO_FILE = 'scenario.json'
+
+
+class BagRecordError(AuvEtcError):
+    """The bag lacks what a run record needs (topic missing, steps missing)."""
+
+
+# -- CDR ------------------------------------------------------------------------------
+class _Cdr:
+    """Minimal XCDR1 reader: alignment relative to the byte after the 4-byte header."""
+
+    __slots__ = ('data', 'pos', 'e')
+
+    def __init__(self, data) -> None:
+        self.data = data
+        self.e = '<' if data[1] & 1 else '>'
+        self.pos = 4
+
+    def align(self, n: int) -> None:
+        r = (self.pos - 4) % n
+        if r:
+            self.pos += n - r
+
+    def u32(self) -> int:
+        self.align(4)
+        (v,) = struct.unpack_from(self.e + 'I', self.data, self.pos)
+        self.pos += 4
+        return v
+
+    def stamp_ns(self) -> int:
+        sec, nsec = struct.unpack_from(self.e + 'iI', self.data, 4)
+        self.pos = 12
+        return sec * 1_000_000_000 + nsec
+
+    def string(self) -> None:
+        n = self.u32()
+        self.pos += n
+
+    def doubles(self, n: int) -> tuple:
+        self.align(8)
+        v = struct.unpack_from(f'{self.e}{n}d', self.data, self.pos)
+        self.pos += 8 * n
+        return v
+
+    def double_seq(self) -> tuple:
+        n = self.u32()
+        return self.doubles(n) if n else ()
+
+
+def _header(c: _Cdr) -> int:
+    t = c.stamp_ns()
+    c.string()              # frame_id
+    return t
+
+
+def decode_odometry(data):
+    """-> (stamp ns, x, y, qz, qw, u, v, r)."""
+    c = _Cdr(data)
+    t = _header(c)
+    c.string()              # child_frame_id
+    px, py, _pz, _qx, _qy, qz, qw = c.doubles(7)
+    c.doubles(36)
+    u, v, _lz, _ax, _ay, r = c.doubles(6)
+    return t, px, py, qz, qw, u, v, r
+
+
+def decode_joint_state_position(data):
+    """-> (stamp ns, position tuple)."""
+    c = _Cdr(data)
+    t = _header(c)
+    for _ in range(c.u32()):
+        c.string()
+    return t, c.double_seq()
+
+
+def decode_wrench(data):
+    """-> (stamp ns, fx, fy, fz, tx, ty, tz)."""
+    c = _Cdr(data)
+    t = _header(c)
+    return (t, *c.doubles(6))
+
+
+def decode_twist_stamped(data):
+    """-> (stamp ns, lx, ly, lz, ax, ay, az)."""
+    c = _Cdr(data)
+    t = _header(c)
+    return (t, *c.doubles(6))
+
+
+# -- record ---------------------------------------------------------------------------
+def _scenario_for(path: Path, scenario):
+    if scenario is not None:
+        return scenario
+    from auv_sim.scenario import scenario_from_dict
+
+    for candidate in (path / SCENARIO_FILE, path.parent / SCENARIO_FILE):
+        if candidate.is_file():
+            return scenario_from_dict(json.loads(candidate.read_text()))
+    raise BagRecordError(f'{path}: no {SCENARIO_FILE} next to the bag; pass the scenario')
+
+
+def _rows(bag, topic, decode, n_rows, dt_ns, what):
+    """Decoded messages of ``topic`` indexed by step 0..n_rows-1 (status -1 skipped)."""
+    out = [None] * n_rows
+    for _, _, data in bag.messages(topic):
+        t, *rest = decode(data)
+        k = (t + dt_ns // 2) // dt_ns
+        if 0 <= k < n_rows:
+            out[k] = rest
+    missing = [k for k, row in enumerate(out) if row is None]
+    if missing:
+        raise BagRecordError(f'{bag.path}: {topic}: {len(missing)} of {n_rows} steps missing '
+                             f'(first: step {missing[0]}) for {what}')
+    return out
+
+
+def _status_rows(bag, topic, n_rows, what):
+    out = [None] * n_rows
+    last = None
+    for _, _, data in bag.messages(topic):
+        _, pos = decode_joint_state_position(data)
+        k = int(pos[0])
+        if 0 <= k < n_rows:
+            out[k] = pos
+            last = pos
+    missing = [k for k, row in enumerate(out) if row is None]
+    if missing:
+        raise BagRecordError(f'{bag.path}: {topic}: {len(missing)} of {n_rows} steps missing '
+                             f'(first: step {missing[0]}) for {what}')
+    return out, last
+
+
+def _stamps(bag, topic, dt_ns) -> list[int]:
+    steps = []
+    for _, _, data in bag.messages(topic):
+        t = struct.unpack_from(('<' if data[1] & 1 else '>') + 'iI', data, 4)
+        ns = t[0] * 1_000_000_000 + t[1]
+        steps.append((ns + dt_ns // 2) // dt_ns)
+    return steps
+
+
+def _check_topics(bag, topics) -> None:
+    missing = [t for t in topics if t not in bag.topics]
+    if missing:
+        raise BagRecordError(f'{bag.path}: topics missing from the bag: {", ".join(missing)}')
+
+
+def record_from_bag(path, scenario=None) -> RunRecord:
+    """Read a bag of ``auv-etc run`` into a RunRecord (same keys as the engine's).
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory.
+    scenario : Scenario, optional
+        The scenario of the run; default: ``scenario.json`` in the bag's run folder
+        (written by the launcher).
+    """
+    from auv_control.trigger import (actuator_trigger_from_config,
+                                     communication_trigger_from_config)
+    from auv_sim.bag import open_bag
+    from auv_sim.scenario import scenario_to_dict
+
+    path = Path(path)
+    scenario = _scenario_for(path, scenario)
+    dt = scenario.dt
+    dt_ns = ros_params.dt_ns(scenario)
+    n = scenario.steps
+    rows = n + 1
+    names = [v.name for v in scenario.vehicles]
+    with open_bag(path) as bag:
+        plan = ros_params.topic_plan(scenario, recording=True)
+        _check_topics(bag, [t for t in plan if t.endswith('/odom') or '/sim/' in t])
+        actuator_triggered = actuator_trigger_from_config(scenario.actuator_trigger,
+                                                          dt).is_event_triggered
+        t = np.arange(rows, dtype=float) * dt
+        vehicles = {}
+        for v in scenario.vehicles:
+            odom = np.array(_rows(bag, f'/{v.name}/odom', decode_odometry, rows, dt_ns,
+                                  f'{v.name} state'), dtype=float)
+            psi = np.arctan2(2.0 * (odom[:, 3] * odom[:, 2]), 1.0 - 2.0 * (odom[:, 2] ** 2))
+            psi = np.unwrap(psi)
+            psi0 = float(v.initial_state[2])
+            psi += 2.0 * math.pi * round((psi0 - psi[0]) / (2.0 * math.pi))
+            state = np.column_stack([odom[:, 0], odom[:, 1], psi, odom[:, 4], odom[:, 5],
+                                     odom[:, 6]])
+            ctrl = ros_params.plan_node_name('controller', v.name)
+            status, _ = _status_rows(bag, ros_params.status_topic(ctrl), rows,
+                                     f'{v.name} controller')
+            st = np.array(status, dtype=float)
+            events = {}
+            for ch, topic in zip(CHANNELS, ('surge_force', 'yaw_moment')):
+                name = f'/{v.name}/thruster/{topic}'
+                events[ch] = np.asarray(_stamps(bag, name, dt_ns) if name in bag.topics
+                                        else [], dtype=int)
+            vehicles[v.name] = VehicleRecord(
+                name=v.name, t=t, state=state, reference=st[:, 8:11], error=st[:, 5:8],
+                tau_continuous=st[:, 1:3], tau_held=st[:, 3:5], events=events,
+                actuator_trigger=actuator_triggered)
+        formation = None
+        counts_meta = None
+        if scenario.is_formation:
+            lv = ros_params.LEADER_VELOCITY_TOPIC
+            steps, values = [], []
+            if lv in bag.topics:
+                for _, _, data in bag.messages(lv):
+                    ts, lx, ly, _lz, _ax, _ay, az = decode_twist_stamped(data)
+                    steps.append((ts + dt_ns // 2) // dt_ns)
+                    values.append((lx, ly, az))
+            _, bstat = _status_rows(bag, ros_params.status_topic('leader_broadcaster'), rows,
+                                    'broadcaster')
+            followers = {}
+            received = {}
+            for f in scenario.followers:
+                g = ros_params.plan_node_name('guidance', f.name)
+                gst, last = _status_rows(bag, ros_params.status_topic(g), rows, g)
+                gs = np.array(gst, dtype=float)
+                got = int(last[1])
+                received[f.name] = got
+                followers[f.name] = FollowerLink(
+                    slot=gs[:, 5:7], leader_velocity_used=gs[:, 2:5],
+                    received_steps=np.asarray([s for s in steps[:got] if s < n], dtype=int))
+            topic_bytes = bag.topic_bytes().get(lv)
+            formation = FormationRecord(
+                broadcast_steps=np.asarray(steps, dtype=int),
+                broadcast_values=np.array(values, dtype=float).reshape(-1, 3),
+                communication_trigger=communication_trigger_from_config(
+                    scenario.communication_trigger, dt).is_event_triggered,
+                followers=followers, broadcast_bytes=topic_bytes)
+            counts_meta = {'published': int(bstat[2]), 'in_bag': len(steps),
+                           'received': received}
+        topic_counts = bag.counts()
+        complete = bag.complete
+    meta = {'engine': 'ros2-graph', 'steps': n, 'bag': str(path),
+            'bag_complete': complete, 'topic_counts': topic_counts,
+            'limits': [scenario.limits.surge_force_limit, scenario.limits.yaw_moment_limit],
+            'scenario': scenario_to_dict(scenario), 'source': scenario.source}
+    if scenario.reference.goal is not None:
+        meta['goal'] = list(scenario.reference.goal)
+    if counts_meta is not None:
+        meta['leader_velocity_counts'] = counts_meta
+    return RunRecord(scenario=scenario.name, dt=dt, duration=scenario.duration,
+                     vehicles=vehicles, formation=formation, meta=meta)

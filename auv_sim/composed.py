@@ -1,0 +1,99 @@
+"""Every node of a run in one process, on one executor (``auv-etc run --composed``).
+
+    python -m auv_sim.composed --ros-args --params-file plant.params.yaml ...
+
+The params files are the ones the launcher writes for the separate processes (one
+``<node>: ros__parameters:`` section each); every node is created with its own name, so
+each picks its own section. One :class:`~auv_sim.lockstep_node.FastSpinner` serves all
+subscriptions of all nodes. When the plant has done step N, every node flushes (waits for
+the recorder's acknowledgements), the recorder drains what is still queued and closes the
+bag. The DDS traffic is the same as between processes (rclpy has no intra-process path);
+what composition saves is the context switches and the per-process Python overhead.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+import rclpy.signals
+from rclpy.executors import ExternalShutdownException
+
+
+def build_nodes(node_args):
+    """Create every node whose section the params files hold; plant last."""
+    from rclpy.parameter import Parameter  # noqa: F401  (rclpy import order)
+
+    from auv_control.controller_node import ControllerNode
+    from auv_formation.broadcaster_node import BroadcasterNode
+    from auv_formation.guidance_node import GuidanceNode
+    from auv_sim import ros_params
+    from auv_sim.plant_node import PlantNode
+    from auv_sim.recorder_node import Recorder
+
+    # The plant knows the scenario once it is built; build it first to learn the graph.
+    plant = PlantNode('plant')
+    nodes = []
+    recorder = None
+    for node in ros_params.graph_nodes(plant.scenario, recording=plant.recording):
+        if node.role == 'recorder':
+            recorder = Recorder()
+            nodes.append(recorder)
+        elif node.role == 'controller':
+            nodes.append(ControllerNode(node.name))
+        elif node.role == 'broadcaster':
+            nodes.append(BroadcasterNode(node.name))
+        elif node.role == 'guidance':
+            nodes.append(GuidanceNode(node.name))
+    nodes.append(plant)
+    return plant, recorder, nodes
+
+
+class _RecorderPoll:
+    """Lets the FastSpinner drive a recorder like the other nodes (it has no poll())."""
+
+
+def main(args=None) -> int:
+    from auv_sim.lockstep_node import FastSpinner, StopRequested
+
+    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    StopRequested.install()
+    nodes = []
+    recorder = None
+    code = 0
+    try:
+        plant, recorder, nodes = build_nodes(args)
+        if recorder is not None:
+            # the spinner calls poll() and reads announced/finished on every node
+            recorder.poll = lambda: None
+            recorder.announced = True
+            recorder.finished = False
+        FastSpinner(nodes, until=lambda: plant.finished).spin()
+        for node in nodes:
+            if node is not recorder and getattr(node, 'steps_done', False):
+                node.flush()
+        if recorder is not None:
+            # drain: take what is queued until nothing came for 0.3 s
+            quiet = time.perf_counter()
+            last = recorder.bag.message_count
+
+            def drained():
+                nonlocal quiet, last
+                now = time.perf_counter()
+                if recorder.bag.message_count != last:
+                    last, quiet = recorder.bag.message_count, now
+                return now - quiet > 0.3
+            FastSpinner([recorder], until=drained).spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 130
+    finally:
+        if recorder is not None:
+            recorder.close_bag()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv))

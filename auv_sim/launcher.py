@@ -1,0 +1,445 @@
+"""``auv-etc run``: a scenario as a ROS 2 graph of separate processes, recorded to a bag.
+
+    auv-etc run SCENARIO [--set k=v ...] [--out DIR] [--json] [--plots DIR]
+                [--domain-id N] [--composed] [--via-ros2-run]
+
+1. The scenario is loaded and validated first: bad input is reported (exit 2) before any
+   process starts.
+2. A ROS_DOMAIN_ID is leased (``--domain-id`` pins one so that other tools can watch), and
+   every child gets :func:`auv_sim.ros_env.ros_environment` (localhost-only Fast DDS).
+3. One ``<node>.params.yaml`` per node is written into ``DIR/params``
+   (:mod:`auv_sim.ros_params`); every node is started as its own process, the very
+   executable ``ros2 run auv_etc <name>`` starts, with
+   ``--ros-args -r __node:=<name> --params-file <file>``: console scripts next to
+   ``sys.executable`` (venv), else ``<prefix>/lib/auv_etc`` of a colcon install, or
+   through ``ros2 run`` (``--via-ros2-run``). ``--composed`` runs every node in one process
+   on one executor instead (:mod:`auv_sim.composed`). Each process writes its log to
+   ``DIR/logs/<node>.log`` and runs in its own process group.
+4. The plant starts step 0 once every publisher and subscription matched; the launcher
+   shows progress (simulated time, real-time factor) on stderr.
+5. End: the plant exits after step N. The launcher then stops the computing nodes (each
+   first waits until the recorder has acknowledged every message it sent), then the
+   recorder (it drains and closes the bag).
+6. The summary is computed from the bag (:func:`auv_sim.bag_record.record_from_bag`), the
+   same keys as ``auv-etc sim``, plus the bag's path and size and the leader-velocity
+   message counts as published, as received by each follower and as found in the bag.
+
+Faults: a node that exits during the run (or a stall) stops the run within about a
+second: the recorder is stopped first (it finalizes the bag with what it has), then the
+others; exit 1 naming the node, with the tail of its log. SIGINT/SIGTERM: the same, exit
+130. No process is left behind (each group is SIGKILLed at the end).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from auv_sim.scenario import AuvEtcError, ScenarioError
+
+PROG = 'auv-etc run'
+EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+STARTUP_TIMEOUT = 120.0   # s until step 0
+STALL_TIMEOUT = 60.0      # s without a new step
+STOP_TIMEOUT = 20.0       # s a node gets to exit after SIGINT
+RECORDER_STOP_TIMEOUT = 60.0
+
+
+class LaunchError(AuvEtcError):
+    """The graph could not be started or did not finish."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description='Run a scenario as a ROS 2 graph '
+                                '(one process per node) and record every topic to a bag.')
+    p.add_argument('scenario', metavar='SCENARIO')
+    p.add_argument('--set', dest='overrides', action='append', default=[],
+                   metavar='KEY=VALUE', help='override a scenario field (repeatable)')
+    p.add_argument('--out', metavar='DIR', help='run folder (default runs/<scenario>-<time>)')
+    p.add_argument('--json', action='store_true', help='one JSON object on stdout')
+    p.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
+    p.add_argument('--domain-id', type=int, default=None, metavar='N',
+                   help='ROS_DOMAIN_ID to use (default: a free one, leased)')
+    p.add_argument('--composed', action='store_true',
+                   help='all nodes in one process on one executor')
+    p.add_argument('--via-ros2-run', action='store_true',
+                   help='start the nodes through "ros2 run auv_etc <node>"')
+    p.add_argument('--quiet', action='store_true', help='no progress line')
+    return p
+
+
+# -- executables ------------------------------------------------------------------------
+def executable(name: str, via_ros2_run: bool = False) -> list[str]:
+    """argv prefix that starts node executable ``name`` like ``ros2 run auv_etc name``."""
+    if via_ros2_run:
+        ros2 = shutil.which('ros2')
+        if ros2 is None:
+            raise LaunchError('--via-ros2-run: "ros2" is not on PATH')
+        return [ros2, 'run', 'auv_etc', name]
+    candidates = [Path(sys.executable).parent / name]
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / 'lib' / 'auv_etc' / name)
+    candidates.append(Path(sys.prefix) / 'lib' / 'auv_etc' / name)
+    for path in candidates:
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
+    found = shutil.which(name)
+    if found:
+        return [found]
+    raise LaunchError(f'executable {name!r} of package auv_etc not found (looked in '
+                      f'{", ".join(str(c.parent) for c in candidates)} and PATH)')
+
+
+class Child:
+    """One started process: own process group, log file."""
+
+    def __init__(self, name: str, argv: list[str], env: dict, log_path: Path, cwd: Path):
+        self.name = name
+        self.log_path = log_path
+        self._log = open(log_path, 'wb')
+        self.popen = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, env=env, cwd=str(cwd),
+                                      start_new_session=True)
+
+    @property
+    def returncode(self):
+        return self.popen.poll()
+
+    def signal(self, sig) -> None:
+        if self.popen.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.popen.pid, sig)
+
+    def wait(self, timeout: float):
+        try:
+            return self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def kill_group(self) -> None:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.popen.pid, signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.popen.wait(5)
+        self._log.close()
+
+    def tail(self, lines: int = 20) -> str:
+        try:
+            text = self.log_path.read_text(errors='replace')
+        except OSError:
+            return ''
+        return '\n'.join(text.splitlines()[-lines:])
+
+
+class _Signals:
+    def __init__(self) -> None:
+        self.received = 0
+
+    def __call__(self, signum, _frame) -> None:
+        self.received = signum
+
+    def __enter__(self):
+        self._old = {s: signal.signal(s, self) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def _read_progress(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _bag_size(path: Path) -> int:
+    return sum(p.stat().st_size for p in Path(path).rglob('*') if p.is_file())
+
+
+# -- the run ------------------------------------------------------------------------------
+class GraphRun:
+    """Start, watch and stop the processes of one run. :meth:`run` returns an exit code."""
+
+    def __init__(self, scenario, run_dir: Path, domain_id: int, composed: bool = False,
+                 via_ros2_run: bool = False, progress: bool = True) -> None:
+        from auv_sim import ros_params
+
+        self.scenario = scenario
+        self.run_dir = Path(run_dir)
+        self.domain_id = domain_id
+        self.composed = composed
+        self.via_ros2_run = via_ros2_run
+        self.show_progress = progress
+        self.bag_dir = self.run_dir / 'bag'
+        self.log_dir = self.run_dir / 'logs'
+        self.progress_file = self.run_dir / 'progress.json'
+        self.nodes = ros_params.graph_nodes(scenario, recording=True)
+        plan = ros_params.topic_plan(scenario, recording=True)
+        extra = {'plant': {'progress_file': str(self.progress_file)},
+                 'recorder': {'output': str(self.bag_dir), 'min_publishers': 1,
+                              'types': [t.type for t in plan.values()]}}
+        self.params = ros_params.write_params_files(scenario, self.run_dir / 'params',
+                                                    recording=True, extra=extra)
+        from auv_sim.bag_record import SCENARIO_FILE
+        from auv_sim.scenario import scenario_to_dict
+
+        (self.run_dir / SCENARIO_FILE).write_text(
+            json.dumps(scenario_to_dict(scenario), indent=1, sort_keys=True))
+        self.children: list[Child] = []
+        self.failure = ''
+        self.timing: dict = {}
+
+    def _env(self) -> dict:
+        from auv_sim.ros_env import ros_environment
+
+        env = ros_environment(self.domain_id)
+        env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
+        return env
+
+    def start(self) -> None:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        env = self._env()
+        if self.composed:
+            argv = [sys.executable, '-m', 'auv_sim.composed', '--ros-args']
+            for node in self.nodes:
+                argv += ['--params-file', str(self.params[node.name])]
+            self.children.append(Child('composed', argv, env, self.log_dir / 'composed.log',
+                                       self.run_dir))
+            return
+        for node in self.nodes:
+            argv = executable(node.executable, self.via_ros2_run) + [
+                '--ros-args', '-r', f'__node:={node.name}',
+                '--params-file', str(self.params[node.name])]
+            self.children.append(Child(node.name, argv, env,
+                                       self.log_dir / f'{node.name}.log', self.run_dir))
+
+    def _child(self, name: str) -> Child:
+        for c in self.children:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def watch(self, signals: _Signals) -> int:
+        """Until the plant is done (0), a fault (1) or a signal (130)."""
+        plant = self._child('composed' if self.composed else 'plant')
+        t0 = time.perf_counter()
+        last_step, last_change = -1, t0
+        last_print = 0.0
+        started_at = None
+        n = self.scenario.steps
+        dt = self.scenario.dt
+        while True:
+            time.sleep(0.1)
+            now = time.perf_counter()
+            if signals.received:
+                self.failure = f'interrupted by signal {signals.received}'
+                return EXIT_INTERRUPTED
+            prog = _read_progress(self.progress_file)
+            step = prog.get('step', -1)
+            if prog.get('started') and started_at is None:
+                started_at = now - prog.get('wall_since_step0', 0.0)
+                self.timing['startup_s'] = started_at - t0
+            if prog.get('finished'):
+                if plant.wait(STOP_TIMEOUT) is None:
+                    self.failure = 'plant finished but did not exit'
+                    return EXIT_FAIL
+                self.timing['wall_step0_to_end_s'] = prog.get('wall_step0_to_end')
+                if plant.returncode != 0 and not self.composed:
+                    self.failure = f'plant exited with code {plant.returncode}'
+                    self.failed_node = plant
+                    return EXIT_FAIL
+                return EXIT_OK
+            for child in self.children:
+                code = child.returncode
+                if code is not None:
+                    if child is plant and self.composed and code == 0:
+                        prog = _read_progress(self.progress_file)
+                        if prog.get('finished'):
+                            continue
+                    self.failure = (f'node {child.name} exited with code {code} at step '
+                                    f'{max(step, 0)} of {n}')
+                    self.failed_node = child
+                    return EXIT_FAIL
+            if step != last_step:
+                last_step, last_change = step, now
+            elif started_at is None and now - t0 > STARTUP_TIMEOUT:
+                self.failure = (f'graph did not start within {STARTUP_TIMEOUT:.0f} s '
+                                '(publishers/subscriptions not matched; see the plant log)')
+                self.failed_node = plant
+                return EXIT_FAIL
+            elif started_at is not None and now - last_change > STALL_TIMEOUT:
+                self.failure = f'no progress for {STALL_TIMEOUT:.0f} s at step {step}'
+                self.failed_node = plant
+                return EXIT_FAIL
+            if self.show_progress and started_at is not None and now - last_print >= 1.0:
+                last_print = now
+                elapsed = prog.get('wall_since_step0', now - started_at) or 1e-9
+                sim_t = step * dt
+                sys.stderr.write(f'{PROG}: t = {sim_t:8.2f} / {n * dt:g} s  '
+                                 f'{sim_t / elapsed:6.1f}x real time\n')
+                sys.stderr.flush()
+
+    def stop(self, clean: bool) -> None:
+        """Clean end: computing nodes first (each flushes to the recorder), then the
+        recorder. Fault / signal: recorder first (it finalizes what it has), then the rest."""
+        recorder = [c for c in self.children if c.name == 'recorder']
+        others = [c for c in self.children if c.name != 'recorder']
+        order = [others, recorder] if clean else [recorder, others]
+        for group in order:
+            for c in group:
+                c.signal(signal.SIGINT)
+            timeout = RECORDER_STOP_TIMEOUT if group is recorder else STOP_TIMEOUT
+            deadline = time.monotonic() + timeout
+            for c in group:
+                c.wait(max(0.1, deadline - time.monotonic()))
+        for c in self.children:
+            c.kill_group()
+
+
+def _run_folder(args, scenario) -> Path:
+    if args.out:
+        return Path(args.out)
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    return Path('runs') / f'{scenario.name}-{stamp}'
+
+
+def _counts_from_statuses(record, meta) -> dict:
+    return meta.get('leader_velocity_counts', {})
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as err:
+        return EXIT_OK if err.code in (0, None) and '-h' in argv or '--help' in argv \
+            else EXIT_USAGE
+    from auv_sim.scenario import load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario, args.overrides)
+    except ScenarioError as err:
+        print(f'auv-etc: invalid scenario: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as err:
+        print(f'auv-etc: invalid scenario: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        print(f'{PROG}: --domain-id must be in 0..232, got {args.domain_id}', file=sys.stderr)
+        return EXIT_USAGE
+    run_dir = _run_folder(args, scenario)
+    if (run_dir / 'bag').exists():
+        print(f'{PROG}: {run_dir / "bag"} exists already; choose another --out',
+              file=sys.stderr)
+        return EXIT_USAGE
+    if args.via_ros2_run and shutil.which('ros2') is None:
+        print(f'{PROG}: --via-ros2-run: "ros2" is not on PATH', file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        return _launch(args, scenario, run_dir)
+    except AuvEtcError as err:
+        print(f'{PROG}: error: {err}', file=sys.stderr)
+        return EXIT_FAIL
+
+
+def _launch(args, scenario, run_dir: Path) -> int:
+    from auv_sim.ros_env import lease_domain
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    lease = lease_domain(args.domain_id)
+    with lease, _Signals() as signals:
+        run = GraphRun(scenario, run_dir, lease.domain_id, composed=args.composed,
+                       via_ros2_run=args.via_ros2_run, progress=not args.quiet)
+        t0 = time.perf_counter()
+        code = EXIT_FAIL
+        try:
+            run.start()
+            code = run.watch(signals)
+        finally:
+            run.stop(clean=code == EXIT_OK)
+        wall = time.perf_counter() - t0
+    if code != EXIT_OK:
+        print(f'{PROG}: {run.failure}', file=sys.stderr)
+        node = getattr(run, 'failed_node', None)
+        if node is not None:
+            print(f'--- last lines of {node.log_path} ---\n{node.tail()}', file=sys.stderr)
+        bag_state = 'no bag'
+        if (run.bag_dir / 'metadata.yaml').is_file():
+            bag_state = f'bag finalized: {run.bag_dir}'
+        elif run.bag_dir.exists():
+            bag_state = f'bag not finalized: {run.bag_dir}'
+        print(f'{PROG}: {bag_state}; logs in {run.log_dir}', file=sys.stderr)
+        return code
+    return _report(args, scenario, run, wall)
+
+
+def _report(args, scenario, run: GraphRun, wall: float) -> int:
+    from auv_sim.bag_record import record_from_bag
+    from auv_sim.summary import format_table, summarize
+
+    record = record_from_bag(run.bag_dir, scenario=scenario)
+    summary = summarize(record)
+    steps_wall = run.timing.get('wall_step0_to_end_s') or None
+    graph = {
+        'bag': str(run.bag_dir),
+        'bag_bytes': _bag_size(run.bag_dir),
+        'domain_id': run.domain_id,
+        'composed': run.composed,
+        'wall_s': wall,
+        'startup_s': run.timing.get('startup_s'),
+        'steps_wall_s': steps_wall,
+        'real_time_factor': scenario.duration / steps_wall if steps_wall else None,
+        'leader_velocity_counts': record.meta.get('leader_velocity_counts'),
+        'topic_counts': record.meta.get('topic_counts'),
+        'logs': str(run.log_dir),
+    }
+    files = {}
+    if args.plots:
+        from auv_sim.plots import plot_all
+
+        with contextlib.redirect_stdout(sys.stderr):
+            files['plots'] = [str(p) for p in plot_all(record, args.plots)]
+    if args.json:
+        payload = dict(summary)
+        payload['graph'] = graph
+        if files:
+            payload['files'] = files
+        sys.stdout.write(json.dumps(payload, allow_nan=False, default=_jsonable) + '\n')
+    else:
+        print(format_table(summary))
+        print(f'bag: {graph["bag"]} ({graph["bag_bytes"] / 2**20:.2f} MiB)')
+        lv = graph['leader_velocity_counts']
+        if lv:
+            print('leader velocity messages: published {published}, in bag {in_bag}, '
+                  'received {received}'.format(**lv))
+        rtf = graph['real_time_factor']
+        if rtf:
+            print(f'graph: {scenario.steps + 1} steps in {steps_wall:.1f} s '
+                  f'({rtf:.1f}x real time), {wall:.1f} s in all')
+        for path in files.get('plots', []):
+            print(f'plot: {path}')
+    return EXIT_OK
+
+
+def _jsonable(value):
+    if isinstance(value, float) and value != value:
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return str(value)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,287 @@
+"""Runtime shared by the graph's nodes: QoS, step stamps, startup matching, a fast spinner.
+
+The lockstep protocol (docs/design.md) lives in the nodes; this module gives them
+
+- :data:`QOS`: RELIABLE, VOLATILE, KEEP_LAST 1000 for every topic of the run;
+- :func:`stamp_of` / :func:`step_of`: step k <-> header stamp ``k * dt_ns`` ns;
+- :class:`LockstepNode`: a ``Node`` that reads the scenario parameters, creates its
+  publishers and subscriptions from the topic plan (:mod:`auv_sim.ros_params`), and
+  announces itself (status ``step = -1``) once every one of them has matched the planned
+  number of peers;
+- :class:`FastSpinner`: an executor loop over one reusable rcl wait set. It takes every
+  ready message and calls the subscription's callback directly; no tasks, no generators.
+  ``rclpy.spin`` works with these nodes too (callbacks are ordinary), only slower. The
+  composed mode spins all nodes of a run on one FastSpinner.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+
+import rclpy
+import rclpy.duration
+import rclpy.signals
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerGuardCondition
+
+from sensor_msgs.msg import JointState
+
+from auv_sim import ros_params
+from auv_sim.scenario import AuvEtcError, scenario_from_dict
+
+QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=ros_params.QOS_DEPTH,
+)
+
+#: How long a finished node waits for its last messages to be acknowledged, s.
+ACK_TIMEOUT = 10.0
+
+
+def stamp_of(k: int, dt_ns: int, stamp) -> None:
+    """Write step k's time into a builtin_interfaces/Time."""
+    ns = k * dt_ns
+    stamp.sec = ns // 1_000_000_000
+    stamp.nanosec = ns % 1_000_000_000
+
+
+def step_of(stamp, dt_ns: int) -> int:
+    """Step index of a header stamp written by :func:`stamp_of`."""
+    ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+    return (ns + dt_ns // 2) // dt_ns
+
+
+class LockstepNode(Node):
+    """Base of the plant, controller, broadcaster and guidance nodes.
+
+    Parameters (``ros__parameters``, from :func:`auv_sim.ros_params.node_parameters`):
+    ``scenario`` (JSON of the scenario dict), ``recording`` (bool: a recorder is part of
+    the graph, so every publisher also waits for it), ``vehicle`` (controller, guidance).
+    """
+
+    #: Role in the topic plan; subclasses set it.
+    role = ''
+
+    def __init__(self, default_name: str, **kwargs) -> None:
+        super().__init__(default_name, **kwargs)
+        self.declare_parameter('scenario', '')
+        self.declare_parameter('recording', True)
+        self.declare_parameter('vehicle', '')
+        text = self.get_parameter('scenario').value
+        if not text:
+            raise ros_params.GraphConfigError(
+                f'node {self.get_name()}: parameter "scenario" is empty '
+                '(start it with --params-file from auv_sim.ros_params)')
+        self.scenario = scenario_from_dict(json.loads(text))
+        self.recording = bool(self.get_parameter('recording').value)
+        self.vehicle = self.get_parameter('vehicle').value
+        self.dt_ns = ros_params.dt_ns(self.scenario)
+        self.n_steps = self.scenario.steps
+        self.plan_name = ros_params.plan_node_name(self.role, self.vehicle)
+        self._plan = ros_params.topic_plan(self.scenario, self.recording)
+        self._pubs = []       # (publisher, expected subscriptions)
+        self._subs = []       # (subscription, expected publishers)
+        self.announced = False
+        self.steps_done = False   # acted on step N
+        self.finished = False     # wants its spinner to stop (the plant, after step N)
+        self.status_pub = None
+        self._status_msg = None
+
+    # -- entities --------------------------------------------------------------
+    def plan_pub(self, topic: str, msg_type):
+        spec = self._plan[topic]
+        if spec.publisher != self.plan_name:
+            raise ros_params.GraphConfigError(f'{self.plan_name} does not publish {topic}')
+        pub = self.create_publisher(msg_type, topic, QOS)
+        self._pubs.append((pub, len(spec.subscribers)))
+        return pub
+
+    def plan_sub(self, topic: str, msg_type, callback):
+        spec = self._plan[topic]
+        if self.plan_name not in spec.subscribers:
+            raise ros_params.GraphConfigError(f'{self.plan_name} does not subscribe {topic}')
+        sub = self.create_subscription(msg_type, topic, callback, QOS)
+        self._subs.append((sub, 1))
+        return sub
+
+    def make_status(self, names) -> None:
+        """Status publisher ``/sim/<node>/status`` with the layout ``names``."""
+        self.status_pub = self.plan_pub(ros_params.status_topic(self.plan_name), JointState)
+        msg = JointState()
+        msg.header.frame_id = ''
+        msg.name = list(names)
+        self._status_msg = msg
+        self._status_len = len(names)
+
+    def publish_status(self, k: int, values) -> None:
+        """Publish the status of step k; ``values`` follow the layout after ``step``."""
+        msg = self._status_msg
+        stamp_of(max(k, 0), self.dt_ns, msg.header.stamp)
+        msg.position = [float(k), *values]
+        self.status_pub.publish(msg)
+
+    # -- startup -----------------------------------------------------------------
+    def matched(self) -> bool:
+        for pub, expected in self._pubs:
+            if pub.get_subscription_count() < expected:
+                return False
+        for sub, expected in self._subs:
+            if sub.get_publisher_count() < expected:
+                return False
+        return True
+
+    def unmatched(self) -> list[str]:
+        out = []
+        for pub, expected in self._pubs:
+            n = pub.get_subscription_count()
+            if n < expected:
+                out.append(f'{pub.topic_name}: {n}/{expected} subscriptions')
+        for sub, expected in self._subs:
+            n = sub.get_publisher_count()
+            if n < expected:
+                out.append(f'{sub.topic_name}: {n}/{expected} publishers')
+        return out
+
+    def poll(self) -> None:
+        """Called by the spinner on every wake-up and timeout: announce when matched."""
+        if not self.announced and self.matched():
+            self.announced = True
+            self.on_matched()
+
+    def on_matched(self) -> None:
+        """Default: announce with a status of step -1 (layout filled with zeros)."""
+        self.publish_status(-1, [0.0] * (self._status_len - 1))
+        self.get_logger().info('matched; announced step -1')
+
+    def finish(self) -> None:
+        """Step N done. Nodes other than the plant keep running until stopped, so that
+        they still acknowledge the plant and answer late peers; see :meth:`flush`."""
+        self.steps_done = True
+
+    def flush(self, timeout: float = ACK_TIMEOUT) -> bool:
+        """Wait until every matched subscriber (the recorder) acknowledged every message
+        this node published. True when all did within ``timeout``."""
+        ok = True
+        for pub, _ in self._pubs:
+            ok = pub.wait_for_all_acked(rclpy.duration.Duration(seconds=timeout)) and ok
+        return ok
+
+
+class StopRequested:
+    """SIGINT / SIGTERM set a flag that the spinner checks (at least every 100 ms).
+
+    rclpy's own handlers would shut the context down at once, and a publisher of a shut
+    down context cannot wait for its last acknowledgements any more; so the nodes of this
+    package install these instead (``rclpy.init(signal_handler_options=NO)``).
+    """
+
+    flag = False
+    signum = 0
+
+    @classmethod
+    def install(cls) -> None:
+        def handler(signum, _frame):
+            cls.flag = True
+            cls.signum = signum
+        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGTERM, handler)
+
+
+class FastSpinner:
+    """One rcl wait set over every subscription of the given nodes.
+
+    On each wake-up it drains every ready subscription (``take_message`` until empty),
+    calling the callbacks, then calls ``node.poll()``. Stops when every node is
+    ``finished`` (or ``until()`` is true), on SIGINT (raises KeyboardInterrupt, like
+    ``rclpy.spin``) or when the context shuts down (ExternalShutdownException).
+    """
+
+    def __init__(self, nodes, context=None, until=None) -> None:
+        self.nodes = list(nodes)
+        self.context = context if context is not None else self.nodes[0].context
+        self.until = until
+
+    def spin(self) -> None:
+        subs = [sub for node in self.nodes for sub in node.subscriptions]
+        handles = [(sub.handle, sub.msg_type, sub.raw, sub.callback) for sub in subs]
+        sigint = SignalHandlerGuardCondition(context=self.context)
+        try:
+            wait_set = _rclpy.WaitSet(len(handles), 1, 0, 0, 0, 0, self.context.handle)
+            idx = list(range(len(handles)))
+            nodes = self.nodes
+            context = self.context
+            is_ready = wait_set.is_ready
+            done = self._done
+            while True:
+                if done():
+                    return
+                wait_set.clear_entities()
+                for handle, _, _, _ in handles:
+                    wait_set.add_subscription(handle)
+                wait_set.add_guard_condition(sigint.handle)
+                timeout = 100_000_000 if all(n.announced for n in nodes) else 10_000_000
+                wait_set.wait(timeout)
+                if StopRequested.flag:
+                    raise KeyboardInterrupt
+                if not context.ok():
+                    raise ExternalShutdownException()
+                for i in idx:
+                    if is_ready('subscription', i):
+                        handle, msg_type, raw, callback = handles[i]
+                        while True:
+                            got = handle.take_message(msg_type, raw)
+                            if got is None:
+                                break
+                            callback(got[0])
+                for node in nodes:
+                    node.poll()
+        finally:
+            sigint.destroy()
+
+    def _done(self) -> bool:
+        if self.until is not None:
+            return self.until()
+        return all(getattr(n, 'finished', False) for n in self.nodes)
+
+
+def run_node(node_factory, args=None) -> int:
+    """``main`` body shared by the node executables (the Jazzy node shape).
+
+    Spins until the node is ``finished`` (the plant) or SIGINT/SIGTERM; a node that has
+    done step N then waits for its last acknowledgements (:meth:`LockstepNode.flush`)
+    before it goes, so that stopping it never loses a message the recorder should get.
+    Exit code 0; 130 when stopped before it finished its steps; 2 on bad parameters.
+    """
+    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    StopRequested.install()
+    node = None
+    code = 0
+    try:
+        node = node_factory()
+        FastSpinner([node]).spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except AuvEtcError as exc:
+        print(f'error: {type(exc).__name__}: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            if node.steps_done:
+                if not node.flush():
+                    node.get_logger().warn('not every message was acknowledged in time')
+            elif code == 0:
+                code = 130
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def wall() -> float:
+    return time.perf_counter()

@@ -1,0 +1,177 @@
+"""The ROS 2 graph of a scenario, as plain data: nodes, topics, expected matches, parameters.
+
+Pure Python (no rclpy): the launcher, the tests and the nodes all derive the graph from
+the scenario through this module, so one scenario file drives the engine and the graph.
+
+- :func:`graph_nodes`: every node of the run (name, executable, role, vehicle);
+- :func:`topic_plan`: every topic with its type, its publisher and its subscribers (the
+  recorder included when recording), which gives each node the number of peers to wait
+  for before step 0;
+- :func:`node_parameters` / :func:`write_params_files`: ``<node>: ros__parameters:`` YAML
+  per node. The scenario travels as one JSON string parameter (``scenario``) that the node
+  turns back into a :class:`~auv_sim.scenario.Scenario` with ``scenario_from_dict``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from auv_sim.scenario import AuvEtcError, Scenario
+
+QOS_DEPTH = 1000
+
+ODOM = 'nav_msgs/msg/Odometry'
+POSE = 'geometry_msgs/msg/PoseStamped'
+WRENCH = 'geometry_msgs/msg/WrenchStamped'
+TWIST = 'geometry_msgs/msg/TwistStamped'
+TRAJ = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
+STATUS = 'sensor_msgs/msg/JointState'
+CLOCK = 'rosgraph_msgs/msg/Clock'
+
+LEADER_VELOCITY_TOPIC = '/formation/leader_velocity'
+
+CONTROLLER_STATUS = ('step', 'tau_u_continuous', 'tau_r_continuous', 'tau_u_held', 'tau_r_held',
+                     'x_e', 'y_e', 'psi_e', 'x_d', 'y_d', 'psi_d', 'tau_u_event', 'tau_r_event',
+                     'tau_u_events', 'tau_r_events')
+BROADCASTER_STATUS = ('step', 'event', 'broadcasts', 'u_hat', 'v_hat', 'r_hat')
+GUIDANCE_STATUS = ('step', 'broadcasts_received', 'u_l_hat', 'v_l_hat', 'r_l_hat', 'x_slot',
+                   'y_slot', 'x_fd', 'y_fd', 'psi_fd', 'u_fd', 'v_fd', 'r_fd')
+
+
+class GraphConfigError(AuvEtcError):
+    """A node was started with parameters that do not describe a graph of this package."""
+
+
+@dataclass(frozen=True)
+class GraphNode:
+    name: str          # ROS node name (also the key of its params file)
+    executable: str    # console script / ros2 run executable
+    role: str          # plant | controller | broadcaster | guidance | recorder
+    vehicle: str = ''
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    name: str
+    type: str
+    publisher: str
+    subscribers: tuple[str, ...]
+
+
+def dt_ns(scenario: Scenario) -> int:
+    return int(round(scenario.dt * 1e9))
+
+
+def plan_node_name(role: str, vehicle: str = '') -> str:
+    if role == 'controller':
+        return f'{vehicle}_controller'
+    if role == 'guidance':
+        return f'{vehicle}_guidance'
+    if role == 'broadcaster':
+        return 'leader_broadcaster'
+    return role
+
+
+def status_topic(node_name: str) -> str:
+    return f'/sim/{node_name}/status'
+
+
+def graph_nodes(scenario: Scenario, recording: bool = True) -> list[GraphNode]:
+    """Nodes in start order: recorder first (so it is there when the others match)."""
+    nodes = []
+    if recording:
+        nodes.append(GraphNode('recorder', 'recorder', 'recorder'))
+    for v in scenario.vehicles:
+        nodes.append(GraphNode(plan_node_name('controller', v.name), 'controller',
+                               'controller', v.name))
+    if scenario.is_formation:
+        nodes.append(GraphNode('leader_broadcaster', 'leader_broadcaster', 'broadcaster',
+                               scenario.leader.name))
+        for f in scenario.followers:
+            nodes.append(GraphNode(plan_node_name('guidance', f.name), 'follower_guidance',
+                                   'guidance', f.name))
+    nodes.append(GraphNode('plant', 'plant', 'plant'))
+    return nodes
+
+
+def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpec]:
+    """Every topic of the run: type, publisher, subscribers (recorder last)."""
+    rec = ('recorder',) if recording else ()
+    formation = scenario.is_formation
+    leader = scenario.leader.name
+    followers = [f.name for f in scenario.followers]
+    guidances = tuple(plan_node_name('guidance', f) for f in followers)
+    plan: dict[str, TopicSpec] = {}
+
+    def add(name, type_, pub, subs):
+        plan[name] = TopicSpec(name, type_, pub, tuple(subs) + rec)
+
+    add('/clock', CLOCK, 'plant', ())
+    for v in scenario.vehicles:
+        subs = [plan_node_name('controller', v.name)]
+        if formation and v.name == leader:
+            subs.append('leader_broadcaster')
+        if v.name in followers:
+            subs.append(plan_node_name('guidance', v.name))
+        add(f'/{v.name}/odom', ODOM, 'plant', subs)
+    for f in followers:
+        add(f'/{f}/sonar/leader_pose', POSE, 'plant', [plan_node_name('guidance', f)])
+    for v in scenario.vehicles:
+        ctrl = plan_node_name('controller', v.name)
+        add(f'/{v.name}/thruster/surge_force', WRENCH, ctrl, ['plant'])
+        add(f'/{v.name}/thruster/yaw_moment', WRENCH, ctrl, ['plant'])
+    if formation:
+        add(LEADER_VELOCITY_TOPIC, TWIST, 'leader_broadcaster', guidances)
+        for f in followers:
+            add(f'/{f}/reference', TRAJ, plan_node_name('guidance', f),
+                [plan_node_name('controller', f)])
+    for v in scenario.vehicles:
+        add(status_topic(plan_node_name('controller', v.name)), STATUS,
+            plan_node_name('controller', v.name), ['plant'])
+    if formation:
+        add(status_topic('leader_broadcaster'), STATUS, 'leader_broadcaster',
+            ('plant',) + guidances)
+        for g in guidances:
+            add(status_topic(g), STATUS, g, ['plant'])
+    return plan
+
+
+def scenario_json(scenario: Scenario) -> str:
+    from auv_sim.scenario import scenario_to_dict
+
+    return json.dumps(scenario_to_dict(scenario), sort_keys=True)
+
+
+def node_parameters(scenario: Scenario, node: GraphNode, recording: bool = True,
+                    extra: dict | None = None) -> dict:
+    """``{node.name: {'ros__parameters': {...}}}`` for one node."""
+    params: dict = {}
+    if node.role == 'recorder':
+        plan = topic_plan(scenario, recording=True)
+        params['topics'] = [t.name for t in plan.values()]
+        params['types'] = [t.type for t in plan.values()]
+    else:
+        params['scenario'] = scenario_json(scenario)
+        params['recording'] = bool(recording)
+        if node.vehicle:
+            params['vehicle'] = node.vehicle
+    if extra:
+        params.update(extra)
+    return {node.name: {'ros__parameters': params}}
+
+
+def write_params_files(scenario: Scenario, directory: Path, recording: bool = True,
+                       extra: dict[str, dict] | None = None) -> dict[str, Path]:
+    """One ``<node>.params.yaml`` per node in ``directory``; returns node name -> path."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for node in graph_nodes(scenario, recording):
+        data = node_parameters(scenario, node, recording, (extra or {}).get(node.name))
+        path = directory / f'{node.name}.params.yaml'
+        path.write_text(yaml.safe_dump(data, sort_keys=False, width=1 << 20))
+        out[node.name] = path
+    return out
