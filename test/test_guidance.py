@@ -1,0 +1,92 @@
+"""Formation guidance: slot (112), LOS (115)-(116), virtual structure (122); broadcaster."""
+import math
+
+import numpy as np
+import pytest
+
+from auv_formation.broadcaster import LeaderBroadcaster
+from auv_formation.guidance import FollowerGuidance, GuidanceError, los_heading, slot_position
+from auv_sim.scenario import AuvEtcError, LosConfig, load_scenario
+
+
+@pytest.fixture(scope='module')
+def formation():
+    return load_scenario('formation_etc')
+
+
+@pytest.mark.parametrize('psi_l', np.linspace(-math.pi, math.pi, 9))
+@pytest.mark.parametrize('offset', [(-5.0, -5.0), (-5.0, 5.0), (3.0, 0.0)])
+def test_slot_is_at_offset_in_leader_frame(psi_l, offset):
+    leader = (2.0, -1.0, psi_l)
+    xs, ys = slot_position(leader, offset)
+    c, s = math.cos(psi_l), math.sin(psi_l)
+    body = (c * (xs - 2.0) + s * (ys + 1.0), -s * (xs - 2.0) + c * (ys + 1.0))
+    np.testing.assert_allclose(body, offset, atol=1e-12)
+    # and a follower sitting in its slot has zero LOS error and the leader's heading
+    psi_fd, e_x, e_y = los_heading(leader, (xs, ys), offset, 3.0, 1.0)
+    np.testing.assert_allclose([e_x, e_y, psi_fd], [0.0, 0.0, psi_l], atol=1e-12)
+
+
+@pytest.mark.parametrize('psi_l', [0.0, 0.7, 2.5, -2.0])
+@pytest.mark.parametrize('side', [1.0, -1.0])
+def test_los_steers_towards_slot(psi_l, side):
+    leader = (0.0, 0.0, psi_l)
+    offset = (-5.0, 0.0)
+    xs, ys = slot_position(leader, offset)
+    # follower displaced sideways (leader frame y) by `side` metres
+    xf, yf = xs - math.sin(psi_l) * 2.0 * side, ys + math.cos(psi_l) * 2.0 * side
+    psi_fd, e_x, e_y = los_heading(leader, (xf, yf), offset, 3.0, 1.0)
+    np.testing.assert_allclose(e_y, 2.0 * side, atol=1e-12)
+    # moving along psi_fd reduces the lateral distance to the slot line
+    step = (math.cos(psi_fd), math.sin(psi_fd))
+    lateral_rate = -math.sin(psi_l) * step[0] + math.cos(psi_l) * step[1]
+    assert lateral_rate * side < 0.0
+    delta = 3.0 + 1.0 * np.sign(e_x - e_y)
+    np.testing.assert_allclose(psi_fd, psi_l - math.atan(e_y / delta), rtol=1e-12)
+
+
+def test_virtual_structure_speeds(formation):
+    g = FollowerGuidance(formation, 'follower_1')
+    u_l, v_l, r_l = 1.0, -0.02, 0.02
+    out = g.step(0, (0.0, 0.0), (0.0, 0.0, 0.0), (u_l, v_l, r_l))
+    ref = out.reference
+    L2 = 50.0
+    np.testing.assert_allclose(ref.u_d, math.sqrt(u_l ** 2 + v_l ** 2 + r_l ** 2 * L2))
+    assert ref.r_d == r_l and ref.v_d == 0.0
+    np.testing.assert_allclose(ref.vdot_d, -formation.model.c * ref.u_d * r_l)
+    # v_fd is integrated by its own dynamics towards -c u r / b (u from the radicand)
+    for k in range(1, 6000):
+        ref = g.step(k, (0.0, 0.0), (0.0, 0.0, 0.0), (u_l, v_l, r_l)).reference
+    b, c = formation.model.b, formation.model.c
+    np.testing.assert_allclose(ref.v_d, -c * ref.u_d * r_l / b, rtol=1e-6)
+    np.testing.assert_allclose(ref.u_d ** 2 + ref.v_d ** 2, u_l ** 2 + v_l ** 2 + r_l ** 2 * L2,
+                               rtol=1e-12)
+    np.testing.assert_allclose(ref.udot_d, -ref.v_d * ref.vdot_d / ref.u_d, rtol=1e-12)
+
+
+def test_leader_at_rest_gives_zero_speeds(formation):
+    g = FollowerGuidance(formation, 'follower_2')
+    ref = g.step(0, (20.0, 20.0), (15.0, 15.0, 0.7)).reference
+    assert (ref.u_d, ref.v_d, ref.r_d, ref.udot_d) == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_guidance_errors(formation):
+    with pytest.raises(GuidanceError) as info:
+        FollowerGuidance(formation, 'leader')
+    assert isinstance(info.value, AuvEtcError)
+    from dataclasses import replace
+    with pytest.raises(GuidanceError):
+        FollowerGuidance(replace(formation, los=LosConfig(1.0, 1.0)), 'follower_1')
+    g = FollowerGuidance(formation, 'follower_1')
+    with pytest.raises(GuidanceError):
+        g.step(2, (0, 0), (0, 0, 0))
+
+
+def test_broadcaster_joint_trigger(formation):
+    bc = LeaderBroadcaster(formation)
+    assert bc.step(0, (0, 0, 0, 0.0, 0.0, 0.0)) == (0.0, 0.0, 0.0)
+    assert bc.step(1, (0, 0, 0, 0.004, 0.0, 0.0)) is None
+    assert bc.step(2, (0, 0, 0, 0.004, 0.0, 0.005)) == (0.004, 0.0, 0.005)
+    assert bc.broadcasts == 2 and bc.broadcast_steps == [0, 2]
+    cont = LeaderBroadcaster(load_scenario('formation'))
+    assert all(cont.step(k, (0, 0, 0, 1.0, 0.0, 0.0)) is not None for k in range(3))
