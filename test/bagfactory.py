@@ -113,13 +113,41 @@ def joint_state(spec, k, names, values):
         velocity=np.zeros(0, dtype=np.float64), effort=np.zeros(0, dtype=np.float64))
 
 
-def write_bag(path: Path, spec: Spec | None = None, *, compress: bool = True) -> Spec:
-    """Write a synthetic formation bag directory at ``path`` (must not exist)."""
+class _ProjectWriter:
+    """The project's BagWriter behind the two calls used here."""
+
+    def __init__(self, path):
+        from auv_sim.bag import BagWriter
+
+        self.bag = BagWriter(path)
+
+    def add_connection(self, topic, msgtype, **_):
+        return self.bag.add_topic(topic, msgtype)
+
+    def write(self, cid, ns, data):
+        self.bag.write(cid, ns, data)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.bag.close()
+
+
+def write_bag(path: Path, spec: Spec | None = None, *, compress: bool = True,
+              project_writer: bool = False) -> Spec:
+    """Write a synthetic formation bag directory at ``path`` (must not exist).
+
+    Default: rosbags' Writer (a bag "from elsewhere"); ``project_writer``: auv_sim.bag.
+    """
     spec = spec or Spec()
     T = TS.types
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-    if compress:
-        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    if project_writer:
+        writer = _ProjectWriter(path)
+    else:
+        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        if compress:
+            writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     conns = {}
 
     def conn(topic, msgtype):
