@@ -18,7 +18,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from auv_control.controller import VehicleController
 from auv_control.reference import Reference
-from auv_sim import ros_params
+from auv_sim import cdr, ros_params
 from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of, step_of
 from auv_sim.measurement import yaw_from_quaternion
 
@@ -41,10 +41,9 @@ class ControllerNode(LockstepNode):
         self.is_follower = self.controller.vehicle.is_follower
         self.surge_pub = self.plan_pub(f'/{v}/thruster/surge_force', WrenchStamped)
         self.yaw_pub = self.plan_pub(f'/{v}/thruster/yaw_moment', WrenchStamped)
-        self.surge_msg = WrenchStamped()
-        self.surge_msg.header.frame_id = f'{v}/base_link'
-        self.yaw_msg = WrenchStamped()
-        self.yaw_msg.header.frame_id = f'{v}/base_link'
+        self.wrench_enc = cdr.Vector6StampedEncoder(f'{v}/base_link')
+        self._odom_decode = cdr.odometry_decoder()
+        self._ref_decode = cdr.reference_decoder()
         self.make_status(ros_params.CONTROLLER_STATUS)
         self.odom = {}
         self.refs = {}
@@ -53,26 +52,17 @@ class ControllerNode(LockstepNode):
         if self.is_follower:
             self.plan_sub(f'/{v}/reference', MultiDOFJointTrajectory, self._ref_cb)
 
-    def _odom_cb(self, msg) -> None:
-        k = step_of(msg.header.stamp, self.dt_ns)
-        p = msg.pose.pose
-        t = msg.twist.twist
-        o = p.orientation
-        self.odom[k] = (p.position.x, p.position.y, yaw_from_quaternion(o.z, o.w),
-                        t.linear.x, t.linear.y, t.angular.z)
+    def _odom_cb(self, data) -> None:
+        sec, nsec, x, y, _z, _qx, _qy, qz, qw, u, v, _w, _p, _q, r = self._odom_decode(data)
+        self.odom[step_of(sec, nsec, self.dt_ns)] = (x, y, yaw_from_quaternion(qz, qw),
+                                                      u, v, r)
         self.poll()
 
-    def _ref_cb(self, msg) -> None:
-        k = step_of(msg.header.stamp, self.dt_ns)
-        pt = msg.points[0]
-        tr = pt.transforms[0]
-        vel = pt.velocities[0]
-        acc = pt.accelerations[0]
-        q = tr.rotation
-        self.refs[k] = Reference(tr.translation.x, tr.translation.y,
-                                 yaw_from_quaternion(q.z, q.w),
-                                 vel.linear.x, vel.linear.y, vel.angular.z,
-                                 acc.linear.x, acc.linear.y, acc.angular.z)
+    def _ref_cb(self, data) -> None:
+        (sec, nsec, x, y, _z, _qx, _qy, qz, qw, _nv, u, v, _vz, _vx, _vy, r,
+         _na, udot, vdot, _az, _ax, _ay, rdot) = self._ref_decode(data)
+        self.refs[step_of(sec, nsec, self.dt_ns)] = Reference(
+            x, y, yaw_from_quaternion(qz, qw), u, v, r, udot, vdot, rdot)
         self.poll()
 
     def poll(self) -> None:
@@ -92,16 +82,14 @@ class ControllerNode(LockstepNode):
         out = self.controller.step(k, meas, ref)
         held = out.tau_held
         ev_u, ev_r = out.events
-        if ev_u:
-            m = self.surge_msg
-            stamp_of(k, self.dt_ns, m.header.stamp)
-            m.wrench.force.x = held[0]
-            self.surge_pub.publish(m)
-        if ev_r:
-            m = self.yaw_msg
-            stamp_of(k, self.dt_ns, m.header.stamp)
-            m.wrench.torque.z = held[1]
-            self.yaw_pub.publish(m)
+        if ev_u or ev_r:
+            sec, nsec = stamp_of(k, self.dt_ns)
+            if ev_u:
+                self.surge_pub.publish(self.wrench_enc.pack(sec, nsec, held[0], 0.0, 0.0,
+                                                            0.0, 0.0, 0.0))
+            if ev_r:
+                self.yaw_pub.publish(self.wrench_enc.pack(sec, nsec, 0.0, 0.0, 0.0,
+                                                          0.0, 0.0, held[1]))
         tc = out.tau_continuous
         e = out.error
         rp = out.reference_pose

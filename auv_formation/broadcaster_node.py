@@ -17,7 +17,7 @@ from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 
 from auv_formation.broadcaster import LeaderBroadcaster
-from auv_sim import ros_params
+from auv_sim import cdr, ros_params
 from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of, step_of
 
 
@@ -33,17 +33,17 @@ class BroadcasterNode(LockstepNode):
         leader = sc.leader.name
         self.broadcaster = LeaderBroadcaster(sc)
         self.pub = self.plan_pub(ros_params.LEADER_VELOCITY_TOPIC, TwistStamped)
-        self.msg = TwistStamped()
-        self.msg.header.frame_id = f'{leader}/base_link'
+        self.enc = cdr.Vector6StampedEncoder(f'{leader}/base_link')
+        self._odom_decode = cdr.odometry_decoder()
         self.make_status(ros_params.BROADCASTER_STATUS)
         self.odom = {}
         self.k = 0
         self.plan_sub(f'/{leader}/odom', Odometry, self._odom_cb)
 
-    def _odom_cb(self, msg) -> None:
-        t = msg.twist.twist
-        self.odom[step_of(msg.header.stamp, self.dt_ns)] = (t.linear.x, t.linear.y,
-                                                             t.angular.z)
+    def _odom_cb(self, data) -> None:
+        sec, nsec, _x, _y, _z, _qx, _qy, _qz, _qw, u, v, _w, _p, _q, r = \
+            self._odom_decode(data)
+        self.odom[step_of(sec, nsec, self.dt_ns)] = (u, v, r)
         self.poll()
 
     def poll(self) -> None:
@@ -56,12 +56,9 @@ class BroadcasterNode(LockstepNode):
         u, v, r = self.odom.pop(k)
         sent = self.broadcaster.step(k, (0.0, 0.0, 0.0, u, v, r))
         if sent is not None:
-            m = self.msg
-            stamp_of(k, self.dt_ns, m.header.stamp)
-            m.twist.linear.x = sent[0]
-            m.twist.linear.y = sent[1]
-            m.twist.angular.z = sent[2]
-            self.pub.publish(m)
+            sec, nsec = stamp_of(k, self.dt_ns)
+            self.pub.publish(self.enc.pack(sec, nsec, sent[0], sent[1], 0.0,
+                                           0.0, 0.0, sent[2]))
         h = self.broadcaster.held
         self.publish_status(k, (1.0 if sent is not None else 0.0,
                                 float(self.broadcaster.broadcasts), h[0], h[1], h[2]))

@@ -20,13 +20,13 @@ Parameters: ``scenario``, ``recording``, ``vehicle`` (the follower).
 """
 from __future__ import annotations
 
-from geometry_msgs.msg import PoseStamped, Transform, Twist, TwistStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from auv_formation.guidance import FollowerGuidance
-from auv_sim import ros_params
+from auv_sim import cdr, ros_params
 from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of, step_of
 from auv_sim.measurement import quaternion_from_yaw, yaw_from_quaternion
 
@@ -47,16 +47,11 @@ class GuidanceNode(LockstepNode):
                 f'node {self.get_name()}: parameter vehicle={f!r} is not one of {followers}')
         self.guidance = FollowerGuidance(self.scenario, f)
         self.ref_pub = self.plan_pub(f'/{f}/reference', MultiDOFJointTrajectory)
-        msg = MultiDOFJointTrajectory()
-        msg.header.frame_id = 'world'
-        msg.joint_names = [f]
-        point = MultiDOFJointTrajectoryPoint()
-        point.transforms = [Transform()]
-        point.velocities = [Twist()]
-        point.accelerations = [Twist()]
-        msg.points = [point]
-        self.ref_msg = msg
-        self.point = point
+        self.ref_enc = cdr.ReferenceEncoder(f, 'world')
+        self._odom_decode = cdr.odometry_decoder()
+        self._sonar_decode = cdr.pose_stamped_decoder()
+        self._twist_decode = cdr.vector6_stamped_decoder()
+        self._status_decode = cdr.joint_state_position_decoder()
         self.make_status(ros_params.GUIDANCE_STATUS)
         self.odom = {}
         self.sonar = {}
@@ -69,25 +64,24 @@ class GuidanceNode(LockstepNode):
         self.plan_sub(ros_params.status_topic('leader_broadcaster'), JointState,
                       self._bstatus_cb)
 
-    def _odom_cb(self, msg) -> None:
-        p = msg.pose.pose.position
-        self.odom[step_of(msg.header.stamp, self.dt_ns)] = (p.x, p.y)
+    def _odom_cb(self, data) -> None:
+        d = self._odom_decode(data)
+        self.odom[step_of(d[0], d[1], self.dt_ns)] = (d[2], d[3])
         self.poll()
 
-    def _sonar_cb(self, msg) -> None:
-        p = msg.pose
-        self.sonar[step_of(msg.header.stamp, self.dt_ns)] = (
-            p.position.x, p.position.y, yaw_from_quaternion(p.orientation.z, p.orientation.w))
+    def _sonar_cb(self, data) -> None:
+        sec, nsec, x, y, _z, _qx, _qy, qz, qw = self._sonar_decode(data)
+        self.sonar[step_of(sec, nsec, self.dt_ns)] = (x, y, yaw_from_quaternion(qz, qw))
         self.poll()
 
-    def _broadcast_cb(self, msg) -> None:
-        t = msg.twist
-        self.broadcasts.append((t.linear.x, t.linear.y, t.angular.z))
+    def _broadcast_cb(self, data) -> None:
+        d = self._twist_decode(data)
+        self.broadcasts.append((d[2], d[3], d[7]))
         self.poll()
 
-    def _bstatus_cb(self, msg) -> None:
-        p = msg.position
-        self.bcounts[int(p[0])] = int(p[2])
+    def _bstatus_cb(self, data) -> None:
+        p = self._status_decode(data)
+        self.bcounts[int(p[2])] = int(p[4])
         self.poll()
 
     def poll(self) -> None:
@@ -116,24 +110,10 @@ class GuidanceNode(LockstepNode):
         bcounts.pop(k - 2, None)
         g = self.guidance.step(k, own, sonar, visible)
         r = g.reference
-        m = self.ref_msg
-        stamp_of(k, self.dt_ns, m.header.stamp)
-        pt = self.point
-        tr = pt.transforms[0]
-        tr.translation.x = r.x_d
-        tr.translation.y = r.y_d
+        sec, nsec = stamp_of(k, self.dt_ns)
         qz, qw = quaternion_from_yaw(r.psi_d)
-        tr.rotation.z = qz
-        tr.rotation.w = qw
-        vel = pt.velocities[0]
-        vel.linear.x = r.u_d
-        vel.linear.y = r.v_d
-        vel.angular.z = r.r_d
-        acc = pt.accelerations[0]
-        acc.linear.x = r.udot_d
-        acc.linear.y = r.vdot_d
-        acc.angular.z = r.rdot_d
-        self.ref_pub.publish(m)
+        self.ref_pub.publish(self.ref_enc.pack(sec, nsec, r.x_d, r.y_d, qz, qw, r.u_d, r.v_d,
+                                               r.r_d, r.udot_d, r.vdot_d, r.rdot_d))
         self.publish_status(k, (float(received), visible[0], visible[1], visible[2],
                                 g.slot[0], g.slot[1], r.x_d, r.y_d, r.psi_d,
                                 r.u_d, r.v_d, r.r_d))

@@ -31,7 +31,7 @@ from rclpy.signals import SignalHandlerGuardCondition
 
 from sensor_msgs.msg import JointState
 
-from auv_sim import ros_params
+from auv_sim import cdr, ros_params
 from auv_sim.scenario import AuvEtcError, scenario_from_dict
 
 QOS = QoSProfile(
@@ -45,17 +45,14 @@ QOS = QoSProfile(
 ACK_TIMEOUT = 10.0
 
 
-def stamp_of(k: int, dt_ns: int, stamp) -> None:
-    """Write step k's time into a builtin_interfaces/Time."""
-    ns = k * dt_ns
-    stamp.sec = ns // 1_000_000_000
-    stamp.nanosec = ns % 1_000_000_000
+def stamp_of(k: int, dt_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of step k's stamp ``k * dt_ns`` ns."""
+    return divmod(k * dt_ns, 1_000_000_000)
 
 
-def step_of(stamp, dt_ns: int) -> int:
-    """Step index of a header stamp written by :func:`stamp_of`."""
-    ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-    return (ns + dt_ns // 2) // dt_ns
+def step_of(sec: int, nsec: int, dt_ns: int) -> int:
+    """Step index of a stamp written by :func:`stamp_of`."""
+    return (sec * 1_000_000_000 + nsec + dt_ns // 2) // dt_ns
 
 
 class LockstepNode(Node):
@@ -104,28 +101,24 @@ class LockstepNode(Node):
         return pub
 
     def plan_sub(self, topic: str, msg_type, callback):
+        """Raw subscription: ``callback(serialized bytes)`` (decode with auv_sim.cdr)."""
         spec = self._plan[topic]
         if self.plan_name not in spec.subscribers:
             raise ros_params.GraphConfigError(f'{self.plan_name} does not subscribe {topic}')
-        sub = self.create_subscription(msg_type, topic, callback, QOS)
+        sub = self.create_subscription(msg_type, topic, callback, QOS, raw=True)
         self._subs.append((sub, 1))
         return sub
 
     def make_status(self, names) -> None:
         """Status publisher ``/sim/<node>/status`` with the layout ``names``."""
         self.status_pub = self.plan_pub(ros_params.status_topic(self.plan_name), JointState)
-        msg = JointState()
-        msg.header.frame_id = ''
-        msg.name = list(names)
-        self._status_msg = msg
+        self._status_enc = cdr.JointStateEncoder(names)
         self._status_len = len(names)
 
     def publish_status(self, k: int, values) -> None:
         """Publish the status of step k; ``values`` follow the layout after ``step``."""
-        msg = self._status_msg
-        stamp_of(max(k, 0), self.dt_ns, msg.header.stamp)
-        msg.position = [float(k), *values]
-        self.status_pub.publish(msg)
+        sec, nsec = stamp_of(max(k, 0), self.dt_ns)
+        self.status_pub.publish(self._status_enc.pack(sec, nsec, (float(k), *values)))
 
     # -- startup -----------------------------------------------------------------
     def matched(self) -> bool:

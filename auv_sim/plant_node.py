@@ -23,7 +23,7 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from auv_sim import ros_params
+from auv_sim import cdr, ros_params
 from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of
 from auv_sim.measurement import quaternion_from_yaw
 from auv_sim.model import Plant
@@ -45,20 +45,16 @@ class PlantNode(LockstepNode):
         self.leader = leader
 
         self.clock_pub = self.plan_pub('/clock', Clock)
-        self.clock_msg = Clock()
+        self.clock_enc = cdr.ClockEncoder()
         self.odom = []
         for name in self.names:
             pub = self.plan_pub(f'/{name}/odom', Odometry)
-            msg = Odometry()
-            msg.header.frame_id = 'world'
-            msg.child_frame_id = f'{name}/base_link'
-            self.odom.append((name, pub, msg))
+            self.odom.append((name, pub, cdr.OdometryEncoder('world', f'{name}/base_link')))
         self.sonar = []
         for f in sc.followers:
             pub = self.plan_pub(f'/{f.name}/sonar/leader_pose', PoseStamped)
-            msg = PoseStamped()
-            msg.header.frame_id = 'world'
-            self.sonar.append((pub, msg))
+            self.sonar.append(pub)
+        self.sonar_enc = cdr.PoseStampedEncoder('world')
 
         # Commands: per vehicle, [received surge, received yaw], last values.
         self.received = {n: [0, 0] for n in self.names}
@@ -98,32 +94,35 @@ class PlantNode(LockstepNode):
     def _thruster_cb(self, name, channel):
         received = self.received[name]
         held = self.held[name]
+        decode = cdr.vector6_stamped_decoder()
         if channel == 0:
-            def cb(msg):
-                held[0] = msg.wrench.force.x
+            def cb(data):
+                held[0] = decode(data)[2]        # wrench.force.x
                 received[0] += 1
         else:
-            def cb(msg):
-                held[1] = msg.wrench.torque.z
+            def cb(data):
+                held[1] = decode(data)[7]        # wrench.torque.z
                 received[1] += 1
         return cb
 
     def _controller_status_cb(self, node, vehicle):
         counts = self.counts[vehicle]
         last_step = self.last_step
+        decode = cdr.joint_state_position_decoder()
 
-        def cb(msg):
-            p = msg.position
-            last_step[node] = int(p[0])
-            counts[0] = int(p[13])
-            counts[1] = int(p[14])
+        def cb(data):
+            p = decode(data)
+            last_step[node] = int(p[2])
+            counts[0] = int(p[15])
+            counts[1] = int(p[16])
         return cb
 
     def _status_cb(self, node):
         last_step = self.last_step
+        decode = cdr.joint_state_position_decoder()
 
-        def cb(msg):
-            last_step[node] = int(msg.position[0])
+        def cb(data):
+            last_step[node] = int(decode(data)[2])
         return cb
 
     # -- lockstep -------------------------------------------------------------------
@@ -184,35 +183,19 @@ class PlantNode(LockstepNode):
 
     def publish_step(self, k: int) -> None:
         self.k = k
-        dt_ns = self.dt_ns
-        clock = self.clock_msg
-        stamp_of(k, dt_ns, clock.clock)
-        self.clock_pub.publish(clock)
+        sec, nsec = stamp_of(k, self.dt_ns)
+        self.clock_pub.publish(self.clock_enc.pack(sec, nsec))
         states = self.plant.states
-        for name, pub, msg in self.odom:
+        for name, pub, enc in self.odom:
             x, y, psi, u, v, r = states[name]
-            stamp_of(k, dt_ns, msg.header.stamp)
-            pose = msg.pose.pose
-            pose.position.x = x
-            pose.position.y = y
             qz, qw = quaternion_from_yaw(psi)
-            pose.orientation.z = qz
-            pose.orientation.w = qw
-            tw = msg.twist.twist
-            tw.linear.x = u
-            tw.linear.y = v
-            tw.angular.z = r
-            pub.publish(msg)
+            pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
         if self.sonar:
             x, y, psi = states[self.leader][:3]
             qz, qw = quaternion_from_yaw(psi)
-            for pub, msg in self.sonar:
-                stamp_of(k, dt_ns, msg.header.stamp)
-                msg.pose.position.x = x
-                msg.pose.position.y = y
-                msg.pose.orientation.z = qz
-                msg.pose.orientation.w = qw
-                pub.publish(msg)
+            data = self.sonar_enc.pack(sec, nsec, x, y, qz, qw)
+            for pub in self.sonar:
+                pub.publish(data)
 
     # -- reporting ------------------------------------------------------------------
     def _maybe_report_stall(self) -> None:
