@@ -679,6 +679,7 @@ class _McapFile:
         self.complete = False
         self.damage: str | None = None
         self.chunks: list[tuple[int, int]] | None = None   # (offset, length) of good chunks
+        self._chunk_mi: dict[int, tuple[dict[int, int], int]] = {}  # chunk -> (mi offsets, len)
         self.data_end = 0
         self.start_ns = None
         self.end_ns = None
@@ -733,6 +734,13 @@ class _McapFile:
                 offset = c.u64()
                 length = c.u64()
                 chunks.append((offset, length))
+                # message-index offsets per channel: lets messages(channel_ids) skip the
+                # chunks without those channels and jump straight to their records
+                mi = {}
+                for _ in range(c.u32() // 10):
+                    cid = c.u16()
+                    mi[cid] = c.u64()
+                self._chunk_mi[offset] = (mi, c.u64())
             elif op == OP_STATISTICS:
                 c = _Cursor(body)
                 total = c.u64()
@@ -898,6 +906,12 @@ class _McapFile:
         f = self._f
         if self.chunks is not None:
             for offset, length in self.chunks:
+                if channel_ids is not None and offset in self._chunk_mi:
+                    picked = self._indexed_offsets(offset, length, channel_ids)
+                    if picked is not None:
+                        if picked:
+                            yield from self._indexed_records(offset, length, picked)
+                        continue
                 rec = self._pread(offset, length)
                 yield from self._chunk_records(memoryview(rec)[9:], channel_ids)
             # unchunked messages of a complete file: rare; scan them as well
@@ -905,6 +919,55 @@ class _McapFile:
                 yield from self._scan_messages(channel_ids)
             return
         yield from self._scan_messages(channel_ids)
+
+    def _indexed_offsets(self, offset, length, channel_ids):
+        """Sorted record offsets (in the decompressed chunk) of the wanted channels, from
+        the chunk's message indexes; ``None`` when the index is unusable (then scan)."""
+        mi, mi_length = self._chunk_mi[offset]
+        wanted = [cid for cid in channel_ids if cid in mi]
+        if not wanted:
+            return []
+        base = offset + length
+        region = self._pread(base, mi_length)
+        picked = array('Q')
+        for cid in wanted:
+            p = mi[cid] - base
+            if p < 0 or p + 15 > len(region):
+                return None
+            op, _n = _REC.unpack_from(region, p)
+            if op != OP_MESSAGE_INDEX or _U16.unpack_from(region, p + 9)[0] != cid:
+                return None
+            size = _U32.unpack_from(region, p + 11)[0]
+            if p + 15 + size > len(region) or size % 16:
+                return None
+            entries = struct.unpack_from(f'<{size // 8}Q', region, p + 15)
+            picked.extend(entries[1::2])
+        return sorted(picked)
+
+    def _indexed_records(self, offset, length, picked):
+        """(channel id, log time, data) of the records at ``picked`` offsets of a chunk."""
+        body = memoryview(self._pread(offset, length))[9:]
+        c = _Cursor(body)
+        _start, _end, size, crc = _CHUNK_HEAD.unpack_from(body)
+        c.pos = _CHUNK_HEAD.size
+        compression = c.string()
+        clen = c.u64()
+        if c.pos + clen > len(body):
+            raise BagError('chunk data runs past its record')
+        raw = _decompress(compression, body[c.pos:c.pos + clen], size)
+        if len(raw) != size:
+            raise BagError(f'chunk size {len(raw)} != {size}')
+        mv = memoryview(raw)
+        unpack_rec = _REC.unpack_from
+        unpack_msg = _MSG_BODY.unpack_from
+        for o in picked:
+            if o + 31 > size:
+                raise BagError('message index points past the end of its chunk')
+            op, n = unpack_rec(raw, o)
+            if op != OP_MESSAGE or o + 9 + n > size:
+                raise BagError('message index does not point at a message record')
+            cid, _, t, _ = unpack_msg(raw, o + 9)
+            yield cid, t, mv[o + 31:o + 9 + n]
 
     def _scan_messages(self, channel_ids):
         f = self._f

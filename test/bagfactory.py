@@ -246,3 +246,75 @@ def expected_counts(spec: Spec) -> dict[str, int]:
     for topic, (_, items) in spec.extra_topics.items():
         out[topic] = len(items)
     return out
+
+
+def write_fast_run_bag(path: Path, scenario) -> dict:
+    """A bag with the full topic set of a formation run of ``scenario`` (every step of
+    every per-step topic, broadcasts every 25 steps, thruster messages every step), written
+    fast with the project's BagWriter: each topic's CDR is serialized once and only the
+    header stamp and the status ``step`` are patched per step. Values are constant, so it
+    is for timing and bookkeeping, not for numbers. Returns the expected per-topic counts.
+    """
+    import struct
+
+    from auv_sim.bag import BagWriter
+
+    T = TS.types
+    n = scenario.steps
+    dt_ns = int(round(scenario.dt * 1e9))
+    names = [v.name for v in scenario.vehicles]
+    followers = [v.name for v in scenario.vehicles if v.is_follower]
+    sentinel = struct.pack('<d', -12345.678)
+    spec = Spec(dt=scenario.dt, duration=scenario.duration, followers=tuple(followers))
+    templates = {}  # topic -> (msgtype, bytes, step offset or None, every)
+
+    def add(topic, msgtype, msg, step_offset=False, every=1):
+        data = bytes(TS.serialize_cdr(msg, msgtype))
+        off = data.find(sentinel) if step_offset else None
+        templates[topic] = (msgtype, bytearray(data), off, every)
+
+    add('/clock', 'rosgraph_msgs/msg/Clock', T['rosgraph_msgs/msg/Clock'](clock=_stamp(0)))
+    for v in names:
+        add(f'/{v}/odom', 'nav_msgs/msg/Odometry', odom(spec, v, 0))
+        w = T['geometry_msgs/msg/WrenchStamped'](header=_header(0, f'{v}/base_link'),
+                                                wrench=T['geometry_msgs/msg/Wrench'](force=_vec(0.1), torque=_vec(0, 0, 0.01)))
+        add(f'/{v}/thruster/surge_force', 'geometry_msgs/msg/WrenchStamped', w)
+        add(f'/{v}/thruster/yaw_moment', 'geometry_msgs/msg/WrenchStamped', w)
+        add(f'/sim/{v}_controller/status', 'sensor_msgs/msg/JointState',
+            joint_state(spec, 0, CONTROLLER_NAMES, [-12345.678] + [0.0] * 14), step_offset=True)
+    lx, ly, lpsi = state_of(spec, 'leader', 0)[:3]
+    for f in followers:
+        add(f'/{f}/sonar/leader_pose', 'geometry_msgs/msg/PoseStamped',
+            T['geometry_msgs/msg/PoseStamped'](header=_header(0), pose=_pose(lx, ly, lpsi)))
+        add(f'/sim/{f}_guidance/status', 'sensor_msgs/msg/JointState',
+            joint_state(spec, 0, GUIDANCE_NAMES, [-12345.678] + [0.0] * 12), step_offset=True)
+        pt = T['trajectory_msgs/msg/MultiDOFJointTrajectoryPoint'](
+            transforms=[T['geometry_msgs/msg/Transform'](translation=_vec(), rotation=_quat(0))],
+            velocities=[T['geometry_msgs/msg/Twist'](linear=_vec(1.0), angular=_vec())],
+            accelerations=[T['geometry_msgs/msg/Twist'](linear=_vec(), angular=_vec())],
+            time_from_start=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0))
+        add(f'/{f}/reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+            T['trajectory_msgs/msg/MultiDOFJointTrajectory'](header=_header(0), joint_names=[f], points=[pt]))
+    add('/sim/leader_broadcaster/status', 'sensor_msgs/msg/JointState',
+        joint_state(spec, 0, BROADCASTER_NAMES, [-12345.678, 0, 0, 1.0, 0.0, 0.0]), step_offset=True)
+    add('/formation/leader_velocity', 'geometry_msgs/msg/TwistStamped',
+        T['geometry_msgs/msg/TwistStamped'](header=_header(0, 'leader/base_link'),
+                                           twist=T['geometry_msgs/msg/Twist'](linear=_vec(1.0), angular=_vec())),
+        every=25)
+    counts = {}
+    stamp = struct.Struct('<iI')
+    dbl = struct.Struct('<d')
+    with BagWriter(path) as bag:
+        chans = {t: bag.add_topic(t, mt) for t, (mt, *_rest) in templates.items()}
+        items = [(chans[t], buf, off, every, t) for t, (_, buf, off, every) in templates.items()]
+        for k in range(n + 1):
+            ns = k * dt_ns
+            for cid, buf, off, every, t in items:
+                if k % every:
+                    continue
+                stamp.pack_into(buf, 4, ns // 1_000_000_000, ns % 1_000_000_000)
+                if off is not None:
+                    dbl.pack_into(buf, off, float(k))
+                bag.write(cid, ns, bytes(buf))
+                counts[t] = counts.get(t, 0) + 1
+    return counts
