@@ -43,7 +43,7 @@ setup(
         ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=install_requires,
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'colcon-common-extensions']},
     python_requires='>=3.10',
     zip_safe=True,
     maintainer='auv_etc maintainers',
