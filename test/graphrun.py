@@ -1,0 +1,60 @@
+"""Run ``auv-etc run`` as a child process for tests (no rclpy import)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def launcher_argv(scenario: str, out: Path, *overrides: str, extra=()) -> list[str]:
+    argv = [sys.executable, '-m', 'auv_sim.cli', 'run', scenario, '--out', str(out), '--json',
+            '--quiet']
+    for o in overrides:
+        argv += ['--set', o]
+    return argv + list(extra)
+
+
+def env() -> dict:
+    e = dict(os.environ)
+    e['PYTHONPATH'] = os.pathsep.join([str(REPO)] + [p for p in e.get('PYTHONPATH', '')
+                                                     .split(os.pathsep) if p])
+    return e
+
+
+def start(scenario: str, out: Path, *overrides: str, extra=()) -> subprocess.Popen:
+    return subprocess.Popen(launcher_argv(scenario, out, *overrides, extra=extra),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env(), cwd=str(REPO), start_new_session=True)
+
+
+def finish(proc: subprocess.Popen, timeout: float = 600) -> dict:
+    out, err = proc.communicate(timeout=timeout)
+    if proc.returncode != 0:
+        raise AssertionError(f'auv-etc run exited {proc.returncode}:\n{err[-4000:]}')
+    return json.loads(out)
+
+
+def run(scenario: str, out: Path, *overrides: str, extra=(), timeout: float = 600) -> dict:
+    return finish(start(scenario, out, *overrides, extra=extra), timeout)
+
+
+def processes_mentioning(text: str) -> list[int]:
+    """PIDs whose command line contains ``text`` (e.g. a run folder)."""
+    out = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+            stat = (entry / 'stat').read_text()
+        except OSError:
+            continue
+        if stat[stat.rfind(')') + 2:].startswith('Z'):
+            continue
+        if text in cmd and entry.name != str(os.getpid()):
+            out.append(int(entry.name))
+    return out

@@ -1,0 +1,159 @@
+"""The ROS 2 graph (real processes, own leased domain per run) against the in-process engine.
+
+Every preset runs shortened (``duration=10``) through ``auv-etc run``; formation_etc also
+runs full length (400 s, 40 001 steps). Graph and engine must give equal trigger and
+broadcast counts (the very same event steps) and final states within 1e-6; the number of
+leader-velocity messages must be the same as published, as received by each follower and
+as found in the bag; two runs at once must each give what one gives alone.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import graphrun  # noqa: E402
+
+from auv_sim.bag import open_bag  # noqa: E402
+from auv_sim.bag_record import record_from_bag  # noqa: E402
+from auv_sim.engine import run_scenario  # noqa: E402
+from auv_sim.scenario import load_scenario  # noqa: E402
+
+PRESETS = ['stabilize', 'track', 'stabilize_etc', 'track_etc', 'formation', 'formation_etc']
+SHORT = 'duration=10'
+TOL = 1e-6
+
+
+def compare(scenario, bag_dir: Path) -> None:
+    """Graph (read from the bag) == engine: events, broadcasts, final states."""
+    engine = run_scenario(scenario)
+    graph = record_from_bag(bag_dir)
+    assert graph.steps == engine.steps
+    for name, ev in engine.vehicles.items():
+        gv = graph.vehicles[name]
+        assert gv.state.shape == ev.state.shape
+        for ch in ev.events:
+            np.testing.assert_array_equal(gv.events[ch], ev.events[ch],
+                                          err_msg=f'{name} {ch} event steps')
+        np.testing.assert_allclose(gv.state[-1], ev.state[-1], rtol=0, atol=TOL,
+                                   err_msg=f'{name} final state')
+        # the whole run, not just the end
+        np.testing.assert_allclose(gv.state, ev.state, rtol=0, atol=TOL)
+        np.testing.assert_allclose(gv.tau_held, ev.tau_held, rtol=0, atol=TOL)
+    if engine.formation is not None:
+        ef, gf = engine.formation, graph.formation
+        np.testing.assert_array_equal(gf.broadcast_steps, ef.broadcast_steps)
+        np.testing.assert_array_equal(gf.broadcast_values, ef.broadcast_values)
+        for f, link in ef.followers.items():
+            np.testing.assert_array_equal(gf.followers[f].received_steps, link.received_steps)
+            np.testing.assert_allclose(gf.followers[f].leader_velocity_used,
+                                       link.leader_velocity_used, rtol=0, atol=0)
+        counts = graph.meta['leader_velocity_counts']
+        published = len(ef.broadcast_steps)
+        assert counts['published'] == counts['in_bag'] == published
+        assert counts['received'] == {f: published for f in ef.followers}
+
+
+@pytest.fixture(scope='module')
+def runs(tmp_path_factory):
+    """Runs shared by the tests of this module: name -> (summary JSON, run folder)."""
+    cache = {}
+
+    def get(name, *overrides, composed=False):
+        key = (name, overrides, composed)
+        if key not in cache:
+            out = tmp_path_factory.mktemp(name) / 'run'
+            extra = ['--composed'] if composed else []
+            cache[key] = (graphrun.run(name, out, *overrides, extra=extra), out)
+        return cache[key]
+    return get
+
+
+@pytest.mark.parametrize('preset', PRESETS)
+def test_graph_matches_engine(runs, preset):
+    summary, out = runs(preset, SHORT)
+    scenario = load_scenario(preset, [SHORT])
+    compare(scenario, out / 'bag')
+    graph = summary['graph']
+    assert Path(graph['bag']).is_dir() and graph['bag_bytes'] > 0
+    assert (out / 'bag' / 'metadata.yaml').is_file()
+    for node in ('plant', 'recorder'):
+        assert (out / 'logs' / f'{node}.log').is_file()
+    # the summary printed from the bag is the engine's summary
+    from auv_sim.summary import summarize
+
+    engine_summary = summarize(run_scenario(scenario))
+    flat_engine, flat_graph = _flat(engine_summary), _flat(summary)
+    for key, value in flat_engine.items():
+        if 'saturated_fraction' in key or key.endswith('.bytes'):
+            continue   # limits / serialized bytes: only the graph record knows them
+        assert flat_graph[key] == pytest.approx(value, abs=TOL, nan_ok=True), key
+
+
+def _flat(tree, prefix=''):
+    out = {}
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            out.update(_flat(v, f'{prefix}.{k}'))
+    elif isinstance(tree, list):
+        for i, v in enumerate(tree):
+            out.update(_flat(v, f'{prefix}[{i}]'))
+    else:
+        out[prefix] = tree
+    return out
+
+
+def test_bag_counts_are_the_message_counts(runs):
+    summary, out = runs('formation_etc', SHORT)
+    scenario = load_scenario('formation_etc', [SHORT])
+    n = scenario.steps + 1
+    with open_bag(out / 'bag') as bag:
+        assert bag.complete
+        counts = bag.counts()
+        for v in ('leader', 'follower_1', 'follower_2'):
+            assert counts[f'/{v}/odom'] == n
+            assert counts[f'/sim/{v}_controller/status'] == n + 1     # + the step -1 hello
+        assert counts['/clock'] == n
+        lv = summary['graph']['leader_velocity_counts']
+        assert counts['/formation/leader_velocity'] == lv['published'] == lv['in_bag']
+        assert set(lv['received'].values()) == {lv['published']}
+        for topic in counts:
+            assert bag.topics[topic].offered_qos_profiles, topic
+            assert bag.topics[topic].type_hash.startswith('RIHS01_'), topic
+
+
+def test_composed_matches_engine(runs):
+    _, out = runs('formation_etc', SHORT, composed=True)
+    compare(load_scenario('formation_etc', [SHORT]), out / 'bag')
+
+
+def test_two_concurrent_runs_give_what_one_gives_alone(runs, tmp_path):
+    alone, alone_dir = runs('formation_etc', SHORT)
+    procs = [graphrun.start('formation_etc', tmp_path / f'run{i}', SHORT) for i in range(2)]
+    results = [graphrun.finish(p) for p in procs]
+    assert results[0]['graph']['domain_id'] != results[1]['graph']['domain_id']
+    ref = record_from_bag(alone_dir / 'bag')
+    with open_bag(alone_dir / 'bag') as bag:
+        ref_counts = bag.counts()
+    for i, result in enumerate(results):
+        bag_dir = tmp_path / f'run{i}' / 'bag'
+        with open_bag(bag_dir) as bag:
+            assert bag.counts() == ref_counts
+        rec = record_from_bag(bag_dir)
+        for name, v in ref.vehicles.items():
+            np.testing.assert_array_equal(rec.vehicles[name].state, v.state)
+            for ch in v.events:
+                np.testing.assert_array_equal(rec.vehicles[name].events[ch], v.events[ch])
+        assert result['graph']['leader_velocity_counts'] == alone['graph'][
+            'leader_velocity_counts']
+
+
+def test_full_length_formation_etc(tmp_path):
+    out = tmp_path / 'run'
+    summary = graphrun.run('formation_etc', out, timeout=900)
+    compare(load_scenario('formation_etc'), out / 'bag')
+    assert summary['graph']['bag_bytes'] > 0
