@@ -1,0 +1,70 @@
+"""``colcon build`` of a workspace holding this package (colcon-common-extensions from PyPI):
+the node executables land in ``install/auv_etc/lib/auv_etc`` (what ``ros2 run`` starts) and
+the package is registered in the ament index."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+COLCON = Path(sys.executable).parent / 'colcon'
+NODES = ('plant', 'controller', 'leader_broadcaster', 'follower_guidance', 'recorder')
+
+
+def _copy_package(dst: Path) -> None:
+    ignore = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', 'runs',
+                                    '__pycache__', '*.egg-info', '.pytest_cache')
+    shutil.copytree(REPO, dst, ignore=ignore)
+
+
+@pytest.mark.skipif(not COLCON.exists(), reason='colcon-common-extensions not installed '
+                    '(pip install -e .[test])')
+def test_colcon_build_installs_executables_and_ament_index(tmp_path):
+    ws = tmp_path / 'ws'
+    _copy_package(ws / 'src' / 'auv_etc')
+    env = dict(os.environ)
+    env['AUV_ETC_NO_ROS_WHEELS'] = '1'     # the underlay (here: the venv) provides rclpy
+    env['PATH'] = f'{COLCON.parent}{os.pathsep}{env.get("PATH", "")}'
+    result = subprocess.run([str(COLCON), 'build', '--packages-select', 'auv_etc',
+                             '--event-handlers', 'console_direct-'],
+                            cwd=ws, env=env, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    lib = ws / 'install' / 'auv_etc' / 'lib' / 'auv_etc'
+    for node in NODES:
+        exe = lib / node
+        assert exe.is_file() and os.access(exe, os.X_OK), f'{exe} missing'
+    index = (ws / 'install' / 'auv_etc' / 'share' / 'ament_index' / 'resource_index'
+             / 'packages' / 'auv_etc')
+    assert index.is_file()
+    share = ws / 'install' / 'auv_etc' / 'share' / 'auv_etc'
+    assert (share / 'package.xml').is_file()
+    assert (share / 'config' / 'fastdds_localhost.xml').is_file()
+    assert (share / 'launch' / 'formation_etc.launch.py').is_file()
+
+    # the installed executable is the node: it starts, parses --ros-args and reports a
+    # missing scenario parameter (exit 2) instead of an import error
+    run_env = dict(env)
+    site = next((ws / 'install' / 'auv_etc' / 'lib').glob('python3*/site-packages'))
+    run_env['PYTHONPATH'] = os.pathsep.join([str(site), run_env.get('PYTHONPATH', '')])
+    run_env['AMENT_PREFIX_PATH'] = str(ws / 'install' / 'auv_etc')
+    from auv_sim.ros_env import lease_domain, ros_environment
+
+    with lease_domain() as lease:
+        run_env = ros_environment(lease.domain_id, run_env)
+        check = subprocess.run([str(lib / 'plant'), '--ros-args', '-r', '__node:=plant'],
+                               env=run_env, capture_output=True, text=True, timeout=60)
+    assert check.returncode == 2, check.stdout + check.stderr
+    assert 'scenario' in check.stdout + check.stderr
+
+    # the launcher finds executables in <prefix>/lib/auv_etc through AMENT_PREFIX_PATH
+    code = ('import os, sys; sys.executable = "/nonexistent/python";'
+            'from auv_sim.launcher import executable; print(executable("plant")[0])')
+    found = subprocess.run([sys.executable, '-c', code], env=run_env, capture_output=True,
+                           text=True, timeout=60)
+    assert found.returncode == 0, found.stderr
+    assert found.stdout.strip() == str(lib / 'plant')

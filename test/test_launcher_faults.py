@@ -1,0 +1,113 @@
+"""Faults of ``auv-etc run`` with real processes: a node killed mid-run, SIGINT / SIGTERM to
+the launcher, bad input. In every case: the right exit code, the bag readable with its
+metadata, no process of the run left behind."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import graphrun  # noqa: E402
+
+from auv_sim.bag import open_bag  # noqa: E402
+
+
+def wait_for_steps(out: Path, proc, steps: int, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            prog = json.loads((out / 'progress.json').read_text())
+        except (OSError, ValueError):
+            prog = {}
+        if prog.get('started') and prog.get('step', 0) >= steps:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f'launcher exited early ({proc.returncode}):\n'
+                                 f'{proc.stderr.read()[-3000:]}')
+        time.sleep(0.1)
+    raise AssertionError(f'run did not reach step {steps} in {timeout} s')
+
+
+def node_pid(out: Path, node: str) -> int:
+    params = str(out / 'params' / f'{node}.params.yaml')
+    pids = graphrun.processes_mentioning(params)
+    assert len(pids) == 1, (node, pids)
+    return pids[0]
+
+
+def check_bag_and_no_orphans(out: Path, proc) -> None:
+    with open_bag(out / 'bag') as bag:
+        assert bag.has_metadata and bag.complete, bag.describe()
+        counts = bag.counts()
+        assert counts.get('/clock', 0) > 0
+    time.sleep(0.5)
+    assert graphrun.processes_mentioning(str(out)) == []
+    with pytest.raises(ProcessLookupError):
+        os.killpg(proc.pid, 0)
+
+
+def test_killed_node_stops_the_run_and_is_named(tmp_path):
+    out = tmp_path / 'run'
+    proc = graphrun.start('formation_etc', out)
+    try:
+        wait_for_steps(out, proc, 300)
+        os.kill(node_pid(out, 'follower_1_controller'), signal.SIGKILL)
+        killed_at = time.monotonic()
+        _, err = proc.communicate(timeout=90)
+        noticed = time.monotonic() - killed_at
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode not in (0, 130), err
+    assert 'follower_1_controller' in err
+    assert 'exited with code -9' in err
+    assert 'last lines of' in err
+    assert noticed < 60
+    check_bag_and_no_orphans(out, proc)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_to_launcher_exits_130(tmp_path, sig):
+    out = tmp_path / 'run'
+    proc = graphrun.start('formation_etc', out)
+    try:
+        wait_for_steps(out, proc, 200)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert 'interrupted' in err
+    check_bag_and_no_orphans(out, proc)
+
+
+@pytest.mark.parametrize('overrides', [['dt=-1'], ['vehicles.leader.initial_state=[1,2]'],
+                                       ['no_such_key=3']])
+def test_bad_input_fails_before_any_process_starts(tmp_path, overrides):
+    out = tmp_path / 'run'
+    argv = graphrun.launcher_argv('formation_etc', out, *overrides)
+    import subprocess
+
+    result = subprocess.run(argv, capture_output=True, text=True, env=graphrun.env(),
+                            cwd=str(graphrun.REPO), timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert 'invalid scenario' in result.stderr
+    assert not (out / 'logs').exists() and not (out / 'bag').exists()
+
+
+def test_unknown_scenario_exits_2(tmp_path):
+    import subprocess
+
+    result = subprocess.run(graphrun.launcher_argv('no_such_preset', tmp_path / 'run'),
+                            capture_output=True, text=True, env=graphrun.env(),
+                            cwd=str(graphrun.REPO), timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert not (tmp_path / 'run').exists()
