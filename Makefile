@@ -15,7 +15,7 @@ $(STAMP): setup.py package.xml
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/auv-etc sim formation_etc --plots runs/formation_etc/plots
+	$(VENV)/bin/auv-etc run formation_etc --plots runs/formation_etc/plots
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

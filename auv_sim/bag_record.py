@@ -200,7 +200,6 @@ def record_from_bag(path, scenario=None) -> RunRecord:
     dt_ns = ros_params.dt_ns(scenario)
     n = scenario.steps
     rows = n + 1
-    names = [v.name for v in scenario.vehicles]
     with open_bag(path) as bag:
         plan = ros_params.topic_plan(scenario, recording=True)
         _check_topics(bag, [t for t in plan if t.endswith('/odom') or '/sim/' in t])

@@ -22,8 +22,6 @@ from rclpy.executors import ExternalShutdownException
 
 def build_nodes(node_args):
     """Create every node whose section the params files hold; plant last."""
-    from rclpy.parameter import Parameter  # noqa: F401  (rclpy import order)
-
     from auv_control.controller_node import ControllerNode
     from auv_formation.broadcaster_node import BroadcasterNode
     from auv_formation.guidance_node import GuidanceNode
@@ -47,10 +45,6 @@ def build_nodes(node_args):
             nodes.append(GuidanceNode(node.name))
     nodes.append(plant)
     return plant, recorder, nodes
-
-
-class _RecorderPoll:
-    """Lets the FastSpinner drive a recorder like the other nodes (it has no poll())."""
 
 
 def main(args=None) -> int:

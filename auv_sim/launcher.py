@@ -314,17 +314,12 @@ def _run_folder(args, scenario) -> Path:
     return Path('runs') / f'{scenario.name}-{stamp}'
 
 
-def _counts_from_statuses(record, meta) -> dict:
-    return meta.get('leader_velocity_counts', {})
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(argv)
-    except SystemExit as err:
-        return EXIT_OK if err.code in (0, None) and '-h' in argv or '--help' in argv \
-            else EXIT_USAGE
+    except SystemExit as err:   # --help (0) or a usage error (2)
+        return EXIT_OK if err.code in (0, None) else EXIT_USAGE
     from auv_sim.scenario import load_scenario
 
     try:
