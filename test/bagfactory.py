@@ -318,3 +318,24 @@ def write_fast_run_bag(path: Path, scenario) -> dict:
                 bag.write(cid, ns, bytes(buf))
                 counts[t] = counts.get(t, 0) + 1
     return counts
+
+
+def rewrite(src: Path, dst: Path, *, chunk_size: int = 65536, fraction: float | None = None) -> Path:
+    """Copy a bag through the project's BagWriter with small chunks (the recorder's layout);
+    with ``fraction``, keep only that much of the .mcap and drop metadata.yaml, as a
+    recorder killed mid-recording leaves it. Returns ``dst``."""
+    from auv_sim.bag import BagWriter, open_bag
+
+    full = dst.with_name(dst.name + '_full') if fraction is not None else dst
+    with open_bag(src) as bag, BagWriter(full, chunk_size=chunk_size) as w:
+        ids = {name: w.add_topic(name, info.msgtype, offered_qos_profiles=info.offered_qos_profiles,
+                                 type_hash=info.type_hash, msgdef=info.msgdef)
+               for name, info in bag.topics.items()}
+        for topic, t, data in bag.messages():
+            w.write(ids[topic], t, data)
+    if fraction is None:
+        return dst
+    raw = next(full.glob('*.mcap')).read_bytes()
+    dst.mkdir(parents=True)
+    (dst / f'{dst.name}_0.mcap').write_bytes(raw[: int(len(raw) * fraction)])
+    return dst
