@@ -483,7 +483,11 @@ def plot_compare(a: BagReport, b: BagReport, cmp: dict, path: Path) -> Path:
         vb.append(u['updates'][1] or 0)
     x = np.arange(len(labels))
     ax.bar(x - 0.2, va, 0.4, label=la)
-    ax.bar(x + 0.2, vb, 0.4, label=lb)
+    bars = ax.bar(x + 0.2, vb, 0.4, label=lb)
+    for bar, n0, n1 in zip(bars, va, vb):
+        if n0:
+            ax.annotate(f'{100 * (n1 - n0) / n0:+.1f} %', (bar.get_x() + bar.get_width() / 2,
+                        bar.get_height()), ha='center', va='bottom', fontsize=8)
     ax.set_xticks(x, labels, fontsize=8)
     ax.set_ylabel('messages')
     ax.set_yscale('log' if max(va + vb + [1]) > 50 * max(min(va + vb + [1]), 1) else 'linear')
@@ -499,14 +503,19 @@ def plot_compare(a: BagReport, b: BagReport, cmp: dict, path: Path) -> Path:
         labels.append(f'{f}\nformation')
         ea.append(x_ or 0.0)
         eb.append(y_ or 0.0)
-    for v, row in cmp['tracking'].items():
-        x_, y_ = row['final_distance_m']
-        labels.append(f'{v}\nfinal tracking')
-        ea.append(x_ or 0.0)
-        eb.append(y_ or 0.0)
+    if not labels:  # no formation: the tracking error of each vehicle
+        for v, row in cmp['tracking'].items():
+            x_, y_ = row['final_distance_m']
+            labels.append(f'{v}\nfinal tracking')
+            ea.append(x_ or 0.0)
+            eb.append(y_ or 0.0)
     x = np.arange(len(labels))
     ax.bar(x - 0.2, ea, 0.4, label=la)
-    ax.bar(x + 0.2, eb, 0.4, label=lb)
+    bars = ax.bar(x + 0.2, eb, 0.4, label=lb)
+    for bar, e0, e1 in zip(bars, ea, eb):
+        if e0:
+            ax.annotate(f'{100 * (e1 - e0) / e0:+.1f} %', (bar.get_x() + bar.get_width() / 2,
+                        bar.get_height()), ha='center', va='bottom', fontsize=8)
     ax.set_xticks(x, labels, fontsize=8)
     ax.set_ylabel('error [m]')
     ax.set_title('error paid (formation: mean t >= 150 s, else final)')
@@ -520,6 +529,7 @@ def plot_compare(a: BagReport, b: BagReport, cmp: dict, path: Path) -> Path:
                 dist = np.hypot(*(np.asarray(v.state)[:, :2] - np.asarray(link.slot)).T)
                 ax.plot(v.t, dist, style, label=f'{_label(rep)} {f}')
         ax.set_xlabel('t [s]')
+        ax.set_yscale('log')
         ax.set_ylabel('distance to slot [m]')
         ax.set_title('formation error over time')
         ax.legend(fontsize=7)
@@ -532,7 +542,8 @@ def plot_compare(a: BagReport, b: BagReport, cmp: dict, path: Path) -> Path:
 
 
 def _label(rep: BagReport) -> str:
-    return str(rep.data.get('scenario') or rep.path.name)
+    name = rep.data.get('scenario')
+    return str(name) if name else rep.path.name
 
 
 # --------------------------------------------------------------------------- CLI
