@@ -325,3 +325,94 @@ def test_subscribers_that_never_come(rosprocs, bag):
     rp = replay(rosprocs, path, '--wait-for-subscribers', 1, '--wait-timeout', 1.5)
     assert rp.wait(60) == 1
     assert 'only 0 of 1 subscriptions matched' in rp.log()
+
+
+# --------------------------------------------------------------------- QoS, isolation, script
+
+def test_recorded_qos_is_offered(rosprocs, tmp_path, bag):
+    """A topic recorded with TRANSIENT_LOCAL, KEEP_LAST 50 is offered again with that QoS:
+    the recorder of the round trip sees (and writes down) the replay's offer."""
+    from auv_sim.bag import BagWriter, QosProfile
+
+    path, _ = bag
+    special = QosProfile(depth=50, durability='transient_local')
+    src = tmp_path / 'qos'
+    with open_bag(path) as b, BagWriter(src) as w:
+        ids = {n: w.add_topic(n, i.msgtype, offered_qos_profiles=[special] if n == '/leader/odom'
+                              else i.offered_qos_profiles) for n, i in b.topics.items()}
+        for topic, t, data in b.messages(['/leader/odom', '/follower_1/odom']):
+            w.write(ids[topic], t, data)
+    names = ['/follower_1/odom', '/leader/odom']
+    out = tmp_path / 'again'
+    recorder = rosprocs.python(
+        'recorder', 'auv_sim.recorder_node', '--ros-args',
+        '-p', f'topics:={json.dumps(names)}',
+        '-p', f'types:={json.dumps(["nav_msgs/msg/Odometry"] * 2)}', '-p', f'output:={out}',
+        '-p', 'min_publishers:=0')
+    recorder.wait_for_log('recording', 30)
+    rp = replay(rosprocs, src, '--rate', 4, '--topics', *names, '--wait-for-subscribers', 2)
+    assert rp.wait(60) == 0, rp.tail()
+    assert recorder.stop(signal.SIGINT, timeout=30) == 0, recorder.tail()
+    with open_bag(out) as b:
+        odom = b.topics['/leader/odom'].offered_qos_profiles
+        other = b.topics['/follower_1/odom'].offered_qos_profiles
+        assert b.counts() == {'/leader/odom': 61, '/follower_1/odom': 61}
+    # discovery carries reliability and durability (history/depth are not on the wire)
+    assert [(q.reliability, q.durability) for q in odom] == [('reliable', 'transient_local')]
+    assert [(q.reliability, q.durability) for q in other] == [('reliable', 'volatile')]
+
+
+def test_offered_qos_rule():
+    from auv_sim.bag import QosProfile
+    from auv_sim.replay import offered_qos
+
+    default = QosProfile()
+    assert offered_qos([]) == default
+    be = QosProfile(reliability='best_effort', depth=5)
+    assert offered_qos([be, be]) == be
+    # mixed offers on one topic: the project default, as rosbag2 falls back to its own
+    assert offered_qos([be, QosProfile()]) == default
+    # history/depth differences do not matter for compatibility: the first offer is kept
+    assert offered_qos([QosProfile(depth=7), QosProfile(depth=9)]).depth == 7
+    assert offered_qos([QosProfile(reliability='unknown')]) == default
+
+
+def test_localhost_only_by_default(rosprocs, tmp_path, bag):
+    """Even started without the project's profile in its environment, the replay process
+    applies it: every socket it opens binds loopback."""
+    from test_isolation import process_sockets
+
+    path, _ = bag
+    env = {'FASTRTPS_DEFAULT_PROFILES_FILE': '', 'FASTDDS_DEFAULT_PROFILES_FILE': '',
+           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
+    out = tmp_path / 'l.json'
+    lis = listen(rosprocs, out, {'/leader/odom': 'nav_msgs/msg/Odometry'}, expect=61)
+    rp = replay(rosprocs, path, '--loop', '--rate', 4, '--topics', '/leader/odom',
+                '--wait-for-subscribers', 1, env_extra=env)
+    received(lis, out)  # it talked to a loopback-only listener
+    assert rp.alive()
+    sockets = process_sockets(rp.pid)
+    assert [s for s in sockets if s[0] == 'udp'], sockets
+    bad = [s for s in sockets if s[1] not in ('127.0.0.1', '::1', '::ffff:127.0.0.1')]
+    assert not bad, bad
+    rp.send_signal(signal.SIGINT)
+    assert rp.wait(20) == 130
+
+
+def test_replay_console_script(rosprocs, tmp_path, bag):
+    """The ``replay`` executable (setup.py, what ``ros2 run auv_etc replay`` starts) takes
+    the same options, plus --ros-args."""
+    path, _ = bag
+    script = str(Path(sys.executable).with_name('replay'))
+    out = tmp_path / 's.json'
+    lis = listen(rosprocs, out, {'/formation/leader_velocity': 'geometry_msgs/msg/TwistStamped'},
+                 expect=13)
+    rp = rosprocs.start('script', [script, str(path), '--rate', '4', '--topics',
+                                   '/formation/leader_velocity', '--wait-for-subscribers', '1',
+                                   '--ros-args', '--log-level', 'warn'])
+    assert rp.wait(60) == 0, rp.tail()
+    assert len(received(lis, out)) == 13
+    assert 'replay done' not in rp.log()  # --log-level warn reached rclpy
+    proc = subprocess.run([script, str(tmp_path / 'nope')], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2 and 'no such file' in proc.stderr
