@@ -123,6 +123,7 @@ class ScheduledReference:
         self._k = 0
         self._state = (x, y, p, 0.0)
         self._seg = 0
+        self._last_k, self._last_speeds = -1, (0.0, 0.0)
 
     def speeds(self, k: int) -> tuple[float, float]:
         """(u_d, r_d) held over [t_k, t_{k+1}) (m/s, rad/s)."""
@@ -154,11 +155,15 @@ class ScheduledReference:
         if k < self._k:
             self._reset()
         b, c, dt = self.b, self.c, self.dt
-        while self._k < k:
-            u_d, r_d = self._speeds_fast(self._k)
+        kk = self._k
+        while kk < k:
+            # the speeds of step kk were looked up when at(kk) was asked (the usual case)
+            u_d, r_d = (self._last_speeds if kk == self._last_k else self._speeds_fast(kk))
             x, y, p, v = self._state
             self._state = _rk4_reference(x, y, p, v, u_d, r_d, dt, b, c)
-            self._k += 1
+            kk += 1
+            self._k = kk
         u_d, r_d = self._speeds_fast(k)
+        self._last_k, self._last_speeds = k, (u_d, r_d)
         x, y, p, v = self._state
         return Reference(x, y, p, u_d, v, r_d, 0.0, -c * u_d * r_d - b * v, 0.0)

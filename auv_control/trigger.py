@@ -191,18 +191,41 @@ class RelativeTrigger(Trigger):
         return self.held, fired
 
     def update2(self, k, v0, v1):
-        """Two-channel fast path of :meth:`update` (same tests, same arithmetic)."""
-        self._check_k(k)
+        """Two-channel fast path of :meth:`update`: the tests of :meth:`_test` and the
+        bookkeeping of :meth:`_fire`, inlined (same comparisons, same arithmetic)."""
+        kp = self._k_prev
+        if kp is not None and k <= kp:
+            self._check_k(k)                  # raises
+        self._k_prev = k
         h0, h1 = self.held
-        f0 = self._test(k, 0, v0)
-        f1 = self._test(k, 1, v1)
-        if f0:
-            h0 = v0
-            self._fire(k, 0)
-        if f1:
-            h1 = v1
-            self._fire(k, 1)
-        self.held = (h0, h1)
+        last = self._last
+        l0, l1 = last
+        C0, C1 = self.C
+        D0, D1 = self.D
+        ms = self.min_steps
+        if l0 is None:
+            f0 = True                         # t_{i,0} = 0: the first step always fires
+        elif k - l0 < ms:
+            f0 = False
+        else:
+            f0 = abs(v0 - h0) >= C0 * abs(h0) + D0
+        if l1 is None:
+            f1 = True
+        elif k - l1 < ms:
+            f1 = False
+        else:
+            f1 = abs(v1 - h1) >= C1 * abs(h1) + D1
+        if f0 or f1:
+            ev = self.events
+            if f0:
+                h0 = v0
+                ev[0].append(k)
+                last[0] = k
+            if f1:
+                h1 = v1
+                ev[1].append(k)
+                last[1] = k
+            self.held = (h0, h1)
         return h0, h1, f0, f1
 
 
@@ -216,7 +239,10 @@ class JointTrigger(RelativeTrigger):
     kind = 'joint'
 
     def update(self, k, values):
-        self._check_k(k)
+        kp = self._k_prev
+        if kp is not None and k <= kp:
+            self._check_k(k)                  # raises
+        self._k_prev = k
         last = self._last[0]
         if last is None:
             fire = True                       # k = 0 (first call) always fires
@@ -231,7 +257,7 @@ class JointTrigger(RelativeTrigger):
                     fire = True
                     break
         if fire:
-            self.held = tuple(float(v) for v in values)
+            self.held = tuple(map(float, values))
             for j in range(self.n):
                 self._fire(k, j)
             return self.held, (True,) * self.n

@@ -19,6 +19,8 @@ it to the last bit.
 """
 from __future__ import annotations
 
+import gc
+from itertools import chain
 from typing import Callable
 
 import numpy as np
@@ -27,8 +29,9 @@ from auv_control.controller import VehicleController
 from auv_formation.broadcaster import LeaderBroadcaster
 from auv_formation.guidance import FollowerGuidance
 from auv_sim.measurement import roundtrip_yaw
-from auv_sim.model import Plant
+from auv_sim.model import Plant, rk4_plant_step
 from auv_sim.record import CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord
+from auv_sim.scenario import scenario_to_dict
 
 #: How often (in steps) the progress callback is called.
 PROGRESS_EVERY = 500
@@ -52,89 +55,117 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     N = scenario.steps
     dt = scenario.dt
     names = [v.name for v in scenario.vehicles]
-    leader = scenario.leader.name
     followers = [v.name for v in scenario.followers]
     plant = Plant.from_scenario(scenario)
     controllers = [VehicleController(scenario, n) for n in names]
-    ctrl_leader = controllers[0]
-    ctrl_followers = controllers[1:]
     formation = scenario.is_formation
     broadcaster = LeaderBroadcaster(scenario) if formation else None
     guidances = [FollowerGuidance(scenario, f) for f in followers]
 
     nv = len(names)
-    # one flat row per vehicle and step: state(6) ref pose(3) error(3) tau_c(2) tau_held(2)
-    rows = [[] for _ in range(nv)]
     nf = len(followers)
-    rec_slot = [[] for _ in range(nf)]
-    rec_used = [[] for _ in range(nf)]
+    n_rows = N + 1
+    # Per vehicle and step, the objects the step produced anyway (no per-step tuple
+    # building): the plant state x_k, the reference tracked (9 fields: Reference or the
+    # follower's reference as received) and the controller's flat output
+    # (tau1, tau2, tau1_hat, tau2_hat, event_u, event_r, x_e, y_e, psi_e).
+    rec_state = [[None] * n_rows for _ in range(nv)]
+    rec_ref = [[None] * n_rows for _ in range(nv)]
+    rec_out = [[None] * n_rows for _ in range(nv)]
+    rec_slot = [[None] * n_rows for _ in range(nf)]
+    rec_used = [None] * n_rows     # leader velocity visible at k (the same for every follower)
     received = []                 # step of each broadcast as received (same for every follower)
     broadcast_values = []
 
-    visible = (0.0, 0.0, 0.0)     # leader velocity the followers can use at this step
-    states = plant.states
-    tau_hat = {}
-    follower_pairs = [(i, names[i], ctrl, guid, rows[i], rec_slot[i - 1], rec_used[i - 1])
-                      for i, ctrl, guid in zip(range(1, nv), ctrl_followers, guidances)]
-    leader_ref = ctrl_leader.reference
-    leader_rows = rows[0]
+    # Plant: the arithmetic of Plant.step (saturate the held command, one RK4 step per
+    # vehicle in scenario order) on a local list of states; written back at the end.
+    p = plant.params
+    a_, b_, c_, d_, kappa_ = p.a, p.b, p.c, p.d, p.kappa
+    t1m, t2m = p.tau1_max, p.tau2_max
+    pdt = plant.dt
+    rk4 = rk4_plant_step
+    states = [plant.states[n] for n in names]
     rt = roundtrip_yaw
-    step_leader = ctrl_leader.step_raw
-    plant_step = plant.step
-    for k in range(N + 1):
-        # 1. measurement (odometry carries psi as a quaternion)
-        meas = []
-        for n in names:
-            s = states[n]
-            meas.append((s[0], s[1], rt(s[2]), s[3], s[4], s[5]))
-        if formation:
-            ml = meas[0]
-            # 2. broadcaster: sampled now, visible from k + 1
-            sent = broadcaster.step(k, ml)
-            sonar = (ml[0], ml[1], ml[2])
-            # 3. guidance, 4. follower controllers (reference psi_d as the topic carries it)
-            for i, n, ctrl, guid, row, slot_rows, used_rows in follower_pairs:
-                mi = meas[i]
-                g = guid.step(k, mi, sonar, visible)
-                slot_rows.append(g.slot)
-                used_rows.append(visible)
-                r = g.reference
-                ref = (r[0], r[1], rt(r[2])) + r[3:]     # Reference fields, as a plain tuple
-                o = ctrl.step_raw(k, mi, ref)
-                tau_hat[n] = (o[2], o[3])
-                row.append(states[n] + (ref[0], ref[1], ref[2], o[6], o[7], o[8],
-                                        o[0], o[1], o[2], o[3]))
-            if sent is not None:
-                broadcast_values.append(sent)
-                if k < N:
-                    received.append(k)
-                visible = sent
-        # 4. leader / single AUV controller, reference from the scenario
-        ref = leader_ref.at(k)
-        o = step_leader(k, meas[0], ref)
-        tau_hat[leader] = (o[2], o[3])
-        leader_rows.append(states[leader] + (ref[0], ref[1], ref[2], o[6], o[7], o[8],
-                                             o[0], o[1], o[2], o[3]))
-        # 5. plant
-        if k < N:
-            plant_step(tau_hat)
-        if progress is not None and (k % PROGRESS_EVERY == 0 or k == N):
-            progress(k, N)
+    leader_at = controllers[0].reference.at
+    step_leader = controllers[0].step_raw
+    rs0, rr0, ro0 = rec_state[0], rec_ref[0], rec_out[0]
+    followers_loop = [(i, controllers[i].step_raw, guidances[i - 1].step, rec_state[i],
+                       rec_ref[i], rec_out[i], rec_slot[i - 1]) for i in range(1, nv)]
+    bstep = broadcaster.step if formation else None
+    visible = (0.0, 0.0, 0.0)     # leader velocity the followers can use at this step
+    vrange = range(nv)
+    # The loop makes no reference cycles; with the cyclic GC on, every collection would walk
+    # the ~10^5 recorded rows again.
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for k in range(n_rows):
+            # 1. measurement (odometry carries psi as a quaternion)
+            s = states[0]
+            ml = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
+            rs0[k] = s
+            if formation:
+                # 2. broadcaster: sampled now, visible from k + 1
+                sent = bstep(k, ml)
+                sonar = (ml[0], ml[1], ml[2])
+                rec_used[k] = visible
+                # 3. guidance, 4. follower controllers (reference psi_d as the topic carries it)
+                for i, ctrl_step, guid_step, rs, rr, ro, rsl in followers_loop:
+                    s = states[i]
+                    rs[k] = s
+                    mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
+                    g = guid_step(k, mi, sonar, visible)
+                    rsl[k] = g[1]
+                    r = g[0]
+                    ref = (r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8])
+                    rr[k] = ref
+                    ro[k] = ctrl_step(k, mi, ref)
+                if sent is not None:
+                    broadcast_values.append(sent)
+                    if k < N:
+                        received.append(k)
+                    visible = sent
+            # 4. leader / single AUV controller, reference from the scenario
+            ref = leader_at(k)
+            rr0[k] = ref
+            ro0[k] = step_leader(k, ml, ref)
+            # 5. plant: sat(tau_hat_k) held over [t_k, t_{k+1})
+            if k < N:
+                for j in vrange:
+                    o = rec_out[j][k]
+                    t1, t2 = o[2], o[3]
+                    t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
+                    t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+                    states[j] = rk4(states[j], t1, t2, pdt, a_, b_, c_, d_, kappa_)
+                if progress is not None and k % PROGRESS_EVERY == 0:
+                    progress(k, N)
+            elif progress is not None:
+                progress(k, N)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+    for j, n in enumerate(names):
+        plant.states[n] = states[j]
+    plant.k += N
 
-    t = np.arange(N + 1, dtype=float) * dt
+    t = np.arange(n_rows, dtype=float) * dt
     vehicles = {}
     for i, (n, ctrl) in enumerate(zip(names, controllers)):
         trig = ctrl.trigger
-        m = np.array(rows[i], dtype=float)
+        out = _matrix(rec_out[i], 9)
         vehicles[n] = VehicleRecord(
-            name=n, t=t, state=m[:, 0:6], reference=m[:, 6:9], error=m[:, 9:12],
-            tau_continuous=m[:, 12:14], tau_held=m[:, 14:16],
+            name=n, t=t, state=_matrix(rec_state[i], 6),
+            reference=np.ascontiguousarray(_matrix(rec_ref[i], 9)[:, 0:3]),
+            error=np.ascontiguousarray(out[:, 6:9]),
+            tau_continuous=np.ascontiguousarray(out[:, 0:2]),
+            tau_held=np.ascontiguousarray(out[:, 2:4]),
             events={ch: trig.event_steps(j) for j, ch in enumerate(CHANNELS)},
             actuator_trigger=trig.is_event_triggered)
     formation_record = None
     if formation:
-        links = {f: FollowerLink(slot=np.array(rec_slot[j], dtype=float),
-                                 leader_velocity_used=np.array(rec_used[j], dtype=float),
+        used = _matrix(rec_used, 3)
+        links = {f: FollowerLink(slot=_matrix(rec_slot[j], 2),
+                                 leader_velocity_used=used.copy(),
                                  received_steps=np.asarray(received, dtype=int))
                  for j, f in enumerate(followers)}
         formation_record = FormationRecord(
@@ -142,6 +173,17 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
             broadcast_values=np.array(broadcast_values, dtype=float).reshape(-1, 3),
             communication_trigger=broadcaster.trigger.is_event_triggered,
             followers=links)
+    meta = {'engine': 'in-process', 'steps': N,
+            'limits': {'surge_force_limit': float(scenario.limits.surge_force_limit),
+                       'yaw_moment_limit': float(scenario.limits.yaw_moment_limit)},
+            'scenario': scenario_to_dict(scenario), 'source': scenario.source}
+    if scenario.reference.goal is not None:
+        meta['goal'] = [float(g) for g in scenario.reference.goal]
     return RunRecord(scenario=scenario.name, dt=dt, duration=scenario.duration,
-                     vehicles=vehicles, formation=formation_record,
-                     meta={'engine': 'in-process', 'steps': N})
+                     vehicles=vehicles, formation=formation_record, meta=meta)
+
+
+def _matrix(rows, width: int) -> np.ndarray:
+    """Rows of equal-length float sequences -> float64 array of shape (len(rows), width)."""
+    return np.fromiter(chain.from_iterable(rows), dtype=float,
+                       count=len(rows) * width).reshape(len(rows), width)

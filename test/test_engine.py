@@ -35,9 +35,19 @@ def test_stabilization_etc_counts(runs, channel, thesis):
 
 @pytest.mark.parametrize('channel,thesis', [
     ('tau_u', 774),
+    # Why -35 %: tau_r events are set by the initial transient (0-50 s: ~150 of ~294; the
+    # circle gives ~6 per 25 s and the longest interval 12.9 s vs the thesis's 12.79 s), and
+    # the transient depends on the reference start, which the thesis never states: starts
+    # (0,0,0) / (0,0,0.7) / (15,15,0) / (-10,0,0) give 294 / 300 / 314 / 389 at dt 0.01.
+    # Ruled out (no effect or wrong direction/magnitude): saturation before the trigger
+    # (the tracking commands never reach the limits), m33 * tau2 in the trigger (D -> 0:
+    # ~1660), relative threshold on |tau| instead of |tau_hat| (302), strict '>' (294),
+    # one-sided Delta as (97) prints it (60), an rdot_d impulse at the 100 s switch (285),
+    # psi wrapping (|psi - psi_d| <= 0.7 throughout), the auxiliary-state discretization
+    # (counts flat in dt: 292 / 294 / 282 at 0.005 / 0.01 / 0.02).
     pytest.param('tau_r', 454, marks=pytest.mark.xfail(
         strict=True, reason='we count ~290 tau_r updates at every dt in 0.005-0.02 s '
-                            '(-35 %); see the report / README reproduction note')),
+                            '(-35 %); depends on the unstated reference start (see comment)')),
 ])
 def test_tracking_etc_counts(runs, channel, thesis):
     sc, rec = runs('track_etc')
