@@ -51,6 +51,7 @@ STARTUP_TIMEOUT = 120.0   # s until step 0
 STALL_TIMEOUT = 60.0      # s without a new step
 STOP_TIMEOUT = 20.0       # s a node gets to exit after SIGINT
 RECORDER_STOP_TIMEOUT = 60.0
+RECORDER_QUEUE_DEPTH = 100_000   # recorder's KEEP_LAST reader depth (see GraphRun)
 
 
 class LaunchError(AuvEtcError):
@@ -187,7 +188,12 @@ class GraphRun:
         self.nodes = ros_params.graph_nodes(scenario, recording=True)
         plan = ros_params.topic_plan(scenario, recording=True)
         extra = {'plant': {'progress_file': str(self.progress_file)},
+                 # The recorder takes ~20 messages a step; on a loaded machine it can fall
+                 # behind by more than the design's KEEP_LAST 1000, and its reader history
+                 # would then drop the oldest unread sample. A deeper reader queue (depth
+                 # is not part of QoS matching) keeps every message.
                  'recorder': {'output': str(self.bag_dir), 'min_publishers': 1,
+                              'qos_depth': RECORDER_QUEUE_DEPTH,
                               'types': [t.type for t in plan.values()]}}
         self.params = ros_params.write_params_files(scenario, self.run_dir / 'params',
                                                     recording=True, extra=extra)
