@@ -20,7 +20,10 @@ run: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
+reproduce: $(STAMP)
+	$(PY) bench/reproduce.py --dt 0.01 0.005 0.02 --write-readme
+
 bench: $(STAMP)
 	$(PY) bench/bench_engine.py
 
-.PHONY: venv run test bench
+.PHONY: venv run test bench reproduce
