@@ -177,7 +177,7 @@ class GraphRun:
         from auv_sim import ros_params
 
         self.scenario = scenario
-        self.run_dir = Path(run_dir)
+        self.run_dir = Path(run_dir).resolve()  # nodes run with cwd = run_dir
         self.domain_id = domain_id
         self.composed = composed
         self.via_ros2_run = via_ros2_run
@@ -315,9 +315,9 @@ class GraphRun:
 
 def _run_folder(args, scenario) -> Path:
     if args.out:
-        return Path(args.out)
+        return Path(args.out).resolve()
     stamp = time.strftime('%Y%m%d-%H%M%S')
-    return Path('runs') / f'{scenario.name}-{stamp}'
+    return (Path("runs") / f"{scenario.name}-{stamp}").resolve()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import sys
+import subprocess
 import time
 from pathlib import Path
 
@@ -111,3 +112,17 @@ def test_unknown_scenario_exits_2(tmp_path):
                             cwd=str(graphrun.REPO), timeout=60)
     assert result.returncode == 2, result.stderr
     assert not (tmp_path / 'run').exists()
+
+
+def test_relative_run_folder_from_another_cwd(tmp_path):
+    """`make run` uses the default relative ``runs/`` folder: the nodes (started with the
+    run folder as their cwd) must still find their params files and write the bag."""
+    argv = [sys.executable, '-m', 'auv_sim.cli', 'run', 'track_etc', '--set', 'duration=1',
+            '--json', '--quiet']
+    proc = subprocess.run(argv, cwd=str(tmp_path), env=graphrun.env(), capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads(proc.stdout)
+    bag = Path(summary['graph']['bag'])
+    assert bag.is_absolute() and bag.is_relative_to(tmp_path / 'runs')
+    assert open_bag(bag).counts()['/auv/odom'] == 101
