@@ -12,7 +12,7 @@ Layout written (what ``ros2 bag record -s mcap`` with zstd chunk compression wri
 - ``<dir>/<dir name>_0.mcap``: MCAP profile ``ros2``; one schema per type (encoding
   ``ros2msg``, the concatenated message definition), one channel per topic (encoding ``cdr``,
   metadata ``offered_qos_profiles`` and ``topic_type_hash``); zstd-compressed chunks with
-  CRCs, message indexes, summary (schemas, channels, chunk indexes, statistics), summary
+  CRCs, message indexes (``message_index=False`` leaves them out), summary (schemas, channels, chunk indexes, statistics), summary
   offsets, footer; a ``rosbag2`` metadata record as rosbag2 writes it.
 
 Schemas and channels are written to the file (outside chunks) as soon as a topic is added,
@@ -281,10 +281,19 @@ class BagWriter:
         zstd level.
     ros_distro : str
         Written to metadata.yaml.
+    message_index : bool
+        Write a Message Index record per channel after each chunk (16 bytes a message,
+        a third of a formation bag). The MCAP spec makes them optional, and this module's
+        reader and the mcap C++ reader do without them (they scan the chunks the chunk
+        indexes list), but rosbags' reader counts a chunk's messages from its message
+        indexes and skips chunks without them (it reads no message at all), and
+        Foxglove's indexed reader (``@mcap/core`` ``ChunkCursor``) refuses a chunk index
+        without message indexes. So the default, and the recorder, keep them.
     """
 
     def __init__(self, path, *, chunk_size: int = 4 * 2**20, compression: str = 'zstd',
-                 compression_level: int = 3, ros_distro: str = 'jazzy') -> None:
+                 compression_level: int = 3, ros_distro: str = 'jazzy',
+                 message_index: bool = True) -> None:
         if compression not in ('zstd', ''):
             raise BagError(f'unsupported chunk compression {compression!r}: zstd or none')
         if chunk_size < 1024:
@@ -301,6 +310,7 @@ class BagWriter:
         self.chunk_size = int(chunk_size)
         self.compression = compression
         self.ros_distro = ros_distro
+        self.message_index = bool(message_index)
         self._compressor = zstandard.ZstdCompressor(level=compression_level) if compression else None
         self._file = open(self.mcap_path, 'xb')
         self._file.write(MCAP_MAGIC)
@@ -380,10 +390,11 @@ class BagWriter:
         """Append one message (raw CDR bytes) with log time ``log_time`` ns (hot path)."""
         buf = self._buf
         try:
-            self._index[channel_id].extend((log_time, len(buf)))
+            topic = self._topics[channel_id]
         except KeyError as err:
             raise BagError(f'unknown channel id {channel_id}') from err
-        topic = self._topics[channel_id]
+        if self.message_index:
+            self._index[channel_id].extend((log_time, len(buf)))
         topic.count += 1
         size = len(data)
         topic.bytes += size
@@ -924,6 +935,10 @@ class _McapFile:
         """Sorted record offsets (in the decompressed chunk) of the wanted channels, from
         the chunk's message indexes; ``None`` when the index is unusable (then scan)."""
         mi, mi_length = self._chunk_mi[offset]
+        if not mi:
+            # no message indexes (optional in MCAP: BagWriter(message_index=False), the
+            # mcap writers' noMessageIndex): which channels the chunk holds is unknown
+            return None
         wanted = [cid for cid in channel_ids if cid in mi]
         if not wanted:
             return []

@@ -18,10 +18,19 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
 ``drain_quiet`` (double, 0.5) / ``drain_max`` (double, 10.0)
     On SIGINT/SIGTERM: keep taking messages until none arrived for ``drain_quiet`` s
     (at most ``drain_max`` s), then close the bag.
-``chunk_size`` (int, 4 MiB) / ``compression_level`` (int, 3)
-    MCAP chunking and zstd level.
-``executor`` (string, ``events``)
-    ``events`` (rclpy's C++ EventsExecutor: much lower per-message overhead) or ``single``.
+``chunk_size`` (int, 4 MiB) / ``compression_level`` (int, 6)
+    MCAP chunking and zstd level. On a 400 s formation_etc bag (211 MB of records), level
+    6 gives 20.8 MB of chunks for 1.2 s of CPU, level 3 23.1 MB for 0.4 s; 9 gains only
+    0.2 MB more. Message indexes stay on (see :class:`auv_sim.bag.BagWriter`).
+``executor`` (string, ``poll``)
+    ``poll`` (default): every ``poll_period`` s take everything queued on every
+    subscription, then sleep; the recorder is not on the lockstep's critical path, and
+    sleeping instead of waiting on a wait set spares the ~20 thread wake-ups a step that
+    an executor needs (one per message). ``events`` (rclpy's C++ EventsExecutor) or
+    ``single`` (rclpy's SingleThreadedExecutor) wake on every message.
+``poll_period`` (double, 0.005)
+    s, for ``executor: poll``. Messages wait in the subscriptions' queues meanwhile
+    (depth ``qos_depth``: the launcher gives 100000, i.e. many seconds of a run).
 
 Readiness (design.md start rule): once every subscription exists and has matched
 ``min_publishers`` publishers (and the status publisher ``status_subscribers``
@@ -105,8 +114,9 @@ class Recorder(Node):
         self.drain_quiet = self.declare_parameter('drain_quiet', 0.5).value
         self.drain_max = self.declare_parameter('drain_max', 10.0).value
         chunk_size = self.declare_parameter('chunk_size', 4 * 2**20).value
-        level = self.declare_parameter('compression_level', 3).value
-        self.executor_kind = self.declare_parameter('executor', 'events').value
+        level = self.declare_parameter('compression_level', 6).value
+        self.executor_kind = self.declare_parameter('executor', 'poll').value
+        self.poll_period = float(self.declare_parameter('poll_period', 0.005).value)
         self.topics = [t for t in topics if t]
         if not self.topics:
             raise BagError('recorder: parameter "topics" is empty')
@@ -155,7 +165,6 @@ class Recorder(Node):
                 cid = node._add_channel(topic)
             sec, nsec = (little if data[1] & 1 else big)(data, 4)
             write(cid, sec * 1_000_000_000 + nsec, data)
-            node.last_message = time.monotonic()
 
         return callback
 
@@ -230,7 +239,44 @@ class _Stop:
         return self.count > 0
 
 
-def _make_executor(kind: str):
+class _PollSpinner:
+    """``spin_once``: take every queued message of every subscription (callbacks called
+    directly), then sleep ``period`` (at most ``timeout_sec``). The node's readiness
+    check (its timer) runs every 50 ms."""
+
+    def __init__(self, node: 'Recorder', period: float) -> None:
+        self.node = node
+        self.period = max(period, 0.0005)
+        self._next_tick = 0.0
+
+    def add_node(self, node) -> None:
+        self.node = node
+
+    def spin_once(self, timeout_sec: float = 0.1) -> None:
+        node = self.node
+        now = time.monotonic()
+        if now >= self._next_tick:
+            self._next_tick = now + 0.05
+            node._tick()
+        if not node.context.ok():
+            raise ExternalShutdownException()
+        taken = 0
+        for sub in list(node.subscriptions):
+            take = sub.handle.take_message
+            msg_type, raw, callback = sub.msg_type, sub.raw, sub.callback
+            while True:
+                got = take(msg_type, raw)
+                if got is None:
+                    break
+                callback(got[0])
+                taken += 1
+        if taken < 1000:    # (else: more is queued than usual; take it at once)
+            time.sleep(min(self.period, timeout_sec))
+
+
+def _make_executor(kind: str, node=None):
+    if kind == 'poll' and node is not None:
+        return _PollSpinner(node, node.poll_period)
     if kind == 'events':
         try:
             from rclpy.experimental import EventsExecutor
@@ -250,17 +296,23 @@ def main(args=None) -> int:
     code = 0
     try:
         node = Recorder()
-        executor = _make_executor(node.executor_kind)
+        executor = _make_executor(node.executor_kind, node)
         executor.add_node(node)
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         if stop.count == 1:
             # drain what is in flight, until quiet
+            # (quiet = the bag's message count unchanged; no clock read per message)
             node.last_message = time.monotonic()
+            seen = node.bag.message_count
             deadline = time.monotonic() + node.drain_max
             while (rclpy.ok() and stop.count == 1 and time.monotonic() < deadline
                    and time.monotonic() - node.last_message < node.drain_quiet):
                 executor.spin_once(timeout_sec=0.05)
+                count = node.bag.message_count
+                if count != seen:
+                    seen = count
+                    node.last_message = time.monotonic()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BagError as err:

@@ -49,9 +49,9 @@ def _clock(k):
     return bytes(STORE.serialize_cdr(msg, CLOCK))
 
 
-def _write_bag(path, steps=500, chunk_size=16 * 1024):
+def _write_bag(path, steps=500, chunk_size=16 * 1024, **options):
     written = {'/clock': [], '/leader/odom': []}
-    with BagWriter(path, chunk_size=chunk_size) as bag:
+    with BagWriter(path, chunk_size=chunk_size, **options) as bag:
         clock = bag.add_topic('/clock', CLOCK)
         odom = bag.add_topic('/leader/odom', ODOM)
         bag.add_topic('/formation/leader_velocity', TWIST)   # never written: count 0
@@ -82,6 +82,36 @@ def test_round_trip_own_reader(tmp_path):
     # the single .mcap opens as well, same counts
     with open_bag(path / 'run_0.mcap') as bag:
         assert bag.counts()['/clock'] == 500 and bag.complete
+
+
+def test_without_message_indexes_reader_scans_the_chunks(tmp_path):
+    """message_index=False: no Message Index records; counts still come from the summary
+    statistics, and messages(topics) scans every chunk instead of skipping it."""
+    written = _write_bag(tmp_path / 'indexed', steps=800)
+    _write_bag(tmp_path / 'plain', steps=800, message_index=False)
+    indexed = tmp_path / 'indexed' / 'indexed_0.mcap'
+    plain = tmp_path / 'plain' / 'plain_0.mcap'
+    assert indexed.stat().st_size - plain.stat().st_size >= 2 * 800 * 16
+    with open_bag(tmp_path / 'plain') as bag:
+        assert bag.complete
+        mcap = bag._mcaps[0]
+        assert len(mcap.chunks) > 5 and all(not mi for mi, _ in mcap._chunk_mi.values())
+        assert bag.counts() == {'/clock': 800, '/leader/odom': 800,
+                                '/formation/leader_velocity': 0}
+        got = [(t, bytes(d)) for _, t, d in bag.messages('/leader/odom')]
+        assert got == written['/leader/odom']
+        got = [(t, bytes(d)) for _, t, d in bag.messages(['/clock'])]
+        assert got == written['/clock']
+        assert sum(1 for _ in bag.messages()) == 1600
+        assert list(bag.messages('/formation/leader_velocity')) == []
+    with open(plain, 'rb') as fh:
+        data = fh.read()
+    from auv_sim.bag import OP_MESSAGE_INDEX, _REC
+    pos = 8
+    while pos + 9 <= len(data) - 8:
+        op, n = _REC.unpack_from(data, pos)
+        assert op != OP_MESSAGE_INDEX
+        pos += 9 + n
 
 
 def test_rosbags_anyreader_reads_it(tmp_path):
