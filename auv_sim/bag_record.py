@@ -22,12 +22,11 @@ from __future__ import annotations
 
 import json
 import math
-import struct
 from pathlib import Path
 
 import numpy as np
 
-from auv_sim import ros_params
+from auv_sim import cdr, ros_params
 from auv_sim.record import CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord
 from auv_sim.scenario import AuvEtcError
 
@@ -39,85 +38,24 @@ class BagRecordError(AuvEtcError):
 
 
 # -- CDR ------------------------------------------------------------------------------
-class _Cdr:
-    """Minimal XCDR1 reader: alignment relative to the byte after the 4-byte header."""
-
-    __slots__ = ('data', 'pos', 'e')
-
-    def __init__(self, data) -> None:
-        self.data = data
-        self.e = '<' if data[1] & 1 else '>'
-        self.pos = 4
-
-    def align(self, n: int) -> None:
-        r = (self.pos - 4) % n
-        if r:
-            self.pos += n - r
-
-    def u32(self) -> int:
-        self.align(4)
-        (v,) = struct.unpack_from(self.e + 'I', self.data, self.pos)
-        self.pos += 4
-        return v
-
-    def stamp_ns(self) -> int:
-        sec, nsec = struct.unpack_from(self.e + 'iI', self.data, 4)
-        self.pos = 12
-        return sec * 1_000_000_000 + nsec
-
-    def string(self) -> None:
-        n = self.u32()
-        self.pos += n
-
-    def doubles(self, n: int) -> tuple:
-        self.align(8)
-        v = struct.unpack_from(f'{self.e}{n}d', self.data, self.pos)
-        self.pos += 8 * n
-        return v
-
-    def double_seq(self) -> tuple:
-        n = self.u32()
-        return self.doubles(n) if n else ()
+def _stamped_ns(decode):
+    """A decoder of :mod:`auv_sim.cdr` returning ``(sec, nsec, *fields)`` -> one returning
+    ``(stamp ns, *fields)``."""
+    def decode_ns(data):
+        sec, nsec, *fields = decode(data)
+        return (sec * 1_000_000_000 + nsec, *fields)
+    decode_ns.__doc__ = f'{decode.__name__} with the stamp in ns.'
+    return decode_ns
 
 
-def _header(c: _Cdr) -> int:
-    t = c.stamp_ns()
-    c.string()              # frame_id
-    return t
-
-
-def decode_odometry(data):
-    """-> (stamp ns, x, y, qz, qw, u, v, r)."""
-    c = _Cdr(data)
-    t = _header(c)
-    c.string()              # child_frame_id
-    px, py, _pz, _qx, _qy, qz, qw = c.doubles(7)
-    c.doubles(36)
-    u, v, _lz, _ax, _ay, r = c.doubles(6)
-    return t, px, py, qz, qw, u, v, r
-
-
-def decode_joint_state_position(data):
-    """-> (stamp ns, position tuple)."""
-    c = _Cdr(data)
-    t = _header(c)
-    for _ in range(c.u32()):
-        c.string()
-    return t, c.double_seq()
-
-
-def decode_wrench(data):
-    """-> (stamp ns, fx, fy, fz, tx, ty, tz)."""
-    c = _Cdr(data)
-    t = _header(c)
-    return (t, *c.doubles(6))
-
-
-def decode_twist_stamped(data):
-    """-> (stamp ns, lx, ly, lz, ax, ay, az)."""
-    c = _Cdr(data)
-    t = _header(c)
-    return (t, *c.doubles(6))
+#: -> (stamp ns, x, y, qz, qw, u, v, r)
+decode_odometry = _stamped_ns(cdr.decode_odometry)
+#: -> (stamp ns, position tuple)
+decode_joint_state_position = _stamped_ns(cdr.decode_joint_state_position)
+#: WrenchStamped -> (stamp ns, fx, fy, fz, tx, ty, tz)
+decode_wrench = _stamped_ns(cdr.decode_vector6_stamped)
+#: TwistStamped -> (stamp ns, lx, ly, lz, ax, ay, az)
+decode_twist_stamped = _stamped_ns(cdr.decode_vector6_stamped)
 
 
 # -- record ---------------------------------------------------------------------------
@@ -166,9 +104,7 @@ def _status_rows(bag, topic, n_rows, what):
 def _stamps(bag, topic, dt_ns) -> list[int]:
     steps = []
     for _, _, data in bag.messages(topic):
-        t = struct.unpack_from(('<' if data[1] & 1 else '>') + 'iI', data, 4)
-        ns = t[0] * 1_000_000_000 + t[1]
-        steps.append((ns + dt_ns // 2) // dt_ns)
+        steps.append((cdr.stamp_ns(data) + dt_ns // 2) // dt_ns)
     return steps
 
 
