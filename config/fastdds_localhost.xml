@@ -5,6 +5,12 @@
   unicast to 127.0.0.1. Exported as FASTRTPS_DEFAULT_PROFILES_FILE for every process, with
   ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT (LOCALHOST would add an unrestricted UDP
   transport). maxInitialPeersRange covers more participants than one run starts.
+  Shared memory: the recorder's port takes ~20 messages a step from every node; with the
+  default 512-descriptor port queue and 512 KB segment a few ms without CPU (a loaded
+  2-core machine) overflowed it, and a sample dropped there was gone for good once the
+  writer's KEEP_LAST 1000 history moved past it before the next (3 s) heartbeat. So a
+  deeper port queue, a bigger segment, and a 100 ms heartbeat (default writer profile)
+  so that a lost sample is asked for again while the writer still holds it.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -12,6 +18,8 @@
       <transport_descriptor>
         <transport_id>auv_etc_shm</transport_id>
         <type>SHM</type>
+        <segment_size>4194304</segment_size>
+        <port_queue_capacity>8192</port_queue_capacity>
       </transport_descriptor>
       <transport_descriptor>
         <transport_id>auv_etc_udp_loopback</transport_id>
@@ -47,5 +55,13 @@
         </builtin>
       </rtps>
     </participant>
+    <data_writer profile_name="auv_etc_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>100000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
