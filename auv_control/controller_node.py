@@ -29,14 +29,7 @@ class ControllerNode(LockstepNode):
     def __init__(self, node_name: str = 'controller', vehicle: str | None = None,
                  **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        if vehicle is not None:
-            self.vehicle = vehicle
-            self.plan_name = ros_params.plan_node_name(self.role, vehicle)
-        v = self.vehicle
-        names = [x.name for x in self.scenario.vehicles]
-        if v not in names:
-            raise ros_params.GraphConfigError(
-                f'node {self.get_name()}: parameter vehicle={v!r} is not one of {names}')
+        v = self.bind_vehicle(vehicle, (x.name for x in self.scenario.vehicles))
         self.controller = VehicleController(self.scenario, v)
         self.is_follower = self.controller.vehicle.is_follower
         self.surge_pub = self.plan_pub(f'/{v}/thruster/surge_force', WrenchStamped)
@@ -97,9 +90,7 @@ class ControllerNode(LockstepNode):
         self.publish_status(k, (tc[0], tc[1], held[0], held[1], e[0], e[1], e[2],
                                 rp[0], rp[1], rp[2], float(ev_u), float(ev_r),
                                 float(n_u), float(n_r)))
-        self.k = k + 1
-        if k >= self.n_steps:
-            self.finish()
+        self.step_done(k)
 
 
 def main(args=None) -> int:

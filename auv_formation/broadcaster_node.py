@@ -62,9 +62,7 @@ class BroadcasterNode(LockstepNode):
         h = self.broadcaster.held
         self.publish_status(k, (1.0 if sent is not None else 0.0,
                                 float(self.broadcaster.broadcasts), h[0], h[1], h[2]))
-        self.k = k + 1
-        if k >= self.n_steps:
-            self.finish()
+        self.step_done(k)
 
 
 def main(args=None) -> int:

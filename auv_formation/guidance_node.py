@@ -37,14 +37,7 @@ class GuidanceNode(LockstepNode):
     def __init__(self, node_name: str = 'follower_guidance', vehicle: str | None = None,
                  **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        if vehicle is not None:
-            self.vehicle = vehicle
-            self.plan_name = ros_params.plan_node_name(self.role, vehicle)
-        f = self.vehicle
-        followers = [v.name for v in self.scenario.followers]
-        if f not in followers:
-            raise ros_params.GraphConfigError(
-                f'node {self.get_name()}: parameter vehicle={f!r} is not one of {followers}')
+        f = self.bind_vehicle(vehicle, (v.name for v in self.scenario.followers))
         self.guidance = FollowerGuidance(self.scenario, f)
         self.ref_pub = self.plan_pub(f'/{f}/reference', MultiDOFJointTrajectory)
         self.ref_enc = cdr.ReferenceEncoder(f, 'world')
@@ -117,9 +110,7 @@ class GuidanceNode(LockstepNode):
         self.publish_status(k, (float(received), visible[0], visible[1], visible[2],
                                 g.slot[0], g.slot[1], r.x_d, r.y_d, r.psi_d,
                                 r.u_d, r.v_d, r.r_d))
-        self.k = k + 1
-        if final:
-            self.finish()
+        self.step_done(k)
 
 
 def main(args=None) -> int:

@@ -91,6 +91,25 @@ class LockstepNode(Node):
         self.status_pub = None
         self._status_msg = None
 
+    def bind_vehicle(self, vehicle: str | None, allowed) -> str:
+        """The vehicle this node serves: ``vehicle`` when given (composed mode), else the
+        ``vehicle`` parameter; it must be one of ``allowed`` (names)."""
+        if vehicle is not None:
+            self.vehicle = vehicle
+            self.plan_name = ros_params.plan_node_name(self.role, vehicle)
+        allowed = list(allowed)
+        if self.vehicle not in allowed:
+            raise ros_params.GraphConfigError(
+                f'node {self.get_name()}: parameter vehicle={self.vehicle!r} is not one of '
+                f'{allowed}')
+        return self.vehicle
+
+    def step_done(self, k: int) -> None:
+        """Step k acted on: wait for k + 1 next, or finish after step N."""
+        self.k = k + 1
+        if k >= self.n_steps:
+            self.finish()
+
     # -- entities --------------------------------------------------------------
     def plan_pub(self, topic: str, msg_type):
         spec = self._plan[topic]
