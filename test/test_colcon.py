@@ -3,6 +3,7 @@ the node executables land in ``install/auv_etc/lib/auv_etc`` (what ``ros2 run`` 
 the package is registered in the ament index."""
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -68,3 +69,57 @@ def test_colcon_build_installs_executables_and_ament_index(tmp_path):
                            text=True, timeout=60)
     assert found.returncode == 0, found.stderr
     assert found.stdout.strip() == str(lib / 'plant')
+
+
+# ``ros2 run PKG EXE [args]`` as ros2run does it: the package's prefix from the ament index
+# (AMENT_PREFIX_PATH), then exec ``<prefix>/lib/PKG/EXE``. ros2cli is not on PyPI, so this
+# stand-in is the only ``ros2`` here; it logs each call so the test can see it was used.
+ROS2_STANDIN = '''#!{python}
+import os, sys
+from ament_index_python.packages import get_package_prefix
+if sys.argv[1:2] != ['run'] or len(sys.argv) < 4:
+    sys.exit('usage: ros2 run PACKAGE EXECUTABLE [args]')
+package, exe = sys.argv[2], sys.argv[3]
+path = os.path.join(get_package_prefix(package), 'lib', package, exe)
+with open(os.environ['ROS2_STANDIN_LOG'], 'a') as log:
+    log.write(path + '\\n')
+os.execv(path, [path] + sys.argv[4:])
+'''
+
+
+@pytest.mark.skipif(not COLCON.exists(), reason='colcon-common-extensions not installed '
+                    '(pip install -e .[test])')
+def test_launcher_via_ros2_run_starts_the_colcon_installed_nodes(tmp_path):
+    ws = tmp_path / 'ws'
+    _copy_package(ws / 'src' / 'auv_etc')
+    env = dict(os.environ)
+    env['AUV_ETC_NO_ROS_WHEELS'] = '1'
+    build = subprocess.run([str(COLCON), 'build', '--packages-select', 'auv_etc'], cwd=ws,
+                           env=env, capture_output=True, text=True, timeout=600)
+    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
+    prefix = ws / 'install' / 'auv_etc'
+    site = next((prefix / 'lib').glob('python3*/site-packages'))
+    bindir = tmp_path / 'bin'
+    bindir.mkdir()
+    ros2 = bindir / 'ros2'
+    ros2.write_text(ROS2_STANDIN.format(python=sys.executable))
+    ros2.chmod(0o755)
+    log = tmp_path / 'ros2_calls.log'
+    env.update(PATH=f'{bindir}{os.pathsep}{env.get("PATH", "")}',
+               AMENT_PREFIX_PATH=str(prefix), ROS2_STANDIN_LOG=str(log),
+               PYTHONPATH=os.pathsep.join([str(site), env.get('PYTHONPATH', '')]))
+    out = tmp_path / 'run'
+    run = subprocess.run([sys.executable, '-m', 'auv_sim.cli', 'run', 'formation_etc',
+                          '--set', 'duration=1', '--via-ros2-run', '--json', '--quiet',
+                          '--out', str(out)], cwd=tmp_path, env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    calls = log.read_text().split()
+    lib = prefix / 'lib' / 'auv_etc'
+    # every node of the graph went through ros2 run, to the colcon-installed executable
+    assert sorted(calls) == sorted(str(lib / n) for n in
+                                   ('plant', 'controller', 'controller', 'controller',
+                                    'leader_broadcaster', 'follower_guidance',
+                                    'follower_guidance', 'recorder'))
+    summary = json.loads(run.stdout)
+    assert summary['graph']['topic_counts']['/leader/odom'] == 101
