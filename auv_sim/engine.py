@@ -141,46 +141,48 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                     progress(k, N)
             elif progress is not None:
                 progress(k, N)
+        for j, n in enumerate(names):
+            plant.states[n] = states[j]
+        plant.k += N
+
+        t = np.arange(n_rows, dtype=float) * dt
+        vehicles = {}
+        for i, (n, ctrl) in enumerate(zip(names, controllers)):
+            trig = ctrl.trigger
+            out = _matrix(rec_out[i], 9)
+            vehicles[n] = VehicleRecord(
+                name=n, t=t, state=_matrix(rec_state[i], 6),
+                reference=np.ascontiguousarray(_matrix(rec_ref[i], 9)[:, 0:3]),
+                error=np.ascontiguousarray(out[:, 6:9]),
+                tau_continuous=np.ascontiguousarray(out[:, 0:2]),
+                tau_held=np.ascontiguousarray(out[:, 2:4]),
+                events={ch: trig.event_steps(j) for j, ch in enumerate(CHANNELS)},
+                actuator_trigger=trig.is_event_triggered)
+        formation_record = None
+        if formation:
+            used = _matrix(rec_used, 3)
+            links = {f: FollowerLink(slot=_matrix(rec_slot[j], 2),
+                                     leader_velocity_used=used.copy(),
+                                     received_steps=np.asarray(received, dtype=int))
+                     for j, f in enumerate(followers)}
+            formation_record = FormationRecord(
+                broadcast_steps=broadcaster.trigger.event_steps(0),
+                broadcast_values=np.array(broadcast_values, dtype=float).reshape(-1, 3),
+                communication_trigger=broadcaster.trigger.is_event_triggered,
+                followers=links)
+        meta = {'engine': 'in-process', 'steps': N,
+                'limits': {'surge_force_limit': float(scenario.limits.surge_force_limit),
+                           'yaw_moment_limit': float(scenario.limits.yaw_moment_limit)},
+                'scenario': scenario_to_dict(scenario), 'source': scenario.source}
+        if scenario.reference.goal is not None:
+            meta['goal'] = [float(g) for g in scenario.reference.goal]
+        return RunRecord(scenario=scenario.name, dt=dt, duration=scenario.duration,
+                         vehicles=vehicles, formation=formation_record, meta=meta)
     finally:
+        # Back on only once the record is built: turned on earlier, the next collection
+        # would walk the ~10^6 recorded rows, which are freed by reference count on return.
         if gc_was_enabled:
             gc.enable()
-    for j, n in enumerate(names):
-        plant.states[n] = states[j]
-    plant.k += N
-
-    t = np.arange(n_rows, dtype=float) * dt
-    vehicles = {}
-    for i, (n, ctrl) in enumerate(zip(names, controllers)):
-        trig = ctrl.trigger
-        out = _matrix(rec_out[i], 9)
-        vehicles[n] = VehicleRecord(
-            name=n, t=t, state=_matrix(rec_state[i], 6),
-            reference=np.ascontiguousarray(_matrix(rec_ref[i], 9)[:, 0:3]),
-            error=np.ascontiguousarray(out[:, 6:9]),
-            tau_continuous=np.ascontiguousarray(out[:, 0:2]),
-            tau_held=np.ascontiguousarray(out[:, 2:4]),
-            events={ch: trig.event_steps(j) for j, ch in enumerate(CHANNELS)},
-            actuator_trigger=trig.is_event_triggered)
-    formation_record = None
-    if formation:
-        used = _matrix(rec_used, 3)
-        links = {f: FollowerLink(slot=_matrix(rec_slot[j], 2),
-                                 leader_velocity_used=used.copy(),
-                                 received_steps=np.asarray(received, dtype=int))
-                 for j, f in enumerate(followers)}
-        formation_record = FormationRecord(
-            broadcast_steps=broadcaster.trigger.event_steps(0),
-            broadcast_values=np.array(broadcast_values, dtype=float).reshape(-1, 3),
-            communication_trigger=broadcaster.trigger.is_event_triggered,
-            followers=links)
-    meta = {'engine': 'in-process', 'steps': N,
-            'limits': {'surge_force_limit': float(scenario.limits.surge_force_limit),
-                       'yaw_moment_limit': float(scenario.limits.yaw_moment_limit)},
-            'scenario': scenario_to_dict(scenario), 'source': scenario.source}
-    if scenario.reference.goal is not None:
-        meta['goal'] = [float(g) for g in scenario.reference.goal]
-    return RunRecord(scenario=scenario.name, dt=dt, duration=scenario.duration,
-                     vehicles=vehicles, formation=formation_record, meta=meta)
 
 
 def _matrix(rows, width: int) -> np.ndarray:
