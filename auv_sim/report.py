@@ -426,33 +426,54 @@ def compare(a: BagReport, b: BagReport) -> dict:
     return out
 
 
+def _cost_note(fraction) -> str:
+    """Text for B's cost relative to A: ``fraction`` = 1 - B/A."""
+    if fraction is None:
+        return '-'
+    if fraction >= 0:
+        return f'{100 * fraction:.1f} % saved by B'
+    return f'{-100 * fraction:.1f} % more in B'
+
+
+def _error_note(paid) -> str:
+    """Text for B's error minus A's."""
+    if paid is None:
+        return '-'
+    return 'error paid by B' if paid > 0 else ('no change' if paid == 0 else
+                                               'less error in B')
+
+
 def format_compare(cmp: dict) -> str:
-    lines = [f"compare  A = {cmp['a']}", f"         B = {cmp['b']}", '']
+    lines = [f"compare  A = {cmp['a']}  (baseline)", f"         B = {cmp['b']}",
+             '         B - A: cost saved by B is negative, error paid by B positive', '']
     rows = []
     c = cmp.get('communication')
     if c:
-        rows.append(['leader_velocity messages', _num(c['messages'][0], ''), _num(c['messages'][1], ''),
-                     _num(c['messages_saved'], ''),
-                     '-' if c['messages_saved_fraction'] is None
-                     else f"{100 * c['messages_saved_fraction']:.1f} % saved"])
-        rows.append(['leader_velocity bytes', _num(c['bytes'][0], ''), _num(c['bytes'][1], ''),
-                     _num(c['bytes_saved'], ''), ''])
+        ma, mb = c['messages']
+        ba, bb = c['bytes']
+        rows.append(['leader_velocity messages', _num(ma, ''), _num(mb, ''),
+                     _num(None if c['messages_saved'] is None else -c['messages_saved'], '+d'),
+                     _cost_note(c['messages_saved_fraction'])])
+        rows.append(['leader_velocity bytes', _num(ba, ''), _num(bb, ''),
+                     _num(None if c['bytes_saved'] is None else -c['bytes_saved'], '+d'),
+                     _cost_note(_f(1 - bb / ba) if ba and bb is not None else None)])
     for v, u in cmp['actuator_updates'].items():
         a_, b_ = u['updates']
         rows.append([f'{v} actuator updates', _num(a_, ''), _num(b_, ''),
-                     _num(a_ - b_, '') if a_ is not None and b_ is not None else '-',
-                     '-' if u['saved_fraction'] is None else f"{100 * u['saved_fraction']:.1f} % saved"])
+                     _num(b_ - a_, '+d') if a_ is not None and b_ is not None else '-',
+                     _cost_note(u['saved_fraction'])])
     for f, row in cmp['formation'].items():
         for key, label in (('mean_error_m_after_150s', 'mean formation error t>=150s [m]'),
                            ('final_error_m', 'final formation error [m]')):
             x, y = row[key]
+            paid = row[key + '_paid']
             rows.append([f'{f} {label}', _num(x, '.4f'), _num(y, '.4f'),
-                         _num(row[key + '_paid'], '+.4f'), 'error paid'])
+                         _num(paid, '+.4f'), _error_note(paid)])
     for v, row in cmp['tracking'].items():
         x, y = row['final_distance_m']
         rows.append([f'{v} final distance to reference [m]', _num(x, '.4f'), _num(y, '.4f'),
-                     _num(row['paid'], '+.4f'), 'error paid'])
-    lines += _grid(['quantity', 'A', 'B', 'A - B / B - A', ''], rows)
+                     _num(row['paid'], '+.4f'), _error_note(row['paid'])])
+    lines += _grid(['quantity', 'A', 'B', 'B - A', ''], rows)
     return '\n'.join(lines)
 
 

@@ -224,7 +224,11 @@ def test_compare_two_runs(graph_run, tmp_path):
     rc, out, err = report(base_dir / 'bag', '--compare', run_dir / 'bag', '--plots',
                           tmp_path / 'cmp')
     assert rc == 0, err
-    assert 'saved' in out and 'error paid' in out
+    assert 'saved by B' in out and 'error paid' in out
+    # the other way round, B (the every-step baseline) costs more than A
+    rc, out, err = report(run_dir / 'bag', '--compare', base_dir / 'bag')
+    assert rc == 0, err
+    assert '% more in B' in out and 'saved by B' not in out.split('actuator updates')[0]
     fig = tmp_path / 'cmp' / 'compare.png'
     assert fig.stat().st_size > 20_000
     d = report_json(base_dir / 'bag', '--compare', run_dir / 'bag')
