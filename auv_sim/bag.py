@@ -678,6 +678,27 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     raise BagError(f'unsupported MCAP chunk compression {compression!r}')
 
 
+def _chunk_data(body, *, check_crc: bool) -> bytes:
+    """Decompressed records of a Chunk record body (after its opcode and length).
+
+    The indexed path (reading only the records of the wanted topics) skips the CRC, which
+    would cost a full pass over every decompressed chunk; the linear scan checks it.
+    """
+    c = _Cursor(body)
+    _start, _end, size, crc = _CHUNK_HEAD.unpack_from(body)
+    c.pos = _CHUNK_HEAD.size
+    compression = c.string()
+    clen = c.u64()
+    if c.pos + clen > len(body):
+        raise BagError('chunk data runs past its record')
+    raw = _decompress(compression, body[c.pos:c.pos + clen], size)
+    if len(raw) != size:
+        raise BagError(f'chunk size {len(raw)} != {size}')
+    if check_crc and crc and zlib.crc32(raw) != crc:
+        raise BagError('chunk CRC mismatch')
+    return raw
+
+
 class _McapFile:
     """One MCAP file: summary when present, else a recovery scan up to the damage."""
 
@@ -879,18 +900,8 @@ class _McapFile:
 
         Schema and channel records inside a chunk are registered on the way.
         """
-        c = _Cursor(body)
-        _start, _end, size, crc = _CHUNK_HEAD.unpack_from(body)
-        c.pos = _CHUNK_HEAD.size
-        compression = c.string()
-        clen = c.u64()
-        if c.pos + clen > len(body):
-            raise BagError('chunk data runs past its record')
-        raw = _decompress(compression, body[c.pos:c.pos + clen], size)
-        if len(raw) != size:
-            raise BagError(f'chunk size {len(raw)} != {size}')
-        if crc and zlib.crc32(raw) != crc:
-            raise BagError('chunk CRC mismatch')
+        raw = _chunk_data(body, check_crc=True)
+        size = len(raw)
         pos = 0
         mv = memoryview(raw)
         unpack_rec = _REC.unpack_from
@@ -962,16 +973,8 @@ class _McapFile:
     def _indexed_records(self, offset, length, picked):
         """(channel id, log time, data) of the records at ``picked`` offsets of a chunk."""
         body = memoryview(self._pread(offset, length))[9:]
-        c = _Cursor(body)
-        _start, _end, size, crc = _CHUNK_HEAD.unpack_from(body)
-        c.pos = _CHUNK_HEAD.size
-        compression = c.string()
-        clen = c.u64()
-        if c.pos + clen > len(body):
-            raise BagError('chunk data runs past its record')
-        raw = _decompress(compression, body[c.pos:c.pos + clen], size)
-        if len(raw) != size:
-            raise BagError(f'chunk size {len(raw)} != {size}')
+        raw = _chunk_data(body, check_crc=False)
+        size = len(raw)
         mv = memoryview(raw)
         unpack_rec = _REC.unpack_from
         unpack_msg = _MSG_BODY.unpack_from
