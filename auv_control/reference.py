@@ -150,6 +150,13 @@ class ScheduledReference:
         """Reference at control step k (k >= 0)."""
         if self.kind == 'goal':
             return self._goal
+        return Reference(*self.at_raw(k))
+
+    def at_raw(self, k: int) -> tuple:
+        """:meth:`at` as a plain 9-tuple in :class:`Reference`'s field order (the engine's
+        fast path; same values)."""
+        if self.kind == 'goal':
+            return self._goal
         if k < 0:
             raise ReferenceConfigError(f'step must be >= 0, got {k}')
         if k < self._k:
@@ -166,4 +173,4 @@ class ScheduledReference:
         u_d, r_d = self._speeds_fast(k)
         self._last_k, self._last_speeds = k, (u_d, r_d)
         x, y, p, v = self._state
-        return Reference(x, y, p, u_d, v, r_d, 0.0, -c * u_d * r_d - b * v, 0.0)
+        return (x, y, p, u_d, v, r_d, 0.0, -c * u_d * r_d - b * v, 0.0)

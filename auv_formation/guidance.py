@@ -122,6 +122,15 @@ class FollowerGuidance:
         leader_velocity_hat : (float, float, float)
             Last received broadcast (u_l, v_l, r_l); (0, 0, 0) before the first.
         """
+        r = self.step_raw(k, own_measured_state, leader_measured_pose, leader_velocity_hat)
+        ref = Reference(*r[:9])
+        return GuidanceOutput(ref, (r[0], r[1]), (r[9], r[10]), r[11:14])
+
+    def step_raw(self, k: int, own_measured_state, leader_measured_pose,
+                 leader_velocity_hat=(0.0, 0.0, 0.0)) -> tuple:
+        """:meth:`step` returning one flat tuple (the engine's fast path; same arithmetic):
+        ``(x_fd, y_fd, psi_fd, u_fd, v_fd, r_fd, udot_fd, vdot_fd, rdot_fd, e_x, e_y, u_l,
+        v_l, r_l)``; the first nine are the :class:`Reference`, (x_fd, y_fd) the slot."""
         if k != self._k_next:
             raise GuidanceError(f'{self.name}: expected step {self._k_next}, got {k}')
         xl, yl, pl = leader_measured_pose
@@ -143,7 +152,6 @@ class FollowerGuidance:
         u_fd = math.sqrt(q) if q > 0.0 else 0.0
         vdot_fd = -c * u_fd * r_l - b * v_fd
         udot_fd = -v_fd * vdot_fd / u_fd if u_fd > 0.0 else 0.0
-        ref = Reference(x_fd, y_fd, psi_fd, u_fd, v_fd, r_l, udot_fd, vdot_fd, 0.0)
         # RK4 of the desired sway with S and r_l held over [t_k, t_{k+1}).
         dt = self.dt
         h2 = 0.5 * dt
@@ -160,4 +168,5 @@ class FollowerGuidance:
         k4 = -c * (sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
         self.v_fd = v_fd + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         self._k_next = k + 1
-        return GuidanceOutput(ref, (x_fd, y_fd), (e_x, e_y), (u_l, v_l, r_l))
+        return (x_fd, y_fd, psi_fd, u_fd, v_fd, r_l, udot_fd, vdot_fd, 0.0, e_x, e_y,
+                u_l, v_l, r_l)

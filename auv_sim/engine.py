@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import gc
 from itertools import chain
+from operator import itemgetter
 from typing import Callable
 
 import numpy as np
@@ -72,7 +73,6 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     rec_state = [[None] * n_rows for _ in range(nv)]
     rec_ref = [[None] * n_rows for _ in range(nv)]
     rec_out = [[None] * n_rows for _ in range(nv)]
-    rec_slot = [[None] * n_rows for _ in range(nf)]
     rec_used = [None] * n_rows     # leader velocity visible at k (the same for every follower)
     received = []                 # step of each broadcast as received (same for every follower)
     broadcast_values = []
@@ -86,11 +86,11 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     rk4 = rk4_plant_step
     states = [plant.states[n] for n in names]
     rt = roundtrip_yaw
-    leader_at = controllers[0].reference.at
+    leader_at = controllers[0].reference.at_raw
     step_leader = controllers[0].step_raw
     rs0, rr0, ro0 = rec_state[0], rec_ref[0], rec_out[0]
-    followers_loop = [(i, controllers[i].step_raw, guidances[i - 1].step, rec_state[i],
-                       rec_ref[i], rec_out[i], rec_slot[i - 1]) for i in range(1, nv)]
+    followers_loop = [(i, controllers[i].step_raw, guidances[i - 1].step_raw, rec_state[i],
+                       rec_ref[i], rec_out[i]) for i in range(1, nv)]
     bstep = broadcaster.step if formation else None
     visible = (0.0, 0.0, 0.0)     # leader velocity the followers can use at this step
     vrange = range(nv)
@@ -110,13 +110,12 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                 sonar = (ml[0], ml[1], ml[2])
                 rec_used[k] = visible
                 # 3. guidance, 4. follower controllers (reference psi_d as the topic carries it)
-                for i, ctrl_step, guid_step, rs, rr, ro, rsl in followers_loop:
+                for i, ctrl_step, guid_step, rs, rr, ro in followers_loop:
                     s = states[i]
                     rs[k] = s
                     mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
-                    g = guid_step(k, mi, sonar, visible)
-                    rsl[k] = g[1]
-                    r = g[0]
+                    r = guid_step(k, mi, sonar, visible)
+                    # the slot (112) is the reference's (x_fd, y_fd): read back from rec_ref
                     ref = (r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8])
                     rr[k] = ref
                     ro[k] = ctrl_step(k, mi, ref)
@@ -146,13 +145,16 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
         plant.k += N
 
         t = np.arange(n_rows, dtype=float) * dt
+        # (x_d, y_d, psi_d) of every reference row; only these three columns are kept
+        pose = itemgetter(0, 1, 2)
+        refs = [_matrix(map(pose, rec_ref[i]), 3, n_rows) for i in range(nv)]
         vehicles = {}
         for i, (n, ctrl) in enumerate(zip(names, controllers)):
             trig = ctrl.trigger
             out = _matrix(rec_out[i], 9)
             vehicles[n] = VehicleRecord(
                 name=n, t=t, state=_matrix(rec_state[i], 6),
-                reference=np.ascontiguousarray(_matrix(rec_ref[i], 9)[:, 0:3]),
+                reference=refs[i],
                 error=np.ascontiguousarray(out[:, 6:9]),
                 tau_continuous=np.ascontiguousarray(out[:, 0:2]),
                 tau_held=np.ascontiguousarray(out[:, 2:4]),
@@ -161,7 +163,7 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
         formation_record = None
         if formation:
             used = _matrix(rec_used, 3)
-            links = {f: FollowerLink(slot=_matrix(rec_slot[j], 2),
+            links = {f: FollowerLink(slot=np.ascontiguousarray(refs[j + 1][:, 0:2]),
                                      leader_velocity_used=used.copy(),
                                      received_steps=np.asarray(received, dtype=int))
                      for j, f in enumerate(followers)}
@@ -185,7 +187,8 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
             gc.enable()
 
 
-def _matrix(rows, width: int) -> np.ndarray:
-    """Rows of equal-length float sequences -> float64 array of shape (len(rows), width)."""
+def _matrix(rows, width: int, n: int | None = None) -> np.ndarray:
+    """``n`` (default ``len(rows)``) rows of ``width`` floats -> float64 array (n, width)."""
+    n = len(rows) if n is None else n
     return np.fromiter(chain.from_iterable(rows), dtype=float,
-                       count=len(rows) * width).reshape(len(rows), width)
+                       count=n * width).reshape(n, width)

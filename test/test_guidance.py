@@ -90,3 +90,18 @@ def test_broadcaster_joint_trigger(formation):
     assert bc.broadcasts == 2 and bc.broadcast_steps == [0, 2]
     cont = LeaderBroadcaster(load_scenario('formation'))
     assert all(cont.step(k, (0, 0, 0, 1.0, 0.0, 0.0)) is not None for k in range(3))
+
+
+def test_step_raw_is_step_flattened(formation):
+    """The engine's flat path and the nodes' named path give the very same numbers."""
+    named, flat = (FollowerGuidance(formation, 'follower_2') for _ in range(2))
+    rng = np.random.default_rng(7)
+    for k in range(50):
+        own = tuple(rng.normal(size=6) * 10)
+        leader = tuple(rng.normal(size=3) * 10)
+        hat = tuple(rng.normal(size=3))
+        g = named.step(k, own, leader, hat)
+        r = flat.step_raw(k, own, leader, hat)
+        assert tuple(g.reference) == r[:9]
+        assert g.slot == r[:2] and g.los_error == r[9:11] and g.leader_velocity == r[11:]
+    assert named.v_fd == flat.v_fd

@@ -68,3 +68,11 @@ def test_bad_config_raises(cfg):
     with pytest.raises(ReferenceConfigError) as info:
         ScheduledReference(cfg, 0.01, B, C)
     assert isinstance(info.value, AuvEtcError)
+
+
+def test_at_raw_is_at_as_a_plain_tuple():
+    cfg = ReferenceConfig('trajectory', segments=((1.0, 1.0, 0.0), (3.0, 0.5, 0.02)))
+    named, flat = ScheduledReference(cfg, 0.01, B, C), ScheduledReference(cfg, 0.01, B, C)
+    for k in list(range(300)) + [150, 20]:           # in order, then backwards (a reset)
+        r = flat.at_raw(k)
+        assert type(r) is tuple and r == tuple(named.at(k))
