@@ -159,8 +159,10 @@ def record_from_bag(path, scenario=None) -> RunRecord:
             events = {}
             for ch, topic in zip(CHANNELS, ('surge_force', 'yaw_moment')):
                 name = f'/{v.name}/thruster/{topic}'
-                events[ch] = np.asarray(_stamps(bag, name, dt_ns) if name in bag.topics
-                                        else [], dtype=int)
+                # steps 0..n only: read with a scenario cut short (the recovered part of a
+                # damaged bag), later commands may already be in the bag
+                events[ch] = np.asarray([k for k in _stamps(bag, name, dt_ns) if k <= n]
+                                        if name in bag.topics else [], dtype=int)
             vehicles[v.name] = VehicleRecord(
                 name=v.name, t=t, state=state, reference=st[:, 8:11], error=st[:, 5:8],
                 tau_continuous=st[:, 1:3], tau_held=st[:, 3:5], events=events,
@@ -173,8 +175,10 @@ def record_from_bag(path, scenario=None) -> RunRecord:
             if lv in bag.topics:
                 for _, _, data in bag.messages(lv):
                     ts, lx, ly, _lz, _ax, _ay, az = decode_twist_stamped(data)
-                    steps.append((ts + dt_ns // 2) // dt_ns)
-                    values.append((lx, ly, az))
+                    k = (ts + dt_ns // 2) // dt_ns
+                    if k <= n:
+                        steps.append(k)
+                        values.append((lx, ly, az))
             _, bstat = _status_rows(bag, ros_params.status_topic('leader_broadcaster'), rows,
                                     'broadcaster')
             followers = {}

@@ -157,3 +157,24 @@ def test_full_length_formation_etc(tmp_path):
     summary = graphrun.run('formation_etc', out, timeout=900)
     compare(load_scenario('formation_etc'), out / 'bag')
     assert summary['graph']['bag_bytes'] > 0
+
+
+def test_bag_read_with_a_shorter_scenario_gives_steps_0_to_n(runs):
+    """What ``auv-etc report`` does with the recovered part of a damaged bag: the bag of a
+    longer run, read with the scenario cut to n steps, gives the engine's record of n steps
+    (commands and broadcasts of later steps in the bag are left out)."""
+    import dataclasses
+
+    _, out = runs('formation_etc', SHORT)
+    cut = dataclasses.replace(load_scenario('formation_etc', [SHORT]), duration=3.0)
+    engine = run_scenario(cut)
+    graph = record_from_bag(out / 'bag', scenario=cut)
+    assert graph.steps == engine.steps == 300
+    for name, ev in engine.vehicles.items():
+        for ch in ev.events:
+            np.testing.assert_array_equal(graph.vehicles[name].events[ch], ev.events[ch])
+        np.testing.assert_allclose(graph.vehicles[name].state, ev.state, rtol=0, atol=TOL)
+    np.testing.assert_array_equal(graph.formation.broadcast_steps,
+                                  engine.formation.broadcast_steps)
+    np.testing.assert_array_equal(graph.formation.broadcast_values,
+                                  engine.formation.broadcast_values)
