@@ -58,12 +58,9 @@ class ControllerNode(LockstepNode):
             x, y, yaw_from_quaternion(qz, qw), u, v, r, udot, vdot, rdot)
         self.poll()
 
-    def poll(self) -> None:
-        if not self.announced:
-            super().poll()
-            return
+    def act(self) -> None:
         k = self.k
-        if self.finished or k not in self.odom:
+        if k not in self.odom:
             return
         if self.is_follower:
             if k not in self.refs:

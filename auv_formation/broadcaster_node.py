@@ -46,12 +46,9 @@ class BroadcasterNode(LockstepNode):
         self.odom[step_of(sec, nsec, self.dt_ns)] = (u, v, r)
         self.poll()
 
-    def poll(self) -> None:
-        if not self.announced:
-            super().poll()
-            return
+    def act(self) -> None:
         k = self.k
-        if self.steps_done or k not in self.odom:
+        if k not in self.odom:
             return
         u, v, r = self.odom.pop(k)
         sent = self.broadcaster.step(k, (0.0, 0.0, 0.0, u, v, r))

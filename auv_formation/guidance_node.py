@@ -77,12 +77,9 @@ class GuidanceNode(LockstepNode):
         self.bcounts[int(p[2])] = int(p[4])
         self.poll()
 
-    def poll(self) -> None:
-        if not self.announced:
-            super().poll()
-            return
+    def act(self) -> None:
         k = self.k
-        if self.steps_done or k not in self.odom or k not in self.sonar:
+        if k not in self.odom or k not in self.sonar:
             return
         bcounts = self.bcounts
         if k >= 1:

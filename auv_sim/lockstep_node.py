@@ -162,10 +162,18 @@ class LockstepNode(Node):
         return out
 
     def poll(self) -> None:
-        """Called by the spinner on every wake-up and timeout: announce when matched."""
-        if not self.announced and self.matched():
-            self.announced = True
-            self.on_matched()
+        """Called by the spinner on every wake-up and timeout (and by the callbacks): until
+        matched, announce when matched; then :meth:`act` until step N is done."""
+        if not self.announced:
+            if self.matched():
+                self.announced = True
+                self.on_matched()
+            return
+        if not self.steps_done:
+            self.act()
+
+    def act(self) -> None:
+        """Act on step ``self.k`` if everything it needs has arrived (subclasses)."""
 
     def on_matched(self) -> None:
         """Default: announce with a status of step -1 (layout filled with zeros)."""
