@@ -205,7 +205,8 @@ def record_from_bag(path, scenario=None) -> RunRecord:
         complete = bag.complete
     meta = {'engine': 'ros2-graph', 'steps': n, 'bag': str(path),
             'bag_complete': complete, 'topic_counts': topic_counts,
-            'limits': [scenario.limits.surge_force_limit, scenario.limits.yaw_moment_limit],
+            'limits': {'surge_force_limit': float(scenario.limits.surge_force_limit),
+                       'yaw_moment_limit': float(scenario.limits.yaw_moment_limit)},
             'scenario': scenario_to_dict(scenario), 'source': scenario.source}
     if scenario.reference.goal is not None:
         meta['goal'] = list(scenario.reference.goal)

@@ -132,20 +132,6 @@ def _delegate(name: str, argv: list[str]) -> int:
     return EXIT_OK if code is None else int(code)
 
 
-def _fill_meta(record, scenario) -> None:
-    """Make sure the record carries what summaries/plots need from the scenario."""
-    from auv_sim.scenario import scenario_to_dict
-
-    meta = record.meta if record.meta is not None else {}
-    meta.setdefault('limits', [scenario.limits.surge_force_limit,
-                               scenario.limits.yaw_moment_limit])
-    if scenario.reference.goal is not None:
-        meta.setdefault('goal', list(scenario.reference.goal))
-    meta.setdefault('scenario', scenario_to_dict(scenario))
-    meta.setdefault('source', scenario.source)
-    record.meta = meta
-
-
 def _sim(args) -> int:
     from auv_sim.export import SUFFIXES
     from auv_sim.scenario import load_scenario
@@ -162,7 +148,6 @@ def _sim(args) -> int:
     with contextlib.redirect_stdout(sys.stderr):
         record = run_scenario(scenario, progress=progress)
     progress.finish()
-    _fill_meta(record, scenario)
     from auv_sim.summary import format_table, summarize
 
     summary = summarize(record)

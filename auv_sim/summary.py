@@ -33,8 +33,9 @@ FORMATION_SETTLE_TIME = 150.0
 def record_limits(record: RunRecord) -> tuple[float, float] | None:
     """Actuator limits (|tau1|, |tau2|) of a run, from ``record.meta``, if recorded.
 
-    Looks at ``meta['limits']`` (a pair, or a mapping with ``surge_force_limit`` and
-    ``yaw_moment_limit``) and then at ``meta['scenario']['limits']`` (the scenario tree).
+    Looks at ``meta['limits']`` (a mapping with ``surge_force_limit`` and
+    ``yaw_moment_limit``, as the engine and ``record_from_bag`` write it) and then at
+    ``meta['scenario']['limits']`` (the scenario tree).
 
     Returns
     -------
@@ -51,8 +52,6 @@ def record_limits(record: RunRecord) -> tuple[float, float] | None:
                 return float(lim['surge_force_limit']), float(lim['yaw_moment_limit'])
             except (KeyError, TypeError, ValueError):
                 continue
-        if isinstance(lim, (list, tuple, np.ndarray)) and len(lim) == 2:
-            return float(lim[0]), float(lim[1])
     return None
 
 

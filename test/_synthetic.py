@@ -5,6 +5,8 @@ import numpy as np
 
 from auv_sim.record import FollowerLink, FormationRecord, RunRecord, VehicleRecord
 
+LIMITS = {'surge_force_limit': 6.0, 'yaw_moment_limit': 3.0}
+
 
 def hold(signal: np.ndarray, C: float = 0.1, D: float = 0.003):
     """Relative trigger (97) on one channel: held signal and event steps."""
@@ -59,7 +61,7 @@ def single(duration: float = 200.0, dt: float = 0.05, triggered: bool = True) ->
     t = np.arange(n + 1) * dt
     return RunRecord(scenario='synthetic_track', dt=dt, duration=duration,
                      vehicles={'auv': vehicle('auv', t, triggered=triggered)},
-                     meta={'limits': [6.0, 3.0]})
+                     meta={'limits': LIMITS})
 
 
 def formation(duration: float = 200.0, dt: float = 0.05) -> RunRecord:
@@ -85,4 +87,4 @@ def formation(duration: float = 200.0, dt: float = 0.05) -> RunRecord:
     fm = FormationRecord(broadcast_steps=steps, broadcast_values=values,
                          communication_trigger=True, followers=followers)
     return RunRecord(scenario='synthetic_formation', dt=dt, duration=duration,
-                     vehicles=vehicles, formation=fm, meta={'limits': [6.0, 3.0]})
+                     vehicles=vehicles, formation=fm, meta={'limits': LIMITS})
