@@ -41,9 +41,10 @@ class ControllerNode(LockstepNode):
         self.odom = {}
         self.refs = {}
         self.k = 0
-        self.plan_sub(f'/{v}/odom', Odometry, self._odom_cb)
+        self.odom_sub = self.plan_sub(f'/{v}/odom', Odometry, self._odom_cb)
         if self.is_follower:
-            self.plan_sub(f'/{v}/reference', MultiDOFJointTrajectory, self._ref_cb)
+            self.ref_sub = self.plan_sub(f'/{v}/reference', MultiDOFJointTrajectory,
+                                         self._ref_cb)
 
     def _odom_cb(self, data) -> None:
         sec, nsec, x, y, _z, _qx, _qy, qz, qw, u, v, _w, _p, _q, r = self._odom_decode(data)
@@ -57,6 +58,15 @@ class ControllerNode(LockstepNode):
         self.refs[step_of(sec, nsec, self.dt_ns)] = Reference(
             x, y, yaw_from_quaternion(qz, qw), u, v, r, udot, vdot, rdot)
         self.poll()
+
+    def wait_for(self):
+        # a follower's reference of step k comes after the plant's odometry of step k
+        k = self.k
+        if self.is_follower and k not in self.refs:
+            return [self.ref_sub]
+        if k not in self.odom:
+            return [self.odom_sub]
+        return None
 
     def act(self) -> None:
         k = self.k

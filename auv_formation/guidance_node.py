@@ -51,8 +51,9 @@ class GuidanceNode(LockstepNode):
         self.bcounts = {}         # broadcaster step -> cumulative broadcasts
         self.broadcasts = []      # (u, v, r) in the order received (= sampling order)
         self.k = 0
-        self.plan_sub(f'/{f}/odom', Odometry, self._odom_cb)
-        self.plan_sub(f'/{f}/sonar/leader_pose', PoseStamped, self._sonar_cb)
+        self.odom_sub = self.plan_sub(f'/{f}/odom', Odometry, self._odom_cb)
+        self.sonar_sub = self.plan_sub(f'/{f}/sonar/leader_pose', PoseStamped,
+                                       self._sonar_cb)
         self.plan_sub(ros_params.LEADER_VELOCITY_TOPIC, TwistStamped, self._broadcast_cb)
         self.plan_sub(ros_params.status_topic('leader_broadcaster'), JointState,
                       self._bstatus_cb)
@@ -76,6 +77,16 @@ class GuidanceNode(LockstepNode):
         p = self._status_decode(data)
         self.bcounts[int(p[2])] = int(p[4])
         self.poll()
+
+    def wait_for(self):
+        # the plant sends this follower's odometry, then its sonar; the broadcaster's
+        # status of step k - 1 has (nearly always) come long before
+        k = self.k
+        if k not in self.sonar:
+            return [self.sonar_sub]
+        if k not in self.odom:
+            return [self.odom_sub]
+        return None
 
     def act(self) -> None:
         k = self.k

@@ -3,9 +3,10 @@
 The nodes publish serialized bytes (``Publisher.publish(bytes)``) and take raw
 subscriptions, because building and reading nested rclpy message objects costs far more
 than the maths of a step (an Odometry: ~11 us to serialize from Python, ~38 us to turn
-back into Python objects; packing it here: ~1 us). The bytes are exactly what
-``rclpy.serialization.serialize_message`` produces for the same message (tested), so any
-ROS 2 tool reads them as usual. No rclpy import.
+back into Python objects; packing it here: ~1 us). The bytes deserialize
+with ``rclpy.serialization`` to exactly the standard message (tested in test_cdr; they
+differ from rclpy's own serialization only in padding, which rclpy leaves
+uninitialised), so any ROS 2 tool reads them as usual. No rclpy import.
 
 Encoders take the step stamp as (sec, nanosec) and the values; constant parts (frame ids,
 names) are laid out once per encoder. Decoders accept either endianness and any string
@@ -279,14 +280,15 @@ class PrefixDecoder:
 
     def __call__(self, data):
         off = self.off
-        if off is not None and data[8:off] == self.prefix:
+        # bytes 4..11 are the stamp, which changes every message; the prefix starts after
+        if off is not None and data[12:off] == self.prefix and data[1] == 1:
             return _STAMP_LE.unpack_from(data, 4) + self.body.unpack_from(data, off)
         r = Reader(data)
         sec, nsec = r.header()
         self.locate(r)
         st = struct.Struct(r.e + self.body_format(r))
         if r.e == '<':
-            self.off, self.prefix, self.body = r.pos, bytes(data[8:r.pos]), st
+            self.off, self.prefix, self.body = r.pos, bytes(data[12:r.pos]), st
         return (sec, nsec) + st.unpack_from(data, r.pos)
 
 

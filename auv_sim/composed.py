@@ -62,6 +62,9 @@ def main(args=None) -> int:
             recorder.poll = lambda: None
             recorder.announced = True
             recorder.finished = False
+            # never woken for the recorder's own messages while the steps run: every
+            # wake-up of the others drains its subscriptions too
+            recorder.wait_for = lambda: []
         FastSpinner(nodes, until=lambda: plant.finished).spin()
         for node in nodes:
             if node is not recorder and getattr(node, 'steps_done', False):
@@ -77,6 +80,7 @@ def main(args=None) -> int:
                 if recorder.bag.message_count != last:
                     last, quiet = recorder.bag.message_count, now
                 return now - quiet > 0.3
+            recorder.wait_for = lambda: None
             FastSpinner([recorder], until=drained).spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 130

@@ -52,6 +52,11 @@ STALL_TIMEOUT = 60.0      # s without a new step
 STOP_TIMEOUT = 20.0       # s a node gets to exit after SIGINT
 RECORDER_STOP_TIMEOUT = 60.0
 RECORDER_QUEUE_DEPTH = 100_000   # recorder's KEEP_LAST reader depth (see GraphRun)
+# The recorder runs on idle CPU (SCHED_IDLE: its reception threads then take several
+# messages a wake-up); the plant stays at most this many steps ahead of what it has in
+# the bag. Writers keep 1000 samples for retransmission; a step is ~20 messages, and the
+# recorder's shared-memory port queue holds 8192.
+RECORDER_MAX_LAG = 200
 
 
 class LaunchError(AuvEtcError):
@@ -187,14 +192,26 @@ class GraphRun:
         self.progress_file = self.run_dir / 'progress.json'
         self.nodes = ros_params.graph_nodes(scenario, recording=True)
         plan = ros_params.topic_plan(scenario, recording=True)
-        extra = {'plant': {'progress_file': str(self.progress_file)},
-                 # The recorder takes ~20 messages a step; on a loaded machine it can fall
-                 # behind by more than the design's KEEP_LAST 1000, and its reader history
-                 # would then drop the oldest unread sample. A deeper reader queue (depth
-                 # is not part of QoS matching) keeps every message.
-                 'recorder': {'output': str(self.bag_dir), 'min_publishers': 1,
-                              'qos_depth': RECORDER_QUEUE_DEPTH,
-                              'types': [t.type for t in plan.values()]}}
+        # Scheduling (multi-process): every lockstep node SCHED_BATCH, so that a woken node
+        # does not preempt the one that is still publishing its step; the recorder on
+        # idle CPU (SCHED_IDLE), with the plant at most RECORDER_MAX_LAG steps ahead of it.
+        multi = not composed
+        extra = {n.name: {'scheduling': 'batch'} for n in self.nodes
+                 if multi and n.role != 'recorder'}
+        extra.setdefault('plant', {}).update(
+            progress_file=str(self.progress_file),
+            recorder_max_lag=RECORDER_MAX_LAG if multi else 0)
+        # The recorder takes ~20 messages a step; on a loaded machine it can fall behind
+        # by more than the design's KEEP_LAST 1000, and its reader history would then
+        # drop the oldest unread sample. A deeper reader queue (depth is not part of QoS
+        # matching) keeps every message.
+        extra['recorder'] = {'output': str(self.bag_dir), 'min_publishers': 1,
+                             'qos_depth': RECORDER_QUEUE_DEPTH,
+                             'types': [t.type for t in plan.values()]}
+        if multi:
+            extra['recorder'].update(
+                progress_topics=[t for t in plan if t.startswith('/sim/')],
+                dt=float(scenario.dt), scheduling='idle')
         self.params = ros_params.write_params_files(scenario, self.run_dir / 'params',
                                                     recording=True, extra=extra)
         from auv_sim.bag_record import SCENARIO_FILE

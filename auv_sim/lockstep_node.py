@@ -32,6 +32,7 @@ from rclpy.signals import SignalHandlerGuardCondition
 from sensor_msgs.msg import JointState
 
 from auv_sim import cdr, ros_params
+from auv_sim.ros_env import SCHEDULING_POLICIES, set_process_scheduling
 from auv_sim.scenario import AuvEtcError, scenario_from_dict
 
 QOS = QoSProfile(
@@ -60,7 +61,10 @@ class LockstepNode(Node):
 
     Parameters (``ros__parameters``, from :func:`auv_sim.ros_params.node_parameters`):
     ``scenario`` (JSON of the scenario dict), ``recording`` (bool: a recorder is part of
-    the graph, so every publisher also waits for it), ``vehicle`` (controller, guidance).
+    the graph, so every publisher also waits for it), ``vehicle`` (controller, guidance),
+    ``scheduling`` (``normal`` | ``batch`` | ``idle``: Linux policy of the node's process,
+    applied by :func:`run_node`; the launcher gives ``batch``, see
+    :func:`auv_sim.ros_env.set_process_scheduling`).
     """
 
     #: Role in the topic plan; subclasses set it.
@@ -71,6 +75,7 @@ class LockstepNode(Node):
         self.declare_parameter('scenario', '')
         self.declare_parameter('recording', True)
         self.declare_parameter('vehicle', '')
+        self.declare_parameter('scheduling', 'normal')
         text = self.get_parameter('scenario').value
         if not text:
             raise ros_params.GraphConfigError(
@@ -79,6 +84,11 @@ class LockstepNode(Node):
         self.scenario = scenario_from_dict(json.loads(text))
         self.recording = bool(self.get_parameter('recording').value)
         self.vehicle = self.get_parameter('vehicle').value
+        self.scheduling = self.get_parameter('scheduling').value
+        if self.scheduling not in SCHEDULING_POLICIES:
+            raise ros_params.GraphConfigError(
+                f'node {self.get_name()}: parameter scheduling={self.scheduling!r}: one of '
+                f'{", ".join(SCHEDULING_POLICIES)}')
         self.dt_ns = ros_params.dt_ns(self.scenario)
         self.n_steps = self.scenario.steps
         self.plan_name = ros_params.plan_node_name(self.role, self.vehicle)
@@ -175,6 +185,17 @@ class LockstepNode(Node):
     def act(self) -> None:
         """Act on step ``self.k`` if everything it needs has arrived (subclasses)."""
 
+    def wait_for(self):
+        """The subscriptions the spinner sleeps on until one has a message; None: all.
+
+        A node that lacks several inputs of its step names the one that comes last (e.g. a
+        follower controller its reference, which its guidance sends after the plant sent
+        the odometry): it is then woken once a step instead of once per input. Every
+        subscription is still drained on every wake-up, so nothing is missed, and what it
+        names must be something it still lacks, so the wait always ends.
+        """
+        return None
+
     def on_matched(self) -> None:
         """Default: announce with a status of step -1 (layout filled with zeros)."""
         self.publish_status(-1, [0.0] * (self._status_len - 1))
@@ -217,8 +238,10 @@ class StopRequested:
 class FastSpinner:
     """One rcl wait set over every subscription of the given nodes.
 
-    On each wake-up it drains every ready subscription (``take_message`` until empty),
-    calling the callbacks, then calls ``node.poll()``. Stops when every node is
+    It sleeps on the subscriptions each node's ``wait_for()`` names (all of them for a
+    node without it or before it has announced itself); on each wake-up it drains every
+    subscription of every node (``take_message`` until empty), calling the callbacks,
+    then calls ``node.poll()``. Stops when every node is
     ``finished`` (or ``until()`` is true), on SIGINT (raises KeyboardInterrupt, like
     ``rclpy.spin``) or when the context shuts down (ExternalShutdownException).
     """
@@ -230,36 +253,43 @@ class FastSpinner:
 
     def spin(self) -> None:
         subs = [sub for node in self.nodes for sub in node.subscriptions]
-        handles = [(sub.handle, sub.msg_type, sub.raw, sub.callback) for sub in subs]
+        takes = [(sub.handle.take_message, sub.msg_type, sub.raw, sub.callback)
+                 for sub in subs]
         sigint = SignalHandlerGuardCondition(context=self.context)
         try:
-            wait_set = _rclpy.WaitSet(len(handles), 1, 0, 0, 0, 0, self.context.handle)
-            idx = list(range(len(handles)))
+            wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, 0, self.context.handle)
             nodes = self.nodes
+            every = [(node, [sub.handle for sub in node.subscriptions],
+                      getattr(node, 'wait_for', None)) for node in nodes]
             context = self.context
-            is_ready = wait_set.is_ready
+            add = wait_set.add_subscription
             done = self._done
             while True:
                 if done():
                     return
                 wait_set.clear_entities()
-                for handle, _, _, _ in handles:
-                    wait_set.add_subscription(handle)
+                announced = True
+                for node, handles, wait_for in every:
+                    chosen = wait_for() if wait_for is not None and node.announced else None
+                    if chosen is None:
+                        for handle in handles:
+                            add(handle)
+                    else:
+                        for sub in chosen:
+                            add(sub.handle)
+                    announced = announced and node.announced
                 wait_set.add_guard_condition(sigint.handle)
-                timeout = 100_000_000 if all(n.announced for n in nodes) else 10_000_000
-                wait_set.wait(timeout)
+                wait_set.wait(100_000_000 if announced else 10_000_000)
                 if StopRequested.flag:
                     raise KeyboardInterrupt
                 if not context.ok():
                     raise ExternalShutdownException()
-                for i in idx:
-                    if is_ready('subscription', i):
-                        handle, msg_type, raw, callback = handles[i]
-                        while True:
-                            got = handle.take_message(msg_type, raw)
-                            if got is None:
-                                break
-                            callback(got[0])
+                for take, msg_type, raw, callback in takes:
+                    while True:
+                        got = take(msg_type, raw)
+                        if got is None:
+                            break
+                        callback(got[0])
                 for node in nodes:
                     node.poll()
         finally:
@@ -269,6 +299,14 @@ class FastSpinner:
         if self.until is not None:
             return self.until()
         return all(getattr(n, 'finished', False) for n in self.nodes)
+
+
+def log_scheduling(node, warnings) -> None:
+    """Log what :func:`auv_sim.ros_env.set_process_scheduling` did for ``node``."""
+    for warning in warnings:
+        node.get_logger().warning(warning)
+    if node.scheduling != 'normal' and not warnings:
+        node.get_logger().info(f'scheduling: {node.scheduling} (every thread)')
 
 
 def run_node(node_factory, args=None) -> int:
@@ -285,6 +323,7 @@ def run_node(node_factory, args=None) -> int:
     code = 0
     try:
         node = node_factory()
+        log_scheduling(node, set_process_scheduling(node.scheduling))
         FastSpinner([node]).spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -10,7 +10,11 @@ per channel (saturated, zero-order hold) and integrates one RK4 step (the core's
 subscriber (the recorder) has acknowledged what it sent, writes its timing, and exits.
 
 Parameters: ``scenario``, ``recording`` (see :class:`~auv_sim.lockstep_node.LockstepNode`),
-``progress_file`` (path; the launcher reads simulated step and wall time from it).
+``progress_file`` (path; the launcher reads simulated step and wall time from it),
+``recorder_max_lag`` (int, steps, 0 = off): publish step k + 1 only once the recorder's
+progress status (``/sim/recorder/status``) says it has step k + 1 - ``recorder_max_lag``,
+so that a starved recorder slows the run down instead of losing messages (every writer
+keeps the last ``QOS_DEPTH`` = 1000 samples of its topic for retransmission).
 """
 from __future__ import annotations
 
@@ -24,9 +28,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from auv_sim import cdr, ros_params
-from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of
+from auv_sim.lockstep_node import QOS, LockstepNode, run_node, stamp_of
 from auv_sim.measurement import quaternion_from_yaw
 from auv_sim.model import Plant
+from auv_sim.recorder_node import STATUS_TOPIC as RECORDER_STATUS_TOPIC
 
 STALL_REPORT = 5.0   # s without progress before the plant logs what it is waiting for
 
@@ -38,6 +43,12 @@ class PlantNode(LockstepNode):
         super().__init__(node_name, **kwargs)
         self.declare_parameter('progress_file', '')
         self.progress_file = self.get_parameter('progress_file').value
+        self.declare_parameter('recorder_max_lag', 0)
+        self.recorder_max_lag = int(self.get_parameter('recorder_max_lag').value)
+        if not 0 <= self.recorder_max_lag < ros_params.QOS_DEPTH:
+            raise ros_params.GraphConfigError(
+                f'node {self.get_name()}: parameter recorder_max_lag='
+                f'{self.recorder_max_lag} must be in 0..{ros_params.QOS_DEPTH - 1}')
         sc = self.scenario
         self.plant = Plant.from_scenario(sc)
         self.names = [v.name for v in sc.vehicles]
@@ -46,15 +57,19 @@ class PlantNode(LockstepNode):
 
         self.clock_pub = self.plan_pub('/clock', Clock)
         self.clock_enc = cdr.ClockEncoder()
-        self.odom = []
+        # Publishing order of a step: what starts the longest chain first. A follower's
+        # step runs guidance -> controller, the leader's controller alone, so each
+        # follower's odometry and sonar go out before the leader's odometry, /clock last.
+        self.odom = {}
         for name in self.names:
             pub = self.plan_pub(f'/{name}/odom', Odometry)
-            self.odom.append((name, pub, cdr.OdometryEncoder('world', f'{name}/base_link')))
-        self.sonar = []
+            self.odom[name] = (pub, cdr.OdometryEncoder('world', f'{name}/base_link'))
+        sonar = {}
         for f in sc.followers:
-            pub = self.plan_pub(f'/{f.name}/sonar/leader_pose', PoseStamped)
-            self.sonar.append(pub)
+            sonar[f.name] = self.plan_pub(f'/{f.name}/sonar/leader_pose', PoseStamped)
         self.sonar_enc = cdr.PoseStampedEncoder('world')
+        order = [f.name for f in sc.followers] + [n for n in self.names if n not in sonar]
+        self.publish_order = [(name, *self.odom[name], sonar.get(name)) for name in order]
 
         # Commands: per vehicle, [received surge, received yaw], last values.
         self.received = {n: [0, 0] for n in self.names}
@@ -68,19 +83,31 @@ class PlantNode(LockstepNode):
         self.computing = [n for n in self._plan if n.startswith('/sim/')]
         self.last_step = {}
         self.counts = {}   # vehicle -> [tau_u_events, tau_r_events] of the last status
-        for v in sc.vehicles:
+        # What to sleep on while a step's statuses are missing, the longest chain first:
+        # the followers' controllers (after their guidance), then the others.
+        self._status_waits = []
+        for v in sorted(sc.vehicles, key=lambda v: not v.is_follower):
             node = ros_params.plan_node_name('controller', v.name)
             self.last_step[node] = -2
             self.counts[v.name] = [0, 0]
-            self.plan_sub(ros_params.status_topic(node), JointState,
-                          self._controller_status_cb(node, v.name))
+            sub = self.plan_sub(ros_params.status_topic(node), JointState,
+                                self._controller_status_cb(node, v.name))
+            self._status_waits.append((node, sub, v.is_follower))
+        # The guidance nodes' statuses are not awaited: a follower controller's status of
+        # step k implies its guidance acted on k (it needs that reference).
         if sc.is_formation:
-            nodes = ['leader_broadcaster'] + [ros_params.plan_node_name('guidance', f.name)
-                                               for f in sc.followers]
-            for node in nodes:
-                self.last_step[node] = -2
-                self.plan_sub(ros_params.status_topic(node), JointState,
-                              self._status_cb(node))
+            node = 'leader_broadcaster'
+            self.last_step[node] = -2
+            sub = self.plan_sub(ros_params.status_topic(node), JointState,
+                                self._status_cb(node))
+            self._status_waits.append((node, sub, False))
+        self.recorder_step = -1         # last step the recorder has in the bag
+        self.recorder_sub = None
+        if self.recording and self.recorder_max_lag:
+            self.recorder_sub = self.create_subscription(
+                JointState, RECORDER_STATUS_TOPIC, self._recorder_status_cb, QOS, raw=True)
+            self._recorder_decode = cdr.joint_state_position_decoder()
+            self._subs.append((self.recorder_sub, 1))
         self.k = -1                     # step published last (-1: not started)
         self.t_start = None             # wall time of step 0
         self.t_end = None
@@ -117,6 +144,9 @@ class PlantNode(LockstepNode):
             counts[1] = int(p[16])
         return cb
 
+    def _recorder_status_cb(self, data):
+        self.recorder_step = int(self._recorder_decode(data)[2])
+
     def _status_cb(self, node):
         last_step = self.last_step
         decode = cdr.joint_state_position_decoder()
@@ -138,6 +168,26 @@ class PlantNode(LockstepNode):
                 return False
         return True
 
+    def wait_for(self):
+        """The missing statuses of this step, the followers' controllers' alone while any
+        of those is missing; all subscriptions (the commands) once every status is in."""
+        k = self.k
+        if k < 0:
+            return None
+        last_step = self.last_step
+        missing = [(sub, first) for node, sub, first in self._status_waits
+                   if last_step[node] != k]
+        if not missing:
+            if self._recorder_behind(k + 1):
+                return [self.recorder_sub]
+            return None
+        return [sub for sub, first in missing if first] or [sub for sub, _ in missing]
+
+    def _recorder_behind(self, k: int) -> bool:
+        """Step k would put the plant more than ``recorder_max_lag`` steps ahead of the
+        recorder."""
+        return self.recorder_sub is not None and k - self.recorder_step > self.recorder_max_lag
+
     def poll(self) -> None:
         if self.finished:
             return
@@ -158,7 +208,6 @@ class PlantNode(LockstepNode):
         n = self.n_steps
         advanced = False
         while self._step_done(self.k):
-            advanced = True
             if self.k >= n:
                 self.t_end = time.perf_counter()
                 self.get_logger().info(f'step {n} done; waiting for acknowledgements')
@@ -169,12 +218,16 @@ class PlantNode(LockstepNode):
                 self.write_progress(final=True)
                 self.get_logger().info('finished')
                 return
+            if self._recorder_behind(self.k + 1):
+                break
             held = self.held
             self.plant.step({name: (h[0], h[1]) for name, h in held.items()})
             self.publish_step(self.k + 1)
+            advanced = True
         now = time.perf_counter()
         if advanced:
             self._last_advance = now
+            self._stall_logged = False
             if now - self._last_progress > 0.5:
                 self._last_progress = now
                 self.write_progress()
@@ -184,18 +237,19 @@ class PlantNode(LockstepNode):
     def publish_step(self, k: int) -> None:
         self.k = k
         sec, nsec = stamp_of(k, self.dt_ns)
-        self.clock_pub.publish(self.clock_enc.pack(sec, nsec))
         states = self.plant.states
-        for name, pub, enc in self.odom:
+        sonar = None
+        for name, pub, enc, sonar_pub in self.publish_order:
             x, y, psi, u, v, r = states[name]
             qz, qw = quaternion_from_yaw(psi)
             pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
-        if self.sonar:
-            x, y, psi = states[self.leader][:3]
-            qz, qw = quaternion_from_yaw(psi)
-            data = self.sonar_enc.pack(sec, nsec, x, y, qz, qw)
-            for pub in self.sonar:
-                pub.publish(data)
+            if sonar_pub is not None:
+                if sonar is None:
+                    xl, yl, psil = states[self.leader][:3]
+                    qz, qw = quaternion_from_yaw(psil)
+                    sonar = self.sonar_enc.pack(sec, nsec, xl, yl, qz, qw)
+                sonar_pub.publish(sonar)
+        self.clock_pub.publish(self.clock_enc.pack(sec, nsec))
 
     # -- reporting ------------------------------------------------------------------
     def _maybe_report_stall(self) -> None:
@@ -207,11 +261,13 @@ class PlantNode(LockstepNode):
             what = '; '.join(self.unmatched())
         else:
             k = self.k
-            what = ', '.join(f'{node} at {step}' for node, step in self.last_step.items()
-                             if step != k)
-            what += ' ' + ', '.join(
-                f'{v} commands {self.received[v]} of {self.counts[v]}' for v in self.names
-                if self.received[v] != self.counts[v])
+            parts = [f'{node} at {step}' for node, step in self.last_step.items()
+                     if step != k]
+            parts += [f'{v} commands {self.received[v]} of {self.counts[v]}'
+                      for v in self.names if self.received[v] != self.counts[v]]
+            if self._recorder_behind(k + 1):
+                parts.append(f'the recorder (at step {self.recorder_step})')
+            what = ', '.join(parts)
         self.get_logger().warn(f'step {self.k}: still waiting for {what}')
 
     def write_progress(self, final: bool = False) -> None:

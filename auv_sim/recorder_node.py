@@ -31,12 +31,26 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
 ``poll_period`` (double, 0.005)
     s, for ``executor: poll``. Messages wait in the subscriptions' queues meanwhile
     (depth ``qos_depth``: the launcher gives 100000, i.e. many seconds of a run).
+``progress_topics`` (string[], optional) / ``dt`` (double, s, 0) / ``status_period``
+    (double, 0.01 s)
+    Topics published once every step with stamps ``k * dt``. When given (and ``dt`` > 0),
+    the recorder publishes its progress on ``/sim/recorder/status`` every
+    ``status_period`` s (``poll`` executor): ``step`` = the last step that every one of
+    them has reached in the bag. The plant uses it to stay at most a bounded number of
+    steps ahead of the recorder (``recorder_max_lag``), so that no writer's KEEP_LAST
+    history ever moves past a sample the recorder has not taken.
+``scheduling`` (string, ``normal``)
+    ``idle``: the whole process (every DDS thread) runs under SCHED_IDLE, i.e. on the CPU
+    time the lockstep leaves; its reception threads then wake once for several messages
+    instead of once each. Safe only with the progress status above (the launcher sets
+    both). ``batch``: SCHED_BATCH (:func:`auv_sim.ros_env.set_process_scheduling`).
 
 Readiness (design.md start rule): once every subscription exists and has matched
 ``min_publishers`` publishers (and the status publisher ``status_subscribers``
 subscriptions), the node publishes one ``sensor_msgs/JointState`` on
 ``/sim/recorder/status`` with ``name = [step, topics]``, ``position = [-1, n_topics]``,
-and logs ``recorder ready``. The launcher waits for either.
+and logs ``recorder ready``. The launcher waits for either. Progress statuses have the
+same layout with ``step`` >= 0 (header stamp ``step * dt``).
 
 Every message's log time is its header stamp read straight from the raw CDR (bytes 4..11:
 ``Header.stamp`` or ``Clock.clock``), i.e. simulated time. The offered QoS and RIHS01 type
@@ -63,6 +77,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from auv_sim.bag import BagError, BagWriter, QosProfile, normalize_type
+from auv_sim.lockstep_node import log_scheduling
+from auv_sim.ros_env import SCHEDULING_POLICIES, set_process_scheduling
 
 STATUS_TOPIC = '/sim/recorder/status'
 _STAMP = struct.Struct('<iI')
@@ -117,6 +133,13 @@ class Recorder(Node):
         level = self.declare_parameter('compression_level', 6).value
         self.executor_kind = self.declare_parameter('executor', 'poll').value
         self.poll_period = float(self.declare_parameter('poll_period', 0.005).value)
+        progress = [t for t in self.declare_parameter('progress_topics', ['']).value if t]
+        self.dt_ns = round(float(self.declare_parameter('dt', 0.0).value) * 1e9)
+        self.status_period = float(self.declare_parameter('status_period', 0.01).value)
+        self.scheduling = self.declare_parameter('scheduling', 'normal').value
+        if self.scheduling not in SCHEDULING_POLICIES:
+            raise BagError(f'recorder: parameter scheduling={self.scheduling!r}: one of '
+                           f'{", ".join(SCHEDULING_POLICIES)}')
         self.topics = [t for t in topics if t]
         if not self.topics:
             raise BagError('recorder: parameter "topics" is empty')
@@ -129,6 +152,13 @@ class Recorder(Node):
         self.types: dict[str, str] = {}
         for topic, msgtype in zip(self.topics, types):
             self.types[topic] = normalize_type(msgtype)
+        unknown = [t for t in progress if t not in self.topics]
+        if unknown:
+            raise BagError(f'recorder: progress_topics not among the topics: {unknown}')
+        # last stamp (ns) written per progress topic; the step reached is their minimum
+        self.progress_stamps = dict.fromkeys(progress, -1) if self.dt_ns > 0 else {}
+        self.progress_step = -1
+        self._next_status = 0.0
         output = output or f'bag_{int(time.time())}'
         self.bag = BagWriter(output, chunk_size=chunk_size, compression_level=level)
         self._cids: dict[str, int] = {}
@@ -158,6 +188,7 @@ class Recorder(Node):
         big = _STAMP_BE.unpack_from
         cids = self._cids
         node = self
+        progress = self.progress_stamps
 
         def callback(data: bytes) -> None:
             cid = cids.get(topic)
@@ -166,7 +197,38 @@ class Recorder(Node):
             sec, nsec = (little if data[1] & 1 else big)(data, 4)
             write(cid, sec * 1_000_000_000 + nsec, data)
 
-        return callback
+        def progress_callback(data: bytes) -> None:
+            cid = cids.get(topic)
+            if cid is None:
+                cid = node._add_channel(topic)
+            sec, nsec = (little if data[1] & 1 else big)(data, 4)
+            stamp = sec * 1_000_000_000 + nsec
+            write(cid, stamp, data)
+            progress[topic] = stamp
+
+        return progress_callback if topic in progress else callback
+
+    def publish_progress(self) -> None:
+        """Status with the last step that every progress topic has reached (if it moved
+        on; at most every ``status_period`` s)."""
+        if not self.ready or not self.progress_stamps:
+            return
+        now = time.monotonic()
+        if now < self._next_status:
+            return
+        self._next_status = now + self.status_period
+        stamp = min(self.progress_stamps.values())
+        if stamp < 0:
+            return
+        step = (stamp + self.dt_ns // 2) // self.dt_ns
+        if step == self.progress_step:
+            return
+        self.progress_step = step
+        msg = self._joint_state()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        msg.name = ['step', 'topics']
+        msg.position = [float(step), float(len(self.topics))]
+        self.status_pub.publish(msg)
 
     def _add_channel(self, topic: str) -> int:
         """Add the topic to the bag with its publishers' offered QoS and type hash."""
@@ -270,6 +332,7 @@ class _PollSpinner:
                     break
                 callback(got[0])
                 taken += 1
+        node.publish_progress()
         if taken < 1000:    # (else: more is queued than usual; take it at once)
             time.sleep(min(self.period, timeout_sec))
 
@@ -296,6 +359,7 @@ def main(args=None) -> int:
     code = 0
     try:
         node = Recorder()
+        log_scheduling(node, set_process_scheduling(node.scheduling))
         executor = _make_executor(node.executor_kind, node)
         executor.add_node(node)
         while not stop and rclpy.ok():

@@ -77,3 +77,34 @@ def ros_environment(domain_id: int, base: dict | None = None) -> dict:
     env.pop('ROS_STATIC_PEERS', None)
     env['PYTHONUNBUFFERED'] = '1'
     return env
+
+
+#: Linux scheduling policies a node can ask for (``scheduling`` parameter).
+SCHEDULING_POLICIES = ('normal', 'batch', 'idle')
+
+
+def set_process_scheduling(kind: str) -> list[str]:
+    """Put every thread of this process (DDS threads included) under a policy.
+
+    ``batch`` (SCHED_BATCH) is how the graph's nodes run: a woken node no longer preempts
+    the one that woke it, so a node publishes all its messages of a step before the
+    receivers run, instead of being switched out after each one. ``idle`` (SCHED_IDLE) is
+    the recorder's: it runs on the CPU time the lockstep leaves. Neither needs privileges.
+    Threads created later inherit the policy. Returns warnings (empty when all went well).
+    """
+    if kind not in SCHEDULING_POLICIES:
+        raise ValueError(f'scheduling {kind!r}: one of {", ".join(SCHEDULING_POLICIES)}')
+    if kind == 'normal':
+        return []
+    policy = getattr(os, 'SCHED_BATCH' if kind == 'batch' else 'SCHED_IDLE', None)
+    if policy is None or not os.path.isdir('/proc/self/task'):
+        return [f'scheduling {kind}: not available on this system; running normally']
+    warnings = []
+    param = os.sched_param(0)
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setscheduler(int(tid), policy, param)
+        except OSError as err:
+            warnings.append(f'scheduling {kind}: thread {tid}: {err}')
+    return warnings
+

@@ -134,8 +134,10 @@ def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpe
     if formation:
         add(status_topic('leader_broadcaster'), STATUS, 'leader_broadcaster',
             ('plant',) + guidances)
+        # The plant does not wait for these: a follower controller acts on step k only
+        # with its guidance's reference of step k, so its status implies the guidance's.
         for g in guidances:
-            add(status_topic(g), STATUS, g, ['plant'])
+            add(status_topic(g), STATUS, g, [])
     return plan
 
 

@@ -11,6 +11,12 @@
   writer's KEEP_LAST 1000 history moved past it before the next (3 s) heartbeat. So a
   deeper port queue, a bigger segment, and a 100 ms heartbeat (default writer profile)
   so that a lost sample is asked for again while the writer still holds it.
+  nackSupressionDuration: Fast DDS's default (0) arms a timer for every sample sent to every
+  reliable reader, and it fires at once: one wake-up of the writer's event thread per
+  delivery, about 14 a step in the plant alone. 50 ms (half the heartbeat period) keeps
+  the timer armed while samples flow, so it is re-armed rarely (the event threads' wake-ups
+  fell 5x to 10x, formation_etc ran 30 % faster); a NACK for a sample younger than that is
+  answered at the next heartbeat instead (shared memory loses samples only on overflow).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -61,6 +67,10 @@
           <sec>0</sec>
           <nanosec>100000000</nanosec>
         </heartbeatPeriod>
+        <nackSupressionDuration>
+          <sec>0</sec>
+          <nanosec>50000000</nanosec>
+        </nackSupressionDuration>
       </times>
     </data_writer>
   </profiles>

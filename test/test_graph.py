@@ -83,6 +83,11 @@ def test_graph_matches_engine(runs, preset):
     assert (out / 'bag' / 'metadata.yaml').is_file()
     for node in ('plant', 'recorder'):
         assert (out / 'logs' / f'{node}.log').is_file()
+    # every lockstep node under SCHED_BATCH, the recorder under SCHED_IDLE
+    logs = {p.stem: p.read_text() for p in (out / 'logs').glob('*.log')}
+    for node, text in logs.items():
+        policy = 'idle' if node == 'recorder' else 'batch'
+        assert f'scheduling: {policy} (every thread)' in text, node
     # the summary printed from the bag is the engine's summary
     from auv_sim.summary import summarize
 

@@ -11,6 +11,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -72,6 +73,55 @@ def test_killed_node_stops_the_run_and_is_named(tmp_path):
     assert 'last lines of' in err
     assert noticed < 60
     check_bag_and_no_orphans(out, proc)
+
+
+def _progress_step(out: Path) -> int:
+    return json.loads((out / 'progress.json').read_text())['step']
+
+
+def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
+    """The recorder frozen (SIGSTOP) for 6 s mid-run: the plant stops within
+    RECORDER_MAX_LAG steps of what the recorder has, says why in its log, and goes on
+    when the recorder does; the bag has every message and the run equals the engine."""
+    from auv_sim.bag_record import record_from_bag
+    from auv_sim.engine import run_scenario
+    from auv_sim.launcher import RECORDER_MAX_LAG
+    from auv_sim.scenario import load_scenario
+
+    out = tmp_path / 'run'
+    overrides = ('duration=40',)
+    proc = graphrun.start('formation_etc', out, *overrides)
+    recorder = None
+    try:
+        wait_for_steps(out, proc, 500)
+        recorder = node_pid(out, 'recorder')
+        os.kill(recorder, signal.SIGSTOP)
+        time.sleep(2.0)
+        held = _progress_step(out)
+        time.sleep(4.0)
+        assert _progress_step(out) == held, 'the plant went on without the recorder'
+        os.kill(recorder, signal.SIGCONT)
+        recorder = None
+        summary = graphrun.finish(proc, timeout=300)
+    finally:
+        if recorder is not None:
+            os.kill(recorder, signal.SIGCONT)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    plant_log = (out / 'logs' / 'plant.log').read_text()
+    assert 'the recorder (at step' in plant_log
+    waited_at = int(plant_log.split('the recorder (at step ')[1].split(')')[0])
+    stalled_at = int(plant_log.split('still waiting for')[0].rsplit('step ', 1)[1].split(':')[0])
+    assert 0 < stalled_at - waited_at <= RECORDER_MAX_LAG + 1
+    scenario = load_scenario('formation_etc', list(overrides))
+    counts = summary['graph']['topic_counts']
+    assert counts['/clock'] == scenario.steps + 1
+    assert counts['/sim/follower_2_controller/status'] == scenario.steps + 2   # + step -1
+    graph, engine = record_from_bag(out / 'bag'), run_scenario(scenario)
+    for name, ev in engine.vehicles.items():
+        np.testing.assert_allclose(graph.vehicles[name].state, ev.state, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(graph.formation.broadcast_steps,
+                                  engine.formation.broadcast_steps)
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
