@@ -1,7 +1,7 @@
 """``auv-etc run``: a scenario as a ROS 2 graph of separate processes, recorded to a bag.
 
     auv-etc run SCENARIO [--set k=v ...] [--out DIR] [--json] [--plots DIR]
-                [--domain-id N] [--composed] [--via-ros2-run]
+                [--domain-id N] [--composed] [--via-ros2-run] [--cpu-placement auto|none]
 
 1. The scenario is loaded and validated first: bad input is reported (exit 2) before any
    process starts.
@@ -14,7 +14,8 @@
    ``sys.executable`` (venv), else ``<prefix>/lib/auv_etc`` of a colcon install, or
    through ``ros2 run`` (``--via-ros2-run``). ``--composed`` runs every node in one process
    on one executor instead (:mod:`auv_sim.composed`). Each process writes its log to
-   ``DIR/logs/<node>.log`` and runs in its own process group.
+   ``DIR/logs/<node>.log`` and runs in its own process group. With ``--cpu-placement
+   auto`` (default) each node process is pinned to a CPU by lane (:func:`cpu_placement`).
 4. The plant starts step 0 once every publisher and subscription matched; the launcher
    shows progress (simulated time, real-time factor) on stderr.
 5. End: the plant exits after step N. The launcher then stops the computing nodes (each
@@ -78,8 +79,57 @@ def _parser() -> argparse.ArgumentParser:
                    help='all nodes in one process on one executor')
     p.add_argument('--via-ros2-run', action='store_true',
                    help='start the nodes through "ros2 run auv_etc <node>"')
+    p.add_argument('--cpu-placement', choices=('auto', 'none'), default='auto',
+                   help='auto (default): pin each node process to a CPU by lane (the '
+                        "plant's, one per follower); none: leave placement to the OS")
     p.add_argument('--quiet', action='store_true', help='no progress line')
     return p
+
+
+# -- CPU placement ----------------------------------------------------------------------
+def cpu_placement(nodes, cpus) -> dict[str, tuple[int, ...]]:
+    """Which CPUs each node process may run on (``--cpu-placement auto``).
+
+    A step runs along lanes: the plant with the controllers of the vehicles that are not
+    followers and the broadcaster (they all wait on the plant and nothing else), and one
+    lane per follower (its guidance, then its controller). A node woken by another on the
+    same CPU runs as soon as that one blocks (SCHED_BATCH), without the inter-processor
+    interrupt and cold caches of a wake-up on another CPU, which on this 2-core VM cost
+    more than the step's maths. So: the plant's lane on the first CPU, the followers'
+    lanes round-robin on the others, the recorder on a CPU of its own when one is left,
+    else with the plant. With a single CPU, nothing is pinned (empty mapping).
+
+    Parameters
+    ----------
+    nodes : list of auv_sim.ros_params.GraphNode
+    cpus : iterable of int
+        The CPUs this process may use (``os.sched_getaffinity(0)``).
+    """
+    cpus = sorted(set(cpus))
+    if len(cpus) < 2:
+        return {}
+    followers = {}
+    for node in nodes:
+        if node.role == 'guidance':
+            followers.setdefault(node.vehicle, [])
+    lanes = {f: [] for f in followers}
+    head, recorder = [], []
+    for node in nodes:
+        if node.role == 'recorder':
+            recorder.append(node.name)
+        elif node.vehicle in lanes and node.role in ('guidance', 'controller'):
+            lanes[node.vehicle].append(node.name)
+        else:
+            head.append(node.name)
+    out = {name: (cpus[0],) for name in head}
+    rest = cpus[1:]
+    for i, names in enumerate(lanes.values()):
+        for name in names:
+            out[name] = (rest[i % len(rest)],)
+    spare = rest[len(lanes):]
+    for name in recorder:
+        out[name] = (spare[0],) if spare else (cpus[0],)
+    return out
 
 
 # -- executables ------------------------------------------------------------------------
@@ -108,13 +158,22 @@ def executable(name: str, via_ros2_run: bool = False) -> list[str]:
 class Child:
     """One started process: own process group, log file."""
 
-    def __init__(self, name: str, argv: list[str], env: dict, log_path: Path, cwd: Path):
+    def __init__(self, name: str, argv: list[str], env: dict, log_path: Path, cwd: Path,
+                 cpus=None):
         self.name = name
         self.log_path = log_path
         self._log = open(log_path, 'wb')
         self.popen = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, env=env, cwd=str(cwd),
                                       start_new_session=True)
+        self.cpus = None
+        if cpus:
+            # set before the child has started any thread (rclpy, DDS): they inherit it
+            try:
+                os.sched_setaffinity(self.popen.pid, cpus)
+                self.cpus = tuple(cpus)
+            except OSError:
+                pass     # the process is gone already or the CPU is not allowed: unpinned
 
     @property
     def returncode(self):
@@ -178,7 +237,8 @@ class GraphRun:
     """Start, watch and stop the processes of one run. :meth:`run` returns an exit code."""
 
     def __init__(self, scenario, run_dir: Path, domain_id: int, composed: bool = False,
-                 via_ros2_run: bool = False, progress: bool = True) -> None:
+                 via_ros2_run: bool = False, progress: bool = True,
+                 cpu_placement_mode: str = 'auto') -> None:
         from auv_sim import ros_params
 
         self.scenario = scenario
@@ -191,6 +251,9 @@ class GraphRun:
         self.log_dir = self.run_dir / 'logs'
         self.progress_file = self.run_dir / 'progress.json'
         self.nodes = ros_params.graph_nodes(scenario, recording=True)
+        self.placement = {}
+        if cpu_placement_mode == 'auto' and not composed and hasattr(os, 'sched_getaffinity'):
+            self.placement = cpu_placement(self.nodes, os.sched_getaffinity(0))
         plan = ros_params.topic_plan(scenario, recording=True)
         # Scheduling (multi-process): every lockstep node SCHED_BATCH, so that a woken node
         # does not preempt the one that is still publishing its step; the recorder on
@@ -245,7 +308,8 @@ class GraphRun:
                 '--ros-args', '-r', f'__node:={node.name}',
                 '--params-file', str(self.params[node.name])]
             self.children.append(Child(node.name, argv, env,
-                                       self.log_dir / f'{node.name}.log', self.run_dir))
+                                       self.log_dir / f'{node.name}.log', self.run_dir,
+                                       cpus=self.placement.get(node.name)))
 
     def _child(self, name: str) -> Child:
         for c in self.children:
@@ -378,7 +442,8 @@ def _launch(args, scenario, run_dir: Path) -> int:
     lease = lease_domain(args.domain_id)
     with lease, _Signals() as signals:
         run = GraphRun(scenario, run_dir, lease.domain_id, composed=args.composed,
-                       via_ros2_run=args.via_ros2_run, progress=not args.quiet)
+                       via_ros2_run=args.via_ros2_run, progress=not args.quiet,
+                       cpu_placement_mode=args.cpu_placement)
         t0 = time.perf_counter()
         code = EXIT_FAIL
         try:
@@ -414,6 +479,7 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         'bag_bytes': _bag_size(run.bag_dir),
         'domain_id': run.domain_id,
         'composed': run.composed,
+        'cpu_placement': {c.name: list(c.cpus) for c in run.children if c.cpus},
         'wall_s': wall,
         'startup_s': run.timing.get('startup_s'),
         'steps_wall_s': steps_wall,

@@ -124,6 +124,37 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
                                   engine.formation.broadcast_steps)
 
 
+@pytest.mark.parametrize('mode', ['auto', 'none'])
+def test_cpu_placement_of_every_thread_of_every_node(tmp_path, mode):
+    """--cpu-placement auto pins every thread of each node process (rclpy's and the DDS
+    ones, started after the pinning) as cpu_placement says; none leaves them alone."""
+    from auv_sim import ros_params
+    from auv_sim.launcher import cpu_placement
+    from auv_sim.scenario import load_scenario
+
+    out = tmp_path / 'run'
+    proc = graphrun.start('formation_etc', out, 'duration=20',
+                          extra=['--cpu-placement', mode])
+    nodes = ros_params.graph_nodes(load_scenario('formation_etc'), recording=True)
+    allowed = os.sched_getaffinity(0)
+    want = cpu_placement(nodes, allowed) if mode == 'auto' else {}
+    try:
+        wait_for_steps(out, proc, 200)
+        seen = {}
+        for node in nodes:
+            pid = node_pid(out, node.name)
+            seen[node.name] = {frozenset(os.sched_getaffinity(int(tid)))
+                               for tid in os.listdir(f'/proc/{pid}/task')}
+        summary = graphrun.finish(proc, timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    for node in nodes:
+        expected = frozenset(want.get(node.name, allowed))
+        assert seen[node.name] == {expected}, node.name
+    assert summary['graph']['cpu_placement'] == {k: list(v) for k, v in want.items()}
+
+
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_to_launcher_exits_130(tmp_path, sig):
     out = tmp_path / 'run'
