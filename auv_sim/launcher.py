@@ -97,7 +97,11 @@ def cpu_placement(nodes, cpus) -> dict[str, tuple[int, ...]]:
     interrupt and cold caches of a wake-up on another CPU, which on this 2-core VM cost
     more than the step's maths. So: the plant's lane on the first CPU, the followers'
     lanes round-robin on the others, the recorder on a CPU of its own when one is left,
-    else with the plant. With a single CPU, nothing is pinned (empty mapping).
+    else with the plant (it runs under SCHED_IDLE, in the plant CPU's waits). When lanes
+    share a CPU, the guidance of every lane after the first moves to the plant's CPU:
+    on two CPUs the followers' lanes are the longer ones, and the plant's CPU waits while
+    they run (formation_etc, 100 s, alternating runs: 9.4x mean against 8.9x). With a
+    single CPU, nothing is pinned (empty mapping).
 
     Parameters
     ----------
@@ -123,9 +127,16 @@ def cpu_placement(nodes, cpus) -> dict[str, tuple[int, ...]]:
             head.append(node.name)
     out = {name: (cpus[0],) for name in head}
     rest = cpus[1:]
-    for i, names in enumerate(lanes.values()):
+    for i, (follower, names) in enumerate(lanes.items()):
+        cpu = rest[i % len(rest)]
         for name in names:
-            out[name] = (rest[i % len(rest)],)
+            out[name] = (cpu,)
+        if i >= len(rest):
+            # a second lane on the same CPU: its guidance goes to the plant's CPU, where
+            # it runs while the plant waits for the step, beside the first lane's guidance
+            for node in nodes:
+                if node.role == 'guidance' and node.vehicle == follower:
+                    out[node.name] = (cpus[0],)
     spare = rest[len(lanes):]
     for name in recorder:
         out[name] = (spare[0],) if spare else (cpus[0],)
