@@ -55,9 +55,11 @@ RECORDER_STOP_TIMEOUT = 60.0
 RECORDER_QUEUE_DEPTH = 100_000   # recorder's KEEP_LAST reader depth (see GraphRun)
 # The recorder runs on idle CPU (SCHED_IDLE: its reception threads then take several
 # messages a wake-up); the plant stays at most this many steps ahead of what it has in
-# the bag. Writers keep 1000 samples for retransmission; a step is ~20 messages, and the
-# recorder's shared-memory port queue holds 8192.
-RECORDER_MAX_LAG = 200
+# the bag. Writers keep 1000 samples for retransmission (so a sample lost on the way can
+# still be sent again), and a step is ~21 messages into the recorder's shared-memory port,
+# whose queue holds 16384 (> 500 steps). 200 steps held the plant back now and then on a
+# 2-core machine (formation_etc 400 s: 8.6x against 9.7x with the guard out of the way).
+RECORDER_MAX_LAG = 500
 
 
 class LaunchError(AuvEtcError):

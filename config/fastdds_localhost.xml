@@ -9,8 +9,10 @@
   default 512-descriptor port queue and 512 KB segment a few ms without CPU (a loaded
   2-core machine) overflowed it, and a sample dropped there was gone for good once the
   writer's KEEP_LAST 1000 history moved past it before the next (3 s) heartbeat. So a
-  deeper port queue, a bigger segment, and a 100 ms heartbeat (default writer profile)
-  so that a lost sample is asked for again while the writer still holds it.
+  deeper port queue (16384 descriptors: more than the 500 steps the plant may run ahead
+  of the recorder, see auv_sim.launcher.RECORDER_MAX_LAG), a bigger segment, and a 100 ms
+  heartbeat (default writer profile) so that a lost sample is asked for again while the
+  writer still holds it.
   nackSupressionDuration: Fast DDS's default (0) arms a timer for every sample sent to every
   reliable reader, and it fires at once: one wake-up of the writer's event thread per
   delivery, about 14 a step in the plant alone. 50 ms (half the heartbeat period) keeps
@@ -25,7 +27,7 @@
         <transport_id>auv_etc_shm</transport_id>
         <type>SHM</type>
         <segment_size>4194304</segment_size>
-        <port_queue_capacity>8192</port_queue_capacity>
+        <port_queue_capacity>16384</port_queue_capacity>
       </transport_descriptor>
       <transport_descriptor>
         <transport_id>auv_etc_udp_loopback</transport_id>
