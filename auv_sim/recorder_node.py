@@ -190,23 +190,22 @@ class Recorder(Node):
         node = self
         progress = self.progress_stamps
 
-        def callback(data: bytes) -> None:
-            cid = cids.get(topic)
-            if cid is None:
-                cid = node._add_channel(topic)
-            sec, nsec = (little if data[1] & 1 else big)(data, 4)
-            write(cid, sec * 1_000_000_000 + nsec, data)
-
-        def progress_callback(data: bytes) -> None:
+        def callback(data: bytes) -> int:
             cid = cids.get(topic)
             if cid is None:
                 cid = node._add_channel(topic)
             sec, nsec = (little if data[1] & 1 else big)(data, 4)
             stamp = sec * 1_000_000_000 + nsec
             write(cid, stamp, data)
-            progress[topic] = stamp
+            return stamp
 
-        return progress_callback if topic in progress else callback
+        if topic not in progress:
+            return callback
+
+        def progress_callback(data: bytes) -> None:
+            progress[topic] = callback(data)
+
+        return progress_callback
 
     def publish_progress(self) -> None:
         """Status with the last step that every progress topic has reached (if it moved
