@@ -114,31 +114,24 @@ def cpu_placement(nodes, cpus) -> dict[str, tuple[int, ...]]:
     cpus = sorted(set(cpus))
     if len(cpus) < 2:
         return {}
-    followers = {}
-    for node in nodes:
-        if node.role == 'guidance':
-            followers.setdefault(node.vehicle, [])
-    lanes = {f: [] for f in followers}
+    lanes = {node.vehicle: [] for node in nodes if node.role == 'guidance'}
     head, recorder = [], []
     for node in nodes:
         if node.role == 'recorder':
             recorder.append(node.name)
         elif node.vehicle in lanes and node.role in ('guidance', 'controller'):
-            lanes[node.vehicle].append(node.name)
+            lanes[node.vehicle].append(node)
         else:
             head.append(node.name)
     out = {name: (cpus[0],) for name in head}
     rest = cpus[1:]
-    for i, (follower, names) in enumerate(lanes.items()):
+    for i, lane in enumerate(lanes.values()):
         cpu = rest[i % len(rest)]
-        for name in names:
-            out[name] = (cpu,)
-        if i >= len(rest):
-            # a second lane on the same CPU: its guidance goes to the plant's CPU, where
-            # it runs while the plant waits for the step, beside the first lane's guidance
-            for node in nodes:
-                if node.role == 'guidance' and node.vehicle == follower:
-                    out[node.name] = (cpus[0],)
+        shared = i >= len(rest)
+        for node in lane:
+            # a later lane on a shared CPU: its guidance goes to the plant's CPU, where it
+            # runs while the plant waits for the step, beside the first lane's guidance
+            out[node.name] = (cpus[0],) if shared and node.role == 'guidance' else (cpu,)
     spare = rest[len(lanes):]
     for name in recorder:
         out[name] = (spare[0],) if spare else (cpus[0],)
