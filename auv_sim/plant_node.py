@@ -3,7 +3,8 @@
 Publishes, at each step k (stamp ``k * dt_ns``): ``/clock``; ``/<v>/odom``
 (nav_msgs/Odometry, frame ``world``, child ``<v>/base_link``, pose x, y and yaw quaternion,
 body twist u, v, r); ``/<f>/sonar/leader_pose`` (geometry_msgs/PoseStamped, the leader's
-pose, frame ``world``). Then waits for the status of step k of every computing node and
+pose, frame ``world``). Then waits for the status of step k of every controller and of
+the broadcaster (a follower controller's status implies its guidance acted) and
 for as many thruster commands as the controllers' statuses count, applies the last command
 per channel (saturated, zero-order hold) and integrates one RK4 step (the core's
 :class:`~auv_sim.model.Plant`). After the statuses of step N it waits until every
@@ -60,16 +61,16 @@ class PlantNode(LockstepNode):
         # Publishing order of a step: what starts the longest chain first. A follower's
         # step runs guidance -> controller, the leader's controller alone, so each
         # follower's odometry and sonar go out before the leader's odometry, /clock last.
-        self.odom = {}
+        odom = {}
         for name in self.names:
             pub = self.plan_pub(f'/{name}/odom', Odometry)
-            self.odom[name] = (pub, cdr.OdometryEncoder('world', f'{name}/base_link'))
+            odom[name] = (pub, cdr.OdometryEncoder('world', f'{name}/base_link'))
         sonar = {}
         for f in sc.followers:
             sonar[f.name] = self.plan_pub(f'/{f.name}/sonar/leader_pose', PoseStamped)
         self.sonar_enc = cdr.PoseStampedEncoder('world')
         order = [f.name for f in sc.followers] + [n for n in self.names if n not in sonar]
-        self.publish_order = [(name, *self.odom[name], sonar.get(name)) for name in order]
+        self.publish_order = [(name, *odom[name], sonar.get(name)) for name in order]
 
         # Commands: per vehicle, [received surge, received yaw], last values.
         self.received = {n: [0, 0] for n in self.names}
@@ -79,8 +80,7 @@ class PlantNode(LockstepNode):
                           self._thruster_cb(name, 0))
             self.plan_sub(f'/{name}/thruster/yaw_moment', WrenchStamped,
                           self._thruster_cb(name, 1))
-        # Statuses: last step seen per computing node; controllers' event counts.
-        self.computing = [n for n in self._plan if n.startswith('/sim/')]
+        # Statuses: last step seen per awaited node; controllers' event counts.
         self.last_step = {}
         self.counts = {}   # vehicle -> [tau_u_events, tau_r_events] of the last status
         # What to sleep on while a step's statuses are missing, the longest chain first:
