@@ -23,9 +23,9 @@ def _copy_package(dst: Path) -> None:
     shutil.copytree(REPO, dst, ignore=ignore)
 
 
-@pytest.mark.skipif(not COLCON.exists(), reason='colcon-common-extensions not installed '
-                    '(pip install -e .[test])')
-def test_colcon_build_installs_executables_and_ament_index(tmp_path):
+def _colcon_build(tmp_path: Path) -> tuple[Path, dict]:
+    """A workspace ``tmp_path/ws`` holding a copy of this package, built with colcon;
+    returns it and the environment it was built with."""
     ws = tmp_path / 'ws'
     _copy_package(ws / 'src' / 'auv_etc')
     env = dict(os.environ)
@@ -35,6 +35,13 @@ def test_colcon_build_installs_executables_and_ament_index(tmp_path):
                              '--event-handlers', 'console_direct-'],
                             cwd=ws, env=env, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return ws, env
+
+
+@pytest.mark.skipif(not COLCON.exists(), reason='colcon-common-extensions not installed '
+                    '(pip install -e .[test])')
+def test_colcon_build_installs_executables_and_ament_index(tmp_path):
+    ws, env = _colcon_build(tmp_path)
     lib = ws / 'install' / 'auv_etc' / 'lib' / 'auv_etc'
     for node in NODES:
         exe = lib / node
@@ -90,13 +97,7 @@ os.execv(path, [path] + sys.argv[4:])
 @pytest.mark.skipif(not COLCON.exists(), reason='colcon-common-extensions not installed '
                     '(pip install -e .[test])')
 def test_launcher_via_ros2_run_starts_the_colcon_installed_nodes(tmp_path):
-    ws = tmp_path / 'ws'
-    _copy_package(ws / 'src' / 'auv_etc')
-    env = dict(os.environ)
-    env['AUV_ETC_NO_ROS_WHEELS'] = '1'
-    build = subprocess.run([str(COLCON), 'build', '--packages-select', 'auv_etc'], cwd=ws,
-                           env=env, capture_output=True, text=True, timeout=600)
-    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
+    ws, env = _colcon_build(tmp_path)
     prefix = ws / 'install' / 'auv_etc'
     site = next((prefix / 'lib').glob('python3*/site-packages'))
     bindir = tmp_path / 'bin'
