@@ -70,8 +70,12 @@ _MSG_BODY = struct.Struct('<HIQQ')
 _CHUNK_HEAD = struct.Struct('<QQQI')         # start, end, uncompressed size, crc
 _NS_MAX = 2**63 - 1
 
-#: Name of the MCAP metadata record holding per-topic payload bytes (this project's own).
+#: Name of this project's MCAP metadata records: per-topic payload bytes (``topic_bytes``,
+#: written at close) and the run's scenario (``scenario``, the ``scenario_to_dict`` JSON,
+#: written by the recorder when the bag is opened).
 AUV_ETC_METADATA = 'auv_etc'
+#: (name, key) of the record holding the scenario.
+SCENARIO_METADATA = (AUV_ETC_METADATA, 'scenario')
 
 
 class BagError(AuvEtcError):
@@ -321,6 +325,7 @@ class BagWriter:
         self._topics: dict[int, _Topic] = {}
         self._by_name: dict[str, int] = {}
         self._chunk_indexes: list[bytes] = []
+        self._metadata_offsets: list[tuple[int, int, str]] = []
         self._start = _NS_MAX
         self._end = 0
         self._new_chunk()
@@ -378,6 +383,24 @@ class BagWriter:
             return self._by_name[topic]
         except KeyError as err:
             raise BagError(f'topic {topic} was not added') from err
+
+    def add_metadata(self, name: str, items: dict[str, str]) -> None:
+        """Write an MCAP Metadata record now (and flush it to the OS).
+
+        The MCAP spec allows Metadata records anywhere in the data section outside chunks;
+        the pending chunk is still in memory, so the record lands before it, and a
+        recorder killed later leaves it readable (:func:`open_bag` recovers it).
+        ``items``: str -> str.
+        """
+        self._check_open()
+        bad = {k: v for k, v in items.items() if not isinstance(k, str) or not isinstance(v, str)}
+        if bad:
+            raise BagError(f'metadata {name!r}: keys and values must be strings, got {bad!r}')
+        offset = self._file.tell()
+        rec = _record(OP_METADATA, _string(name) + _string_map(items))
+        self._file.write(rec)
+        self._file.flush()
+        self._metadata_offsets.append((offset, len(rec), name))
 
     # -- messages -----------------------------------------------------------------------
     def _new_chunk(self) -> None:
@@ -500,8 +523,7 @@ class BagWriter:
         self._closed = True
         f = self._file
         meta = self._metadata()
-        records = []
-        metadata_offsets = []
+        metadata_offsets = list(self._metadata_offsets)
         serialized = yaml.safe_dump(meta, sort_keys=False, default_flow_style=False)
         for name, items in (
                 ('rosbag2', {'serialized_metadata': serialized, 'ROS_DISTRO': self.ros_distro}),
@@ -511,7 +533,6 @@ class BagWriter:
             rec = _record(OP_METADATA, _string(name) + _string_map(items))
             f.write(rec)
             metadata_offsets.append((offset, len(rec), name))
-            records.append(rec)
         f.write(_record(OP_DATA_END, _U32.pack(0)))
         summary_start = f.tell()
         groups = []
@@ -708,6 +729,7 @@ class _McapFile:
         self.channels: dict[int, _Channel] = {}
         self.counts: dict[int, int] = {}
         self.bytes: dict[str, int] | None = None
+        self.metadata: list[tuple[str, dict[str, str]]] = []   # MCAP Metadata records
         self.complete = False
         self.damage: str | None = None
         self.chunks: list[tuple[int, int]] | None = None   # (offset, length) of good chunks
@@ -799,15 +821,20 @@ class _McapFile:
         self.chunks = sorted(chunks)
         self.data_end = summary_start
         self.complete = True
-        for offset, length, name in metadata_index:
-            if name == AUV_ETC_METADATA:
-                rec = self._pread(offset, length)
+        for offset, length, _name in sorted(metadata_index):
+            rec = self._pread(offset, length)
+            if len(rec) < 9 or rec[0] != OP_METADATA:
+                continue
+            try:
                 c = _Cursor(rec, 9)
-                c.string()
-                items = c.string_map()
+                self.metadata.append((c.string(), c.string_map()))
+            except (BagError, struct.error, UnicodeDecodeError):
+                continue    # a bad metadata record costs only itself
+        for name, items in self.metadata:
+            if name == AUV_ETC_METADATA and 'topic_bytes' in items:
                 try:
                     self.bytes = {str(k): int(v) for k, v in
-                                  json.loads(items.get('topic_bytes', '{}')).items()}
+                                  json.loads(items['topic_bytes']).items()}
                 except (ValueError, AttributeError):
                     self.bytes = None
         return True
@@ -872,6 +899,9 @@ class _McapFile:
                         sizes[cid] = sizes.get(cid, 0) + len(data)
                         start, end = min(start, t), max(end, t)
                     chunks.append((pos, 9 + n))
+                elif op == OP_METADATA:
+                    c = _Cursor(body)
+                    self.metadata.append((c.string(), c.string_map()))
                 elif op == OP_DATA_END:
                     pass
             except BagError as err:
@@ -1104,6 +1134,17 @@ class Bag:
             for name, b in sizes.items():
                 self.topics[name].bytes = b
         return {name: t.bytes for name, t in self.topics.items()}
+
+    def mcap_metadata(self, name: str) -> dict[str, str]:
+        """The items of the MCAP Metadata records called ``name`` (all files, in file
+        order, later keys over earlier ones); ``{}`` when there is none. A recovered bag
+        has the records written before the damage."""
+        out: dict[str, str] = {}
+        for m in self._mcaps:
+            for rec_name, items in m.metadata:
+                if rec_name == name:
+                    out.update(items)
+        return out
 
     # -- messages -----------------------------------------------------------------------
     def _select(self, topics) -> list[set[int] | None]:

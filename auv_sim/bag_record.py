@@ -31,6 +31,9 @@ from auv_sim.record import CHANNELS, FollowerLink, FormationRecord, RunRecord, V
 from auv_sim.scenario import AuvEtcError
 
 SCENARIO_FILE = 'scenario.json'
+#: The bag's folder inside a run folder of ``auv-etc run`` (beside params/, logs/,
+#: scenario.json).
+RUN_BAG = 'bag'
 
 
 class BagRecordError(AuvEtcError):
@@ -58,16 +61,77 @@ decode_wrench = _stamped_ns(cdr.decode_vector6_stamped)
 decode_twist_stamped = _stamped_ns(cdr.decode_vector6_stamped)
 
 
-# -- record ---------------------------------------------------------------------------
-def _scenario_for(path: Path, scenario):
-    if scenario is not None:
-        return scenario
+# -- where the bag and its scenario are --------------------------------------------------
+def locate_bag(path) -> Path:
+    """The bag a user names: a bag (a directory with metadata.yaml or .mcap files, or a
+    ``.mcap`` file) or the run folder ``auv-etc run`` printed (its ``bag/``).
+
+    A missing path, a file or an empty directory is returned as it is (
+    :func:`auv_sim.bag.open_bag` says what is wrong with it).
+
+    Raises
+    ------
+    BagError
+        A directory that is neither a bag nor a run folder.
+    """
+    from auv_sim.bag import BagError
+
+    path = Path(path)
+    if not path.is_dir():
+        return path
+    entries = list(path.iterdir())
+    if not entries or (path / 'metadata.yaml').is_file() or any(
+            p.suffix == '.mcap' and p.is_file() for p in entries):
+        return path
+    if (path / RUN_BAG).is_dir():
+        return path / RUN_BAG
+    raise BagError(f'{path}: neither a bag (no metadata.yaml, no .mcap file) nor a run folder '
+                   f'of auv-etc run (no {RUN_BAG}/ in it)')
+
+
+def bag_scenario(bag):
+    """The run's scenario as the bag itself holds it (MCAP metadata record
+    :data:`auv_sim.bag.SCENARIO_METADATA`), else ``scenario.json`` in the bag's folder or its run
+    folder (bags recorded before the record existed); ``None`` when neither is there.
+
+    Parameters
+    ----------
+    bag : auv_sim.bag.Bag
+        An open bag (a recovered one has the record too: it is written before the first
+        chunk).
+
+    Raises
+    ------
+    BagRecordError
+        The stored scenario does not parse (names the bag or file).
+    """
+    from auv_sim.bag import SCENARIO_METADATA
     from auv_sim.scenario import scenario_from_dict
 
-    for candidate in (path / SCENARIO_FILE, path.parent / SCENARIO_FILE):
-        if candidate.is_file():
-            return scenario_from_dict(json.loads(candidate.read_text()))
-    raise BagRecordError(f'{path}: no {SCENARIO_FILE} next to the bag; pass the scenario')
+    name, key = SCENARIO_METADATA
+    text = bag.mcap_metadata(name).get(key)
+    where = f'{bag.path} (MCAP metadata {name!r} key {key!r})'
+    if text is None:
+        folder = bag.path if bag.path.is_dir() else bag.path.parent
+        for candidate in (folder / SCENARIO_FILE, folder.parent / SCENARIO_FILE):
+            if candidate.is_file():
+                where = str(candidate)
+                try:
+                    text = candidate.read_text()
+                except OSError as err:
+                    raise BagRecordError(f'{candidate}: unreadable scenario ({err})') from err
+                break
+        else:
+            return None
+    try:
+        return scenario_from_dict(json.loads(text), source=where)
+    except ValueError as err:
+        raise BagRecordError(f'{where}: unreadable scenario ({err})') from err
+    except AuvEtcError as err:
+        raise BagRecordError(f'{where}: {err}') from err
+
+
+# -- record ---------------------------------------------------------------------------
 
 
 def _rows(bag, topic, decode, n_rows, dt_ns, what):
@@ -120,23 +184,26 @@ def record_from_bag(path, scenario=None) -> RunRecord:
     Parameters
     ----------
     path : str or Path
-        The bag directory.
+        The bag (directory or ``.mcap``) or the run folder holding it (:func:`locate_bag`).
     scenario : Scenario, optional
-        The scenario of the run; default: ``scenario.json`` in the bag's run folder
-        (written by the launcher).
+        The scenario of the run; default: the one stored in the bag (:func:`bag_scenario`).
     """
     from auv_control.trigger import (actuator_trigger_from_config,
                                      communication_trigger_from_config)
     from auv_sim.bag import open_bag
     from auv_sim.scenario import scenario_to_dict
 
-    path = Path(path)
-    scenario = _scenario_for(path, scenario)
-    dt = scenario.dt
-    dt_ns = ros_params.dt_ns(scenario)
-    n = scenario.steps
-    rows = n + 1
+    path = locate_bag(path)
     with open_bag(path) as bag:
+        if scenario is None:
+            scenario = bag_scenario(bag)
+        if scenario is None:
+            raise BagRecordError(f'{path}: the bag holds no scenario and there is no '
+                                 f'{SCENARIO_FILE} beside it; pass the scenario')
+        dt = scenario.dt
+        dt_ns = ros_params.dt_ns(scenario)
+        n = scenario.steps
+        rows = n + 1
         plan = ros_params.topic_plan(scenario, recording=True)
         _check_topics(bag, [t for t in plan if t.endswith('/odom') or '/sim/' in t])
         actuator_triggered = actuator_trigger_from_config(scenario.actuator_trigger,

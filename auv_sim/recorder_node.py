@@ -9,6 +9,12 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
     from the graph once a publisher of the topic appears.
 ``output`` (string)
     Bag directory to create (must not exist, or be empty). Default ``bag_<unix time>``.
+``scenario`` (string, optional)
+    The run's scenario as ``scenario_to_dict`` JSON (the launcher and the launch file pass
+    it): written into the bag as the MCAP Metadata record ``auv_etc`` (key ``scenario``)
+    as soon as the bag is opened, before the first chunk, so that every bag, even one
+    recovered after a kill, says which run it holds (``auv-etc report`` needs no
+    ``--scenario``).
 ``qos_depth`` (int, 1000)
     KEEP_LAST depth of the RELIABLE, VOLATILE subscriptions (design.md).
 ``min_publishers`` (int, 1)
@@ -65,6 +71,7 @@ recovers it.
 """
 from __future__ import annotations
 
+import json
 import signal
 import struct
 import sys
@@ -76,7 +83,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from auv_sim.bag import BagError, BagWriter, QosProfile, normalize_type
+from auv_sim.bag import SCENARIO_METADATA, BagError, BagWriter, QosProfile, normalize_type
 from auv_sim.lockstep_node import log_scheduling
 from auv_sim.ros_env import SCHEDULING_POLICIES, set_process_scheduling
 
@@ -121,6 +128,7 @@ class Recorder(Node):
         topics = self.declare_parameter('topics', ['']).value
         types = self.declare_parameter('types', ['']).value
         output = self.declare_parameter('output', '').value
+        scenario = self.declare_parameter('scenario', '').value
         self.qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
             depth=self.declare_parameter('qos_depth', 1000).value,
@@ -159,8 +167,18 @@ class Recorder(Node):
         self.progress_stamps = dict.fromkeys(progress, -1) if self.dt_ns > 0 else {}
         self.progress_step = -1
         self._next_status = 0.0
+        if scenario:
+            try:
+                if not isinstance(json.loads(scenario), dict):
+                    raise ValueError('not a JSON object')
+            except ValueError as err:
+                raise BagError(f'recorder: parameter scenario: not the JSON of a scenario '
+                               f'({err})') from err
         output = output or f'bag_{int(time.time())}'
         self.bag = BagWriter(output, chunk_size=chunk_size, compression_level=level)
+        if scenario:
+            name, key = SCENARIO_METADATA
+            self.bag.add_metadata(name, {key: scenario})
         self._cids: dict[str, int] = {}
         self.subs = {}
         self.last_message = time.monotonic()

@@ -96,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog='auv-etc replay',
         description='Republish a recorded bag (rosbag2 directory or .mcap) on its original '
                     'topics, types and QoS, keeping the recorded timing.')
-    p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
+    p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file, or the run '
+                   'folder auv-etc run printed')
     p.add_argument('-r', '--rate', type=float, default=1.0,
                    help='playback speed factor (default 1.0)')
     p.add_argument('--clock', nargs='?', type=float, const=DEFAULT_CLOCK_HZ, default=None,
@@ -184,15 +185,18 @@ def offered_qos(profiles: list[QosProfile]) -> QosProfile:
 
 
 def load_playlist(opts: ReplayOptions) -> Playlist:
-    """Read the bag and select what to play.
+    """Read the bag (``opts.bag``: the bag or the run folder of ``auv-etc run`` holding
+    it) and select what to play.
 
     Raises
     ------
     ReplayError
         Not a bag, nothing readable, unknown topics in ``--topics``, nothing left to play.
     """
+    from auv_sim.bag_record import locate_bag
+
     try:
-        bag = open_bag(opts.bag)
+        bag = open_bag(locate_bag(opts.bag))
     except BagError as err:
         raise ReplayError(str(err)) from err
     with bag:

@@ -210,23 +210,6 @@ def bag_numbers(bag) -> dict:
     return {'bag': facts, 'communication_cost': comm, 'actuator_events': actuators}
 
 
-def _scenario_of(path: Path, scenario):
-    """The run's scenario: given, or ``scenario.json`` of the run folder (the launcher's)."""
-    if scenario is not None:
-        return scenario
-    from auv_sim.bag_record import SCENARIO_FILE
-    from auv_sim.scenario import scenario_from_dict
-
-    for candidate in (path / SCENARIO_FILE, path.parent / SCENARIO_FILE):
-        if candidate.is_file():
-            try:
-                return scenario_from_dict(json.loads(candidate.read_text()),
-                                          source=str(candidate))
-            except (OSError, ValueError) as err:
-                raise ReportError(f'{candidate}: unreadable scenario ({err})') from err
-    return None
-
-
 def _recovered_steps(bag, scenario) -> int | None:
     """Last step k for which every per-step topic of the run is in the (damaged) bag."""
     from auv_sim import ros_params
@@ -252,13 +235,10 @@ def _record(path: Path, scenario, bag_complete: bool, notes: list):
     recovered steps (the scenario cut to them), with a note saying so."""
     from auv_sim.bag_record import record_from_bag
 
-    try:
-        scenario = _scenario_of(path, scenario)
-    except AuvEtcError as err:
-        return None, str(err)
     if scenario is None:
-        return None, (f'{path}: no scenario.json in the run folder (bags of auv-etc run have '
-                      f'one); pass --scenario NAME|FILE for the run summary')
+        return None, (f'{path}: the bag holds no scenario and there is no scenario.json '
+                      f'beside it (bags of auv-etc run and of the launch file have one); '
+                      f'pass --scenario NAME|FILE for the run summary')
     try:
         return record_from_bag(path, scenario=scenario), None
     except AuvEtcError as err:
@@ -287,14 +267,23 @@ def _record(path: Path, scenario, bag_complete: bool, notes: list):
 def build_report(path, scenario=None) -> BagReport:
     """Open, check and summarise one bag. Raises :class:`ReportError`.
 
-    ``scenario``: the run's Scenario when the bag has no ``scenario.json`` beside it.
+    ``path``: the bag or the run folder of ``auv-etc run`` holding it. ``scenario``: the
+    run's Scenario, for a bag that holds none (and has no ``scenario.json`` beside it).
     """
-    path = Path(path)
+    from auv_sim.bag_record import bag_scenario, locate_bag
+
     try:
+        path = locate_bag(path)
         bag = open_bag(path)
     except BagError as err:
         raise ReportError(str(err)) from err
     with bag:
+        scenario_error = None
+        if scenario is None:
+            try:
+                scenario = bag_scenario(bag)
+            except AuvEtcError as err:
+                scenario_error = str(err)   # the reason there is no run summary
         if bag.message_count == 0:
             extra = f' ({bag.damage})' if bag.damage else ''
             raise ReportError(f'{path}: no readable message in the bag{extra}')
@@ -304,7 +293,8 @@ def build_report(path, scenario=None) -> BagReport:
         if not bag.complete:
             notes.append(f'INCOMPLETE bag: recovered {bag.message_count} messages up to the '
                          f'damage ({bag.damage})')
-    record, reason = _record(path, scenario, numbers['bag']['complete'], notes)
+    record, reason = ((None, scenario_error) if scenario_error else
+                      _record(path, scenario, numbers['bag']['complete'], notes))
     data: dict = {}
     if record is not None:
         from auv_sim.summary import summarize
@@ -572,13 +562,15 @@ def _label(rep: BagReport) -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='auv-etc report',
                                 description='Summarise a recorded bag without starting ROS.')
-    p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
+    p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file, or the run '
+                   'folder auv-etc run printed')
     p.add_argument('--json', action='store_true', help='print one JSON object on stdout')
     p.add_argument('--plots', type=Path, metavar='DIR', help='write the figures into DIR')
     p.add_argument('--compare', type=Path, metavar='OTHER_BAG',
-                   help='second run to put side by side (B; the first bag is A)')
+                   help='second run (bag or run folder) to put side by side (B; the '
+                   'first is A)')
     p.add_argument('--scenario', metavar='NAME|FILE',
-                   help='scenario of the run(s), for bags without scenario.json beside them')
+                   help='scenario of the run(s), for bags that hold none')
     return p
 
 

@@ -383,7 +383,8 @@ def test_empty_directory(tmp_path):
 def test_directory_without_a_bag(tmp_path):
     (tmp_path / 'd').mkdir()
     (tmp_path / 'd' / 'readme.md').write_text('x')
-    assert_clean_failure(*report(tmp_path / 'd'), 'not a bag')
+    assert_clean_failure(*report(tmp_path / 'd'), str(tmp_path / 'd'), 'neither a bag',
+                         'nor a run folder', 'no bag/')
 
 
 def test_missing_path(tmp_path):
