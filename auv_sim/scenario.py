@@ -381,26 +381,38 @@ def model_from_physical(m11: float, m22: float, m33: float,
 
 
 class _Ctx:
-    """Where the tree came from, to name file, key and value in every message."""
+    """Where the tree came from, to name file, key and value in every message.
 
-    def __init__(self, source: str, overridden: dict[str, str]):
+    ``origins`` maps dotted keys (``gains.k_u``, ``actuator_trigger.C[0]``) to the file or
+    ``--set`` that gave them (:func:`_merge_layers`); a key not in it takes the origin of
+    its nearest ancestor that is, else ``source``.
+    """
+
+    def __init__(self, source: str, origins: dict[str, str] | None = None):
         self.source = source or '<scenario>'
-        self.overridden = overridden
+        self.origins = origins or {}
+
+    def origin(self, key: str) -> str:
+        while key:
+            if key in self.origins:
+                return self.origins[key]
+            cut = max(key.rfind('.'), key.rfind('['))
+            if cut <= 0:
+                break
+            key = key[:cut]
+        return self.source
 
     def fail(self, key: str, value, why: str):
-        origin = self.source
-        for okey, text in self.overridden.items():
-            if key == okey or key.startswith(okey + '.') or key.startswith(okey + '['):
-                origin = f'{self.source} (--set {text})'
-                break
         shown = '<missing>' if value is _MISSING else repr(value)
-        raise ScenarioError(f'{origin}: key {key!r} = {shown}: {why}')
+        raise ScenarioError(f'{self.origin(key)}: key {key!r} = {shown}: {why}')
 
 
 _MISSING = object()
 
 
 def _mapping(ctx: _Ctx, key: str, value, allowed: tuple[str, ...]) -> dict:
+    if value is _MISSING:
+        ctx.fail(key, value, 'required (in this file or a base)')
     if not isinstance(value, dict):
         ctx.fail(key, value, 'must be a mapping')
     for k in value:
@@ -646,10 +658,174 @@ def _validate(tree, ctx: _Ctx, default_name: str) -> Scenario:
                     else '')
 
 
+# --------------------------------------------------------------------------- bases and merge
+
+#: The implicit base of every scenario file: the thesis's model, limits, gains, triggers
+#: and LOS constants (``config/thesis.yaml``, beside the presets).
+THESIS_BASE = 'thesis.yaml'
+#: Keys that describe one file and are never inherited: a file's name defaults to its stem.
+_OWN_KEYS = ('scenario', 'description')
+#: Sections with alternative forms: a file that gives keys of one form only replaces the
+#: inherited section instead of adding to the other form (the physical model over the
+#: thesis's normalized one).
+_ALTERNATIVE_FORMS = {'model': (_NORMALIZED, _PHYSICAL)}
+
+
+def _read_tree(path: Path, label: str) -> dict:
+    try:
+        with open(path, encoding='utf-8') as stream:
+            tree = _yaml_load(stream)  # a file stream: YAML errors name the file
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(f'{label}: cannot read scenario file: {err}') from err
+    except yaml.YAMLError as err:
+        raise ScenarioError(f'{label}: invalid YAML: {err}') from err
+    if not isinstance(tree, dict):
+        raise ScenarioError(f'{label}: a scenario must be a YAML mapping, '
+                            f'got {type(tree).__name__}')
+    return tree
+
+
+def _resolve_base(value, including: Path, label: str) -> Path:
+    """``base:`` value -> file: a path (``.yaml``/``.yml`` or with a ``/``) is relative to
+    the including file's folder; a bare name is a preset in :func:`config_dir`."""
+    if not isinstance(value, str) or not value.strip():
+        raise ScenarioError(f"{label}: key 'base' = {value!r}: must be a preset name or the "
+                            'path of a YAML file')
+    path = Path(value).expanduser()
+    if path.suffix in ('.yaml', '.yml') or '/' in value:
+        path = path if path.is_absolute() else including.parent / path
+        if path.is_file():
+            return path
+        raise ScenarioError(f"{label}: key 'base' = {value!r}: base file {path} not found")
+    preset = config_dir() / f'{value}.yaml'
+    if preset.is_file():
+        return preset
+    raise ScenarioError(f"{label}: key 'base' = {value!r}: no such preset (presets: "
+                        f'{", ".join(preset_names())}; a file is named with its .yaml suffix)')
+
+
+def _layers(path: Path) -> list[tuple[dict, str]]:
+    """The file and its chain of bases, the file first, each with its origin label.
+
+    The chain ends on :data:`THESIS_BASE` unless it already holds it.
+    """
+    thesis = (config_dir() / THESIS_BASE).resolve()
+    layers: list[tuple[dict, str]] = []
+    chain: list[Path] = []
+    seen: list[Path] = []                            # chain, resolved
+    current, label = path, str(path)
+    while True:
+        real = current.resolve()
+        if real in seen:
+            cycle = ' -> '.join(map(str, chain[seen.index(real):] + [current]))
+            raise ScenarioError(f'{path}: base cycle: {cycle}')
+        chain.append(current)
+        seen.append(real)
+        tree = _read_tree(current, label)
+        layers.append((tree, label))
+        if tree.get('base') is not None:
+            current = _resolve_base(tree['base'], current, label)
+            label = f'{current} (base of {chain[-1]})'
+        elif thesis not in seen:
+            current = thesis
+            label = f'{current} (implicit base of {chain[-1]})'
+        else:
+            return layers
+
+
+def _join(prefix: str, key) -> str:
+    return f'{prefix}.{key}' if prefix else str(key)
+
+
+def _set_origin(origins: dict[str, str], key: str, value, label: str) -> None:
+    """``key`` and everything below it now come from ``label``."""
+    for old in [k for k in origins
+                if k == key or k.startswith(key + '.') or k.startswith(key + '[')]:
+        del origins[old]
+    stack = [(key, value)]
+    while stack:
+        k, v = stack.pop()
+        origins[k] = label
+        if isinstance(v, dict):
+            stack += [(_join(k, sub), x) for sub, x in v.items()]
+
+
+def _merge_into(tree: dict, layer: dict, origins: dict[str, str], label: str,
+                prefix: str = '') -> None:
+    """Deep-merge ``layer`` over ``tree`` in place: mappings key by key (so ``vehicles``
+    by name), lists and scalars replaced whole, ``null`` removes the inherited key."""
+    for k, value in layer.items():
+        key = _join(prefix, k)
+        old = tree.get(k)
+        if value is None:
+            tree.pop(k, None)
+            _set_origin(origins, key, None, label)
+        elif isinstance(value, dict) and isinstance(old, dict):
+            forms = _ALTERNATIVE_FORMS.get(key, ())
+            given = [f for f in forms if any(value.get(x) is not None for x in f)]
+            if len(given) == 1:
+                for form in forms:
+                    for x in form:
+                        if form is not given[0] and x in old:
+                            del old[x]
+                            _set_origin(origins, _join(key, x), None, label)
+            _merge_into(old, value, origins, label, key)
+            origins[key] = label
+        else:
+            tree[k] = copy.deepcopy(value)
+            _set_origin(origins, key, value, label)
+
+
+def _merge_layers(layers: list[tuple[dict, str]]) -> tuple[dict, dict[str, str]]:
+    """Merge a chain of layers (first = top file) into one tree and its origin map."""
+    tree: dict = {}
+    origins: dict[str, str] = {}
+    for depth, (layer, label) in reversed(list(enumerate(layers))):
+        own = {k: v for k, v in layer.items()
+               if k != 'base' and (depth == 0 or k not in _OWN_KEYS)}
+        _merge_into(tree, own, origins, label)
+    return tree, origins
+
+
+def _merged_tree(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
+                       ) -> tuple[dict, str, dict[str, str]]:
+    """The merged tree of a scenario file over its bases, with overrides applied.
+
+    Parameters
+    ----------
+    name_or_path : str
+        Preset name or path to a YAML file.
+    overrides : sequence of str
+        ``key.path=value`` items applied, in order, after the merge.
+
+    Returns
+    -------
+    (dict, str, dict)
+        The tree (not validated), the file's path, and the origin of every key: the file,
+        base file or ``--set`` that gave it (for error messages).
+
+    Raises
+    ------
+    ScenarioError
+        A file missing or unreadable, a YAML syntax error, a bad ``base:`` (not found, or
+        a cycle), or a bad override.
+    """
+    path = resolve_preset(name_or_path)
+    source = str(path)
+    tree, origins = _merge_layers(_layers(path))
+    for item in overrides:
+        try:
+            key, value = apply_override(tree, item)
+        except ScenarioError as err:
+            raise ScenarioError(f'{source}: {err}') from err
+        _set_origin(origins, key, value, f'{source} (--set {item})')
+    return tree, source, origins
+
+
 # --------------------------------------------------------------------------- public API
 
 def scenario_from_dict(tree: dict, *, source: str = '',
-                       _overridden: dict[str, str] | None = None) -> Scenario:
+                       _origins: dict[str, str] | None = None) -> Scenario:
     """Validate a scenario tree (the YAML layout of the module docstring).
 
     Parameters
@@ -671,7 +847,7 @@ def scenario_from_dict(tree: dict, *, source: str = '',
         Unknown key, wrong type, non-finite or out-of-range value; the message names the
         source, the key and the value.
     """
-    ctx = _Ctx(source, _overridden or {})
+    ctx = _Ctx(source, _origins)
     scenario = _validate(copy.deepcopy(tree), ctx, Path(source).stem if source else '')
     return replace(scenario, raw=scenario_to_dict(scenario))
 
@@ -740,23 +916,5 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
         File missing or unreadable, YAML syntax error, bad override, or any validation
         failure; the message names the file, the key and the value.
     """
-    path = resolve_preset(name_or_path)
-    source = str(path)
-    try:
-        with open(path, encoding='utf-8') as stream:
-            tree = _yaml_load(stream)  # a file stream: YAML errors name the file
-    except (OSError, UnicodeDecodeError) as err:
-        raise ScenarioError(f'{source}: cannot read scenario file: {err}') from err
-    except yaml.YAMLError as err:
-        raise ScenarioError(f'{source}: invalid YAML: {err}') from err
-    if not isinstance(tree, dict):
-        raise ScenarioError(f'{source}: a scenario must be a YAML mapping, '
-                            f'got {type(tree).__name__}')
-    overridden: dict[str, str] = {}
-    for item in overrides:
-        try:
-            key, _value = apply_override(tree, item)
-        except ScenarioError as err:
-            raise ScenarioError(f'{source}: {err}') from err
-        overridden[key] = item
-    return scenario_from_dict(tree, source=source, _overridden=overridden)
+    tree, source, origins = _merged_tree(name_or_path, overrides)
+    return scenario_from_dict(tree, source=source, _origins=origins)
