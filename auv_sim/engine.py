@@ -19,6 +19,7 @@ it to the last bit.
 """
 from __future__ import annotations
 
+import math
 from itertools import chain
 from operator import itemgetter
 from typing import Callable
@@ -30,32 +31,165 @@ from auv_formation.broadcaster import LeaderBroadcaster
 from auv_formation.guidance import FollowerGuidance
 from auv_sim.measurement import roundtrip_yaw
 from auv_sim.model import Plant, rk4_plant_step
-from auv_sim.record import CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord
-from auv_sim.scenario import scenario_to_dict
+from auv_sim.record import (CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord,
+                            estimate_record_bytes, recorded_steps)
+from auv_sim.scenario import AuvEtcError, ScenarioError, scenario_to_dict
+from auv_sim.summary import StepStats
 
 #: How often (in steps) the progress callback is called.
 PROGRESS_EVERY = 500
 #: Steps converted to arrays at a time.
 BLOCK = 128
+#: Share of MemAvailable a run's record may take.
+MEMORY_SHARE = 0.5
+#: Errors the scalar maths raises on non-finite or huge values (math.sin(inf),
+#: math.ceil(nan), float ** overflow).
+_NUMERIC_ERRORS = (ValueError, OverflowError, ZeroDivisionError)
 
 
-def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
-                 ) -> RunRecord:
+class RecordTooLarge(ScenarioError):
+    """The record of a run would not fit in the memory allowed (bad input: exit 2)."""
+
+
+class Diverged(AuvEtcError):
+    """A vehicle's state became non-finite.
+
+    Attributes
+    ----------
+    vehicle : str
+    step : int
+        First step k whose state x_k is non-finite (or the step whose arithmetic failed).
+    time : float
+        t_k, s.
+    record : RunRecord
+        Steps 0..k as computed (the last row is step k).
+    """
+
+    def __init__(self, message: str, *, vehicle: str, step: int, time: float,
+                 record: RunRecord):
+        super().__init__(message)
+        self.vehicle, self.step, self.time, self.record = vehicle, step, time, record
+
+
+def mem_available() -> int | None:
+    """MemAvailable of /proc/meminfo in bytes (None where there is none)."""
+    try:
+        with open('/proc/meminfo', encoding='ascii') as fh:
+            for line in fh:
+                if line.startswith('MemAvailable:'):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _events_per_step(cfg, dt: float) -> float:
+    """Events per step and channel a trigger keeps (continuous 1, periodic 1/period)."""
+    if cfg.kind == 'continuous':
+        return 1.0
+    if cfg.kind == 'periodic':
+        return min(1.0, dt / cfg.period)
+    return 0.0          # event-triggered: sparse by design
+
+
+def estimate_run_bytes(scenario, *, record_every: int | None = None) -> int:
+    """:func:`auv_sim.record.estimate_record_bytes` for a scenario.
+
+    Parameters
+    ----------
+    scenario : auv_sim.scenario.Scenario
+    record_every : int, optional
+        Default ``scenario.record_every``.
+    """
+    every = scenario.record_every if record_every is None else record_every
+    actuator = _events_per_step(scenario.actuator_trigger, scenario.dt)
+    if every > 1 and scenario.actuator_trigger.kind == 'continuous':
+        actuator = 0.0      # a decimated run keeps them at the recorded rows only
+    return estimate_record_bytes(
+        n_steps=scenario.steps, n_vehicles=len(scenario.vehicles),
+        n_followers=len(scenario.followers), record_every=every,
+        actuator_events_per_step=actuator,
+        broadcasts_per_step=(_events_per_step(scenario.communication_trigger, scenario.dt)
+                             if scenario.is_formation else 0.0))
+
+
+def check_memory(scenario, *, available: int | None = None) -> int:
+    """Refuse a run whose record would not fit in :data:`MEMORY_SHARE` of the memory.
+
+    Parameters
+    ----------
+    scenario : auv_sim.scenario.Scenario
+    available : int, optional
+        Bytes available (default MemAvailable; no check where it is unknown).
+
+    Returns
+    -------
+    int
+        The estimate, bytes.
+
+    Raises
+    ------
+    RecordTooLarge
+        Naming the steps, the estimate, the budget and the smallest ``record_every`` that
+        fits.
+    """
+    need = estimate_run_bytes(scenario)
+    available = mem_available() if available is None else available
+    if available is None:
+        return need
+    budget = MEMORY_SHARE * available
+    if need <= budget:
+        return need
+    every = scenario.record_every
+    # the estimate falls with 1/n: start from the ratio, then walk up to the first that fits
+    n = max(every + 1, int(every * need / budget))
+    while n <= scenario.steps and estimate_run_bytes(scenario, record_every=n) > budget:
+        n = max(n + 1, int(n * 1.1))
+    way_out = (f'use --record-every {n} (scenario key record_every) or fewer steps'
+               if n <= scenario.steps else
+               'not even one row per vehicle fits: use fewer steps or vehicles')
+    raise RecordTooLarge(
+        f'{scenario.source or scenario.name}: {scenario.steps} steps x '
+        f'{len(scenario.vehicles)} vehicle(s) with record_every = {every} need about '
+        f'{_mb(need)} of memory, more than {MEMORY_SHARE:.0%} of the {_mb(available)} '
+        f'available; {way_out}')
+
+
+def _mb(n: float) -> str:
+    return f'{n / 1e6:.0f} MB' if n < 1e10 else f'{n / 1e9:.0f} GB'
+
+
+def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None,
+                 memory_check: bool = True) -> RunRecord:
     """Run one scenario in-process.
 
     Parameters
     ----------
     scenario : auv_sim.scenario.Scenario
+        ``scenario.record_every = n`` keeps the rows of every n-th step and of step N;
+        the summary's statistics still see every step (``RunRecord.step_stats``).
     progress : callable(k, N), optional
         Called every :data:`PROGRESS_EVERY` steps and at k = N.
+    memory_check : bool
+        Refuse (:func:`check_memory`) a run whose record would not fit.
 
     Returns
     -------
     RunRecord
-        N + 1 rows per vehicle (steps 0..N).
+        N // n + 1 rows per vehicle (one more when n does not divide N).
+
+    Raises
+    ------
+    RecordTooLarge
+        Before anything is allocated.
+    Diverged
+        A state became non-finite; carries the record up to that step.
     """
+    if memory_check:
+        check_memory(scenario)
     N = scenario.steps
     dt = scenario.dt
+    every = scenario.record_every
     names = [v.name for v in scenario.vehicles]
     followers = [v.name for v in scenario.followers]
     plant = Plant.from_scenario(scenario)
@@ -66,14 +200,15 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
 
     nv = len(names)
     n_rows = N + 1
-    # Per vehicle and step, the objects the step produced anyway (no per-step tuple
-    # building): the plant state x_k, the reference tracked (9 fields: Reference or the
-    # follower's reference as received) and the controller's flat output
+    kept = recorded_steps(N, every)
+    # Per vehicle and step of the current block, the objects the step produced anyway (no
+    # per-step tuple building): the plant state x_k, the reference tracked (9 fields:
+    # Reference or the follower's reference as received) and the controller's flat output
     # (tau1, tau2, tau1_hat, tau2_hat, event_u, event_r, x_e, y_e, psi_e).
-    rec_state = [[None] * n_rows for _ in range(nv)]
-    rec_ref = [[None] * n_rows for _ in range(nv)]
-    rec_out = [[None] * n_rows for _ in range(nv)]
-    rec_used = [None] * n_rows     # leader velocity visible at k (the same for every follower)
+    rec_state = [[None] * BLOCK for _ in range(nv)]
+    rec_ref = [[None] * BLOCK for _ in range(nv)]
+    rec_out = [[None] * BLOCK for _ in range(nv)]
+    rec_used = [None] * BLOCK     # leader velocity visible at k (the same for every follower)
     received = []                 # step of each broadcast as received (same for every follower)
     broadcast_values = []
 
@@ -95,112 +230,249 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     visible = (0.0, 0.0, 0.0)     # leader velocity the followers can use at this step
     vrange = range(nv)
     # Rows become arrays block by block while they are still in the cache (converting all
-    # of them at the end reads ~10^6 tuples scattered over the heap: 3x slower).
-    arr_state = [np.empty((n_rows, 6)) for _ in range(nv)]
-    arr_pose = [np.empty((n_rows, 3)) for _ in range(nv)]
-    arr_out = [np.empty((n_rows, 9)) for _ in range(nv)]
-    arr_used = np.empty((n_rows, 3))
+    # of them at the end reads ~10^6 tuples scattered over the heap: 3x slower). Decimated,
+    # a block goes through scratch arrays: statistics over every step, then the kept rows.
+    n_keep = kept.size
+    arr_state = [np.empty((n_keep, 6)) for _ in range(nv)]
+    arr_pose = [np.empty((n_keep, 3)) for _ in range(nv)]
+    arr_out = [np.empty((n_keep, 9)) for _ in range(nv)]
+    arr_used = np.empty((n_keep, 3))
+    stats = None
+    if every > 1:
+        lim = (float(t1m), float(t2m))
+        stats = StepStats(vehicles=names, followers=followers, limits=lim)
+        blk_state = [np.empty((BLOCK, 6)) for _ in range(nv)]
+        blk_pose = [np.empty((BLOCK, 3)) for _ in range(nv)]
+        blk_out = [np.empty((BLOCK, 9)) for _ in range(nv)]
+        blk_used = np.empty((BLOCK, 3))
+        # a channel without a trigger fires at every step: a decimated run keeps those
+        # events at the recorded rows only (their lists would grow with N)
+        every_step_events = [c.trigger.events for c in controllers
+                             if not c.trigger.is_event_triggered and c.trigger.kind ==
+                             'continuous']
     pose = itemgetter(0, 1, 2)
+    filled = [0]                  # rows of the arrays filled so far
+    bad = []                      # (vehicle index, step) of the first non-finite state
 
-    def to_arrays(k0: int, k1: int) -> None:
-        # ... and are let go at once, also while in the cache.
-        gone = [None] * (k1 - k0)
+    def to_arrays(k0: int, k1: int, last: int) -> int:
+        """Rows of steps k0..k1-1 into the arrays; ``last``: the final step of the run.
+        Returns k1, or the first step after the first non-finite state."""
+        m = k1 - k0
+        if every == 1:
+            dst = (arr_state, arr_pose, arr_out, arr_used)
+            r0 = k0
+        else:
+            dst = (blk_state, blk_pose, blk_out, blk_used)
+            r0 = 0
         for i in vrange:
-            _fill(arr_state[i], rec_state[i], k0, k1, 6)
-            _fill(arr_pose[i], map(pose, rec_ref[i][k0:k1]), k0, k1, 3)
-            _fill(arr_out[i], rec_out[i], k0, k1, 9)
-            rec_state[i][k0:k1] = rec_ref[i][k0:k1] = rec_out[i][k0:k1] = gone
+            _fill(dst[0][i], rec_state[i], r0, m, 6)
+            _fill(dst[1][i], map(pose, rec_ref[i][:m]), r0, m, 3)
+            _fill(dst[2][i], rec_out[i], r0, m, 9)
         if formation:
-            _fill(arr_used, rec_used, k0, k1, 3)
-            rec_used[k0:k1] = gone
+            _fill(dst[3], rec_used, r0, m, 3)
+        # a non-finite component stays non-finite (x_{k+1} = x_k + increment): the state
+        # after the block tells whether there is one in it
+        # (a finite sum of huge components only costs the closer look)
+        if last < N or not bad and not math.isfinite(sum(map(sum, states))):
+            for i in vrange:
+                fin = np.isfinite(dst[0][i][r0:r0 + m]).all(axis=1)
+                if not fin.all():
+                    j = int(np.argmin(fin))
+                    if not bad or k0 + j < bad[1]:
+                        bad[:] = [i, k0 + j]
+            if bad and bad[1] < k1:
+                k1, last = bad[1] + 1, bad[1]
+                m = k1 - k0
+        if every == 1:
+            filled[0] = k1
+            return k1
+        bs, bp, bo = blk_state, blk_pose, blk_out
+        stats.add(t=np.arange(k0, k1, dtype=float) * dt,
+                  tau_held={n: bo[i][:m, 2:4] for i, n in enumerate(names)},
+                  tau_continuous={n: bo[i][:m, 0:2] for i, n in enumerate(names)},
+                  distance={f: np.hypot(*(bs[i][:m, :2] - bp[i][:m, :2]).T)
+                            for i, f in enumerate(followers, start=1)})
+        first = -k0 % every
+        rows = list(range(first, m, every))
+        if last < k1 and last % every:
+            rows.append(last - k0)
+        d0 = filled[0]
+        d1 = d0 + len(rows)
+        for i in vrange:
+            arr_state[i][d0:d1] = bs[i][rows]
+            arr_pose[i][d0:d1] = bp[i][rows]
+            arr_out[i][d0:d1] = bo[i][rows]
+        if formation:
+            arr_used[d0:d1] = blk_used[rows]
+        filled[0] = d1
+        for ev in every_step_events:
+            ev[0].clear()
+            ev[1].clear()
+        return k1
 
-    for k in range(n_rows):
-        # 1. measurement (odometry carries psi as a quaternion)
-        s = states[0]
-        ml = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
-        rs0[k] = s
-        if formation:
-            # 2. broadcaster: sampled now, visible from k + 1
-            sent = bstep(k, ml)
-            sonar = (ml[0], ml[1], ml[2])
-            rec_used[k] = visible
-            # 3. guidance, 4. follower controllers (reference psi_d as the topic carries it)
-            for i, ctrl_step, guid_step, rs, rr, ro in followers_loop:
-                s = states[i]
-                rs[k] = s
-                mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
-                r = guid_step(k, mi, sonar, visible)
-                # the slot (112) is the reference's (x_fd, y_fd): read back from rec_ref
-                ref = (r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8])
-                rr[k] = ref
-                ro[k] = ctrl_step(k, mi, ref)
-            if sent is not None:
-                broadcast_values.append(sent)
+    k = k0 = 0
+    k_end = N
+    failure = None
+    for k0 in range(0, n_rows, BLOCK):
+        k1 = min(k0 + BLOCK, n_rows)
+        try:
+            for j, k in enumerate(range(k0, k1)):
+                # 1. measurement (odometry carries psi as a quaternion)
+                s = states[0]
+                ml = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
+                rs0[j] = s
+                if formation:
+                    # 2. broadcaster: sampled now, visible from k + 1
+                    sent = bstep(k, ml)
+                    sonar = (ml[0], ml[1], ml[2])
+                    rec_used[j] = visible
+                    # 3. guidance, 4. follower controllers (reference psi_d as the topic
+                    # carries it)
+                    for i, ctrl_step, guid_step, rs, rr, ro in followers_loop:
+                        s = states[i]
+                        rs[j] = s
+                        mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
+                        r = guid_step(k, mi, sonar, visible)
+                        # the slot (112) is the reference's (x_fd, y_fd): read from rec_ref
+                        ref = (r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8])
+                        rr[j] = ref
+                        ro[j] = ctrl_step(k, mi, ref)
+                    if sent is not None:
+                        broadcast_values.append(sent)
+                        if k < N:
+                            received.append(k)
+                        visible = sent
+                # 4. leader / single AUV controller, reference from the scenario
+                ref = leader_at(k)
+                rr0[j] = ref
+                ro0[j] = step_leader(k, ml, ref)
+                # 5. plant: sat(tau_hat_k) held over [t_k, t_{k+1})
                 if k < N:
-                    received.append(k)
-                visible = sent
-        # 4. leader / single AUV controller, reference from the scenario
-        ref = leader_at(k)
-        rr0[k] = ref
-        ro0[k] = step_leader(k, ml, ref)
-        # 5. plant: sat(tau_hat_k) held over [t_k, t_{k+1})
-        if k < N:
-            for j in vrange:
-                o = rec_out[j][k]
-                t1, t2 = o[2], o[3]
-                t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
-                t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
-                states[j] = rk4(states[j], t1, t2, pdt, a_, b_, c_, d_, kappa_)
-            if k % BLOCK == BLOCK - 1:
-                to_arrays(k + 1 - BLOCK, k + 1)
-            if progress is not None and k % PROGRESS_EVERY == 0:
-                progress(k, N)
-        elif progress is not None:
-            progress(k, N)
-    for j, n in enumerate(names):
-        plant.states[n] = states[j]
-    plant.k += N
+                    for i in vrange:
+                        o = rec_out[i][j]
+                        t1, t2 = o[2], o[3]
+                        t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
+                        t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+                        states[i] = rk4(states[i], t1, t2, pdt, a_, b_, c_, d_, kappa_)
+                    if progress is not None and k % PROGRESS_EVERY == 0:
+                        progress(k, N)
+                elif progress is not None:
+                    progress(k, N)
+        except _NUMERIC_ERRORS as err:
+            failure = err
+            break
+        if to_arrays(k0, k1, N) < k1:
+            k_end = bad[1]
+            break
+    if failure is not None:
+        err = failure
+        # Rows k0..k-1 are complete; step k failed part-way (math.sin(inf), math.ceil(nan)
+        # ...). The culprit: the vehicle whose state (x_k, or x_{k+1} where the plant had
+        # stepped it already) is non-finite, else the one with the largest component.
+        if not k0 < k:
+            k_end = k - 1
+            if every > 1 and k0 > 0 and k_end % every:
+                # step k0 - 1 is still in the scratch arrays: it ends the record
+                for i in vrange:
+                    arr_state[i][filled[0]] = blk_state[i][BLOCK - 1]
+                    arr_pose[i][filled[0]] = blk_pose[i][BLOCK - 1]
+                    arr_out[i][filled[0]] = blk_out[i][BLOCK - 1]
+                if formation:
+                    arr_used[filled[0]] = blk_used[BLOCK - 1]
+                filled[0] += 1
+        else:
+            k_end = to_arrays(k0, k, k - 1) - 1
+        if not bad:
+            size = [max((abs(x) if x == x else math.inf) for x in s) for s in states]
+            i = int(np.argmax(size))
+            bad[:] = [i, k, err]
+        if k_end < 0:
+            raise Diverged(f'the run diverged: vehicle {names[bad[0]]!r}: arithmetic failed '
+                           f'({err}) at step 0 (t = 0 s)', vehicle=names[bad[0]],
+                           step=0, time=0.0, record=None) from err
+    if k_end == N:
+        for j, n in enumerate(names):
+            plant.states[n] = states[j]
+        plant.k += N
+    record = _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
+                     arr_state[:], arr_pose, arr_out, arr_used, filled[0], received,
+                     broadcast_values)
+    if k_end < N:
+        i, k_bad = bad[0], bad[1]
+        what = (f'arithmetic failed ({bad[2]})' if len(bad) > 2 else
+                'its state became non-finite')
+        x = record.vehicles[names[i]].state[-1] if len(bad) == 2 else states[i]
+        shown = ' (x, y, psi, u, v, r = ' + ', '.join(f'{v:.4g}' for v in x) + ')'
+        raise Diverged(f'the run diverged: vehicle {names[i]!r}: {what} at step {k_bad} '
+                       f'(t = {k_bad * dt:g} s){shown}; steps 0..{k_end} were computed',
+                       vehicle=names[i], step=k_bad, time=k_bad * dt, record=record)
+    return record
 
-    to_arrays(N // BLOCK * BLOCK, n_rows)      # the rows after the last full block
-    t = np.arange(n_rows, dtype=float) * dt
-    refs = arr_pose
+
+def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
+            arr_state, arr_pose, arr_out, arr_used, rows, received, broadcast_values
+            ) -> RunRecord:
+    """The RunRecord of steps 0..k_end from the engine's arrays (``rows`` filled)."""
+    N = scenario.steps
+    dt = scenario.dt
+    formation = broadcaster is not None
+    if k_end < N:
+        arr_state = [a[:rows] for a in arr_state]
+        arr_pose = [a[:rows] for a in arr_pose]
+        arr_out = [a[:rows] for a in arr_out]
+        arr_used = arr_used[:rows]
+    steps = recorded_steps(k_end, every)
+    t = steps * dt if every > 1 else np.arange(k_end + 1, dtype=float) * dt
+
+    def upto(events):
+        ev = np.asarray(events, dtype=int)
+        return ev if k_end == N else ev[ev <= k_end]
+
     vehicles = {}
-    for i, (n, ctrl) in enumerate(zip(names, controllers)):
+    for i, (n, ctrl) in enumerate(zip([v.name for v in scenario.vehicles], controllers)):
         trig = ctrl.trigger
         out = arr_out[i]
+        if every > 1 and not trig.is_event_triggered and trig.kind == 'continuous':
+            events = {ch: steps.astype(int) for ch in CHANNELS}
+        else:
+            events = {ch: upto(trig.event_steps(j)) for j, ch in enumerate(CHANNELS)}
         vehicles[n] = VehicleRecord(
             name=n, t=t, state=arr_state[i],
-            reference=refs[i],
+            reference=arr_pose[i],
             error=np.ascontiguousarray(out[:, 6:9]),
             tau_continuous=np.ascontiguousarray(out[:, 0:2]),
             tau_held=np.ascontiguousarray(out[:, 2:4]),
-            events={ch: trig.event_steps(j) for j, ch in enumerate(CHANNELS)},
+            events=events,
             actuator_trigger=trig.is_event_triggered)
     formation_record = None
     if formation:
-        used = arr_used
-        links = {f: FollowerLink(slot=np.ascontiguousarray(refs[j + 1][:, 0:2]),
-                                 leader_velocity_used=used.copy(),
-                                 received_steps=np.asarray(received, dtype=int))
+        bsteps = upto(broadcaster.trigger.event_steps(0))
+        links = {f: FollowerLink(slot=np.ascontiguousarray(arr_pose[j + 1][:, 0:2]),
+                                 leader_velocity_used=arr_used.copy(),
+                                 received_steps=upto(np.asarray(received, dtype=int)))
                  for j, f in enumerate(followers)}
         formation_record = FormationRecord(
-            broadcast_steps=broadcaster.trigger.event_steps(0),
-            broadcast_values=np.array(broadcast_values, dtype=float).reshape(-1, 3),
+            broadcast_steps=bsteps,
+            broadcast_values=np.array(broadcast_values[:bsteps.size],
+                                      dtype=float).reshape(-1, 3),
             communication_trigger=broadcaster.trigger.is_event_triggered,
             followers=links)
-    meta = {'engine': 'in-process', 'steps': N,
+    meta = {'engine': 'in-process', 'steps': k_end,
             'limits': {'surge_force_limit': float(scenario.limits.surge_force_limit),
                        'yaw_moment_limit': float(scenario.limits.yaw_moment_limit)},
             'scenario': scenario_to_dict(scenario), 'source': scenario.source}
+    if every > 1:
+        meta['record_every'] = every
     if scenario.reference.goal is not None:
         meta['goal'] = [float(g) for g in scenario.reference.goal]
-    return RunRecord(scenario=scenario.name, dt=dt, duration=scenario.duration,
-                     vehicles=vehicles, formation=formation_record, meta=meta)
+    return RunRecord(scenario=scenario.name, dt=dt, duration=k_end * dt if k_end < N
+                     else scenario.duration, vehicles=vehicles, formation=formation_record,
+                     meta=meta, record_every=every, step_stats=stats)
 
 
-def _fill(out: np.ndarray, rows, k0: int, k1: int, width: int) -> None:
-    """``out[k0:k1] =`` rows k0..k1-1 of ``rows`` (a list, or an iterator over just those)."""
+def _fill(out: np.ndarray, rows, r0: int, m: int, width: int) -> None:
+    """``out[r0:r0+m] =`` the first m rows of ``rows`` (a list, or an iterator over them)."""
     if isinstance(rows, list):
-        rows = rows[k0:k1]
-    out[k0:k1] = np.fromiter(chain.from_iterable(rows), dtype=float,
-                             count=(k1 - k0) * width).reshape(k1 - k0, width)
+        rows = rows[:m]
+    out[r0:r0 + m] = np.fromiter(chain.from_iterable(rows), dtype=float,
+                                 count=m * width).reshape(m, width)

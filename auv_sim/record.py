@@ -2,7 +2,10 @@
 
 Summaries and plots take only a :class:`RunRecord`, so every front end (``auv-etc sim``,
 ``auv-etc run``, ``auv-etc report``) reports the same numbers. All arrays are float64 and
-indexed by control step ``k = 0..N`` (``N + 1`` rows) unless said otherwise.
+indexed by control step ``k = 0..N`` (``N + 1`` rows) unless said otherwise; a record
+decimated with ``record_every = n > 1`` keeps the rows of steps ``0, n, 2n, ...`` and of the
+final step ``N`` (:func:`recorded_steps`), while event step arrays stay complete and the
+statistics over every step travel in ``RunRecord.step_stats``.
 """
 from __future__ import annotations
 
@@ -106,8 +109,92 @@ class RunRecord:
     vehicles: dict[str, VehicleRecord]
     formation: FormationRecord | None = None
     meta: dict = field(default_factory=dict)
+    #: Rows kept: every ``record_every``-th step and the final one (:func:`recorded_steps`).
+    record_every: int = 1
+    #: Statistics over every step of a decimated run (:class:`auv_sim.summary.StepStats`);
+    #: ``None``: the summary computes them from the rows (which are then every step).
+    step_stats: object = None
 
     @property
     def steps(self) -> int:
         """Number of integration steps N."""
         return int(round(self.duration / self.dt))
+
+    @property
+    def row_steps(self) -> np.ndarray:
+        """Step index k of every row of the time series, shape (rows,), int64."""
+        return recorded_steps(self.steps, self.record_every)
+
+
+def recorded_steps(n_steps: int, record_every: int) -> np.ndarray:
+    """Steps whose rows a run keeps: ``0, n, 2n, ...`` and the final step ``N``.
+
+    Parameters
+    ----------
+    n_steps : int
+        N (the rows are steps 0..N).
+    record_every : int
+        n >= 1.
+
+    Returns
+    -------
+    ndarray of int64, shape (N // n + 1,) or one more when n does not divide N
+    """
+    kept = np.arange(0, n_steps + 1, record_every, dtype=np.int64)
+    if kept[-1] != n_steps:
+        kept = np.append(kept, np.int64(n_steps))
+    return kept
+
+
+#: Float64 columns per recorded row that :func:`auv_sim.engine.run_scenario` holds at its
+#: peak, from the layout above: per vehicle the engine's state (6), reference pose (3) and
+#: controller output (9) arrays, plus the record's copies of error (3), tau_continuous (2)
+#: and tau_held (2); the time axis (1, shared); in formations the leader velocity used (3)
+#: and per follower the slot copy (2) and its own leader_velocity_used copy (3).
+_PER_VEHICLE, _SHARED, _FORMATION, _PER_FOLLOWER = 6 + 3 + 9 + 3 + 2 + 2, 1, 3, 2 + 3
+#: Bytes the engine holds whatever the length: the block buffers and scratch arrays
+#: (a few hundred kB) and what summarize() allocates for a formation's distances.
+_FIXED_BYTES = 4 << 20
+
+
+#: Bytes per event a trigger holds while the run goes (list slot with over-allocation,
+#: the step's int object shared by the channels, the int64 array at the end) and per
+#: broadcast (its 3-tuple of floats and the step in the received list on top).
+_EVENT_BYTES, _BROADCAST_BYTES = 9 + 8, 64 + 3 * 24 + 3 * 8 + 9 + 8
+
+
+def estimate_record_bytes(*, n_steps: int, n_vehicles: int, n_followers: int = 0,
+                          record_every: int = 1, actuator_events_per_step: float = 0.0,
+                          broadcasts_per_step: float = 0.0) -> int:
+    """Peak memory (bytes) the engine's record of a run takes, from the layout above.
+
+    Parameters
+    ----------
+    n_steps : int
+        N.
+    n_vehicles : int
+        Leader (or single AUV) and followers.
+    n_followers : int
+        Followers (0: no formation link).
+    record_every : int
+        Decimation n >= 1.
+    actuator_events_per_step : float
+        Events per step and channel of the actuator trigger that the run keeps (1 for a
+        continuous trigger, 1/period steps for a periodic one; 0 for ETC, sparse by design).
+    broadcasts_per_step : float
+        The same for the leader's broadcasts (3 channels).
+
+    Returns
+    -------
+    int
+        ``8 * rows * columns + events + fixed``, with rows from :func:`recorded_steps`.
+    """
+    rows = n_steps // record_every + 1 + (n_steps % record_every != 0)
+    columns = _SHARED + n_vehicles * _PER_VEHICLE
+    if n_followers:
+        # summarize() takes the follower-to-slot distances over the rows (hypot of 2 columns
+        # and the boolean mask): about 3 more columns a follower while it runs
+        columns += _FORMATION + n_followers * (_PER_FOLLOWER + 3)
+    events = n_steps * (actuator_events_per_step * n_vehicles * (2 * _EVENT_BYTES + 32)
+                        + broadcasts_per_step * (3 * _EVENT_BYTES + 32 + _BROADCAST_BYTES))
+    return int(8 * rows * columns + events + _FIXED_BYTES)

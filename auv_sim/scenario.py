@@ -7,6 +7,7 @@ YAML layout of a scenario file (``config/<name>.yaml``)::
     description: ...                 # free text, optional
     dt: 0.01                         # control and integration step, s (> 0)
     duration: 400.0                  # s (>= dt)
+    record_every: 1                  # in-process engine: keep every n-th step's row (and N)
     model:                           # normalized coefficients (38)/(40) ...
       a: 0.179
       b: 0.561
@@ -146,6 +147,7 @@ class Scenario:
     los: LosConfig = LosConfig()
     description: str = ''
     source: str = ''                                 # file the scenario came from
+    record_every: int = 1                            # engine keeps every n-th row (and N)
     raw: dict = field(default_factory=dict, compare=False, repr=False)  # validated YAML tree
 
     @property
@@ -358,7 +360,8 @@ def apply_override(tree: dict, override: str) -> tuple[str, object]:
 # --------------------------------------------------------------------------- validation
 
 _TOP_KEYS = ('scenario', 'description', 'dt', 'duration', 'model', 'limits', 'gains',
-             'reference', 'vehicles', 'actuator_trigger', 'communication_trigger', 'formation')
+             'reference', 'vehicles', 'actuator_trigger', 'communication_trigger', 'formation',
+             'record_every')
 _NORMALIZED = ('a', 'b', 'c', 'd', 'kappa')
 _PHYSICAL = ('m11', 'm22', 'm33', 'd11', 'd22', 'd33')
 _ACTUATOR_KINDS = ('continuous', 'relative', 'periodic')
@@ -651,7 +654,11 @@ def _validate(tree, ctx: _Ctx, default_name: str) -> Scenario:
         ctx.fail('communication_trigger.kind', communication.kind,
                  'a communication trigger needs a formation (leader and followers)')
     los = _los(ctx, tree.get('formation'))
-    return Scenario(name=name, dt=dt, duration=duration, model=model, limits=limits,
+    record_every = tree.get('record_every', 1)
+    if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+        ctx.fail('record_every', record_every, 'must be an integer >= 1 (keep every n-th step)')
+    return Scenario(record_every=record_every,
+                    name=name, dt=dt, duration=duration, model=model, limits=limits,
                     gains=gains, reference=reference, vehicles=vehicles,
                     actuator_trigger=actuator, communication_trigger=communication, los=los,
                     description=description, source=ctx.source if ctx.source != '<scenario>'
@@ -872,6 +879,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         'description': scenario.description,
         'dt': float(scenario.dt),
         'duration': float(scenario.duration),
+        'record_every': int(scenario.record_every),
         'model': {k: float(getattr(scenario.model, k)) for k in _NORMALIZED},
         'limits': {'surge_force_limit': float(scenario.limits.surge_force_limit),
                    'yaw_moment_limit': float(scenario.limits.yaw_moment_limit)},

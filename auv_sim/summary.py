@@ -89,12 +89,94 @@ def event_stats(steps: np.ndarray, dt: float) -> dict:
     return out
 
 
+class StepStats:
+    """The summary's statistics over every step, accumulated block by block.
+
+    A decimated engine run (``record_every > 1``) keeps only some rows, so it feeds every
+    step through :meth:`add` as it goes and stores the result in ``RunRecord.step_stats``;
+    for a record that holds every step, :func:`summarize` makes one from the rows (a single
+    :meth:`add`, so its numbers are those of plain ``max``/``mean`` over the arrays).
+
+    Parameters
+    ----------
+    vehicles : sequence of str
+    followers : sequence of str
+    limits : tuple of float or None
+        (|tau1|, |tau2|) for the saturated fraction.
+    """
+
+    def __init__(self, *, vehicles, followers=(), limits=None):
+        self.limits = limits
+        self.rows = 0
+        self.max_abs_tau = {n: np.zeros(2) for n in vehicles}
+        self.max_abs_tau_continuous = {n: np.zeros(2) for n in vehicles}
+        self.saturated = {n: np.zeros(2, dtype=np.int64) for n in vehicles}
+        self.late_sum = {f: 0.0 for f in followers}
+        self.late_max = {f: -math.inf for f in followers}
+        self.late_count = 0
+
+    def add(self, *, t, tau_held, tau_continuous, distance=None) -> None:
+        """Fold in consecutive steps.
+
+        Parameters
+        ----------
+        t : ndarray, shape (m,)
+            Step times, s.
+        tau_held, tau_continuous : dict of str to ndarray, shape (m, 2)
+            Per vehicle.
+        distance : dict of str to ndarray, shape (m,), optional
+            Per follower, distance to its slot (m).
+        """
+        self.rows += len(t)
+        for n, held in tau_held.items():
+            held = np.abs(held)
+            np.maximum(self.max_abs_tau[n], held.max(axis=0), out=self.max_abs_tau[n])
+            np.maximum(self.max_abs_tau_continuous[n],
+                       np.abs(tau_continuous[n]).max(axis=0),
+                       out=self.max_abs_tau_continuous[n])
+            if self.limits is not None:
+                self.saturated[n] += (held > np.asarray(self.limits)).sum(axis=0)
+        late = np.asarray(t) >= FORMATION_SETTLE_TIME - 1e-9
+        if distance and late.any():
+            self.late_count += int(late.sum())
+            for f, dist in distance.items():
+                d = dist[late]
+                self.late_sum[f] += d.sum()
+                self.late_max[f] = max(self.late_max[f], d.max())
+
+    @classmethod
+    def from_record(cls, record: RunRecord) -> 'StepStats':
+        """The statistics of a record that holds every step, over its rows."""
+        fm = record.formation
+        followers = list(fm.followers) if fm is not None else []
+        stats = cls(vehicles=list(record.vehicles), followers=followers,
+                    limits=record_limits(record))
+        first = next(iter(record.vehicles.values()))
+        stats.add(t=first.t,
+                  tau_held={n: np.asarray(v.tau_held, float)
+                            for n, v in record.vehicles.items()},
+                  tau_continuous={n: np.asarray(v.tau_continuous, float)
+                                  for n, v in record.vehicles.items()},
+                  distance={f: _slot_distance(record, f) for f in followers})
+        return stats
+
+
+def _slot_distance(record: RunRecord, follower: str) -> np.ndarray:
+    """Distance follower to its slot (112) at every row, m."""
+    v = record.vehicles[follower]
+    slot = record.formation.followers[follower].slot
+    return np.hypot(*(np.asarray(v.state, float)[:, :2] - np.asarray(slot, float)).T)
+
+
 def summarize(record: RunRecord) -> dict:
     """The summary of a run as a JSON-ready dict (layout in the module docstring).
 
     Parameters
     ----------
     record : RunRecord
+        Counts, intervals, maxima, the saturated fraction and the late formation error
+        cover every step: from ``record.step_stats`` when the run was decimated, else from
+        the rows. Final values come from the last row (always the final step).
 
     Returns
     -------
@@ -102,6 +184,9 @@ def summarize(record: RunRecord) -> dict:
         Plain Python types only (``json.dumps`` works without a custom encoder).
     """
     limits = record_limits(record)
+    stats = record.step_stats
+    if stats is None:
+        stats = StepStats.from_record(record)
     out: dict = {
         'scenario': record.scenario,
         'dt': float(record.dt),
@@ -110,19 +195,17 @@ def summarize(record: RunRecord) -> dict:
         'vehicles': {},
     }
     for name, v in record.vehicles.items():
-        held = np.asarray(v.tau_held, dtype=float)
-        cont = np.asarray(v.tau_continuous, dtype=float)
         pos_err = np.asarray(v.state, float)[-1, :2] - np.asarray(v.reference, float)[-1, :2]
         entry = {
             'final_error': [_f(x) for x in np.asarray(v.error, float)[-1]],
             'final_distance_m': _f(np.hypot(*pos_err)),
-            'max_abs_tau': [_f(x) for x in np.abs(held).max(axis=0)],
-            'max_abs_tau_continuous': [_f(x) for x in np.abs(cont).max(axis=0)],
+            'max_abs_tau': [_f(x) for x in stats.max_abs_tau[name]],
+            'max_abs_tau_continuous': [_f(x) for x in stats.max_abs_tau_continuous[name]],
             'saturated_fraction': None,
         }
-        if limits is not None:
+        if limits is not None and stats.limits is not None:
             entry['saturated_fraction'] = [
-                _f(np.mean(np.abs(held[:, i]) > limits[i])) for i in range(2)]
+                _f(stats.saturated[name][i] / np.float64(stats.rows)) for i in range(2)]
         if v.actuator_trigger:
             entry['actuator_updates'] = {
                 ch: event_stats(v.events.get(ch, np.zeros(0, int)), record.dt)
@@ -132,14 +215,12 @@ def summarize(record: RunRecord) -> dict:
         fm = record.formation
         out['formation'] = {}
         for name, link in fm.followers.items():
-            v = record.vehicles[name]
-            dist = np.hypot(*(np.asarray(v.state, float)[:, :2]
-                              - np.asarray(link.slot, float)).T)
-            late = np.asarray(v.t) >= FORMATION_SETTLE_TIME - 1e-9
+            late = stats.late_count > 0
             out['formation'][name] = {
-                'final_error_m': _f(dist[-1]),
-                'mean_error_m_after_150s': _f(dist[late].mean()) if late.any() else None,
-                'max_error_m_after_150s': _f(dist[late].max()) if late.any() else None,
+                'final_error_m': _f(_slot_distance(record, name)[-1]),
+                'mean_error_m_after_150s':
+                    _f(stats.late_sum[name] / stats.late_count) if late else None,
+                'max_error_m_after_150s': _f(stats.late_max[name]) if late else None,
                 'broadcasts_received': int(np.asarray(link.received_steps).size),
             }
         link_stats = event_stats(fm.broadcast_steps, record.dt)
