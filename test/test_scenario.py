@@ -1,56 +1,88 @@
-"""Scenario loading, overrides, validation and the dict round trip."""
+"""Scenario loading, bases and merge, overrides, validation and the dict round trip."""
+import copy
+import dataclasses
 import math
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
 import warnings
+from pathlib import Path
 
 import pytest
 import yaml
 
-from auv_sim.scenario import (AuvEtcError, ScenarioError, ScenarioWarning, load_scenario,
+from auv_sim.scenario import (ActuatorTriggerConfig, AuvEtcError, CommunicationTriggerConfig,
+                              LosConfig, ScenarioError, ScenarioWarning, load_scenario,
                               model_from_physical, preset_names, resolve_preset,
                               scenario_from_dict, scenario_to_dict)
+
+ROOT = Path(__file__).resolve().parents[1]
+EXE = Path(sys.executable).parent / 'auv-etc'
+if not EXE.exists():
+    EXE = ROOT / '.venv' / 'bin' / 'auv-etc'
 
 PRESETS = ('stabilize', 'track', 'stabilize_etc', 'track_etc', 'formation', 'formation_etc')
 
 
 def test_presets_listed_and_resolvable():
     assert set(PRESETS) <= set(preset_names())
+    assert 'thesis' not in preset_names()  # the implicit base is not a runnable scenario
     for name in PRESETS:
         assert resolve_preset(name).name == f'{name}.yaml'
 
 
-@pytest.mark.parametrize('name', PRESETS)
-def test_presets_carry_thesis_parameters(name):
-    s = load_scenario(name)
-    assert s.name == name
-    assert (s.dt, s.duration, s.steps) == (0.01, 400.0, 40000)
-    m = s.model
-    assert (m.a, m.b, m.c, m.d, m.kappa) == (0.179, 0.561, 0.604, 0.126, -8.32e-4)
-    assert m.c / m.b == pytest.approx(1.07665, abs=1e-5)
-    assert (s.limits.surge_force_limit, s.limits.yaw_moment_limit) == (6.0, 3.0)
-    g = s.gains
-    assert (g.k_r, g.k_u, g.k_delta, g.C_delta, g.k_h, g.k_g) == (0.5, 5.0, 1.8, 2.0, 50.0, 2.0)
-    assert s.leader.initial_state == (15.0, 15.0, 0.7, 0.0, 0.0, 0.0)
+#: The thesis's setups (reading notes, "Parameters used in the thesis simulations"), written
+#: out in full; the values the thesis leaves open are the project's: dt, the periodic
+#: triggers' periods, min_interval 0 (one sample), the LOS constants and the reference start.
+THESIS_SECTIONS = {
+    'model': {'a': 0.179, 'b': 0.561, 'c': 0.604, 'd': 0.126, 'kappa': -8.32e-4},
+    'limits': {'surge_force_limit': 6.0, 'yaw_moment_limit': 3.0},
+    'gains': {'k_r': 0.5, 'k_u': 5.0, 'k_delta': 1.8, 'C_delta': 2.0, 'k_h': 50.0, 'k_g': 2.0},
+    'actuator_trigger': {'kind': 'continuous', 'C': [0.1, 0.1], 'D': [0.003, 0.003],
+                         'period': 0.1, 'min_interval': 0.0},
+    'communication_trigger': {'kind': 'continuous', 'A': [0.01, 0.005, 0.005],
+                              'B': [0.005, 0.005, 0.005], 'period': 1.0, 'min_interval': 0.0},
+    'formation': {'los': {'k_D1': 3.0, 'k_D2': 1.0}},
+}
+AT_REST = [0.0, 0.0, 0.0]
+
+
+def thesis_setup(name):
+    """The complete tree of preset ``name``, from the thesis's numbers alone."""
+    tree = copy.deepcopy(THESIS_SECTIONS)
+    tree.update(scenario=name, dt=0.01, duration=400.0)
     if name.startswith('stabilize'):
-        assert s.reference.kind == 'goal' and s.reference.goal == (0.5, 0.5, 0.2)
+        tree['reference'] = {'kind': 'goal', 'start': [0.0, 0.0, 0.0], 'segments': [],
+                             'goal': [0.5, 0.5, 0.2]}
     else:
-        assert s.reference.kind == 'trajectory'
-        assert s.reference.start == (0.0, 0.0, 0.0)
-        assert s.reference.segments == ((100.0, 1.0, 0.0), (400.0, 1.0, 0.02))
-    expected_actuator = 'relative' if name in ('stabilize_etc', 'track_etc') else 'continuous'
-    assert s.actuator_trigger.kind == expected_actuator
-    assert s.actuator_trigger.C == (0.1, 0.1) and s.actuator_trigger.D == (0.003, 0.003)
+        tree['reference'] = {'kind': 'trajectory', 'start': [0.0, 0.0, 0.0],
+                             'segments': [[100.0, 1.0, 0.0], [400.0, 1.0, 0.02]], 'goal': None}
     if name.startswith('formation'):
-        assert [v.name for v in s.vehicles] == ['leader', 'follower_1', 'follower_2']
-        f1, f2 = s.followers
-        assert f1.offset == (-5.0, -5.0) and f2.offset == (-5.0, 5.0)
-        assert f1.initial_state[:3] == (10.0, 10.0, 0.7)
-        assert f2.initial_state[:3] == (20.0, 20.0, 0.7)
-        assert (s.los.k_D1, s.los.k_D2) == (3.0, 1.0)
-        c = s.communication_trigger
-        assert c.kind == ('joint' if name == 'formation_etc' else 'continuous')
-        assert c.A == (0.01, 0.005, 0.005) and c.B == (0.005, 0.005, 0.005)
+        tree['vehicles'] = {
+            'leader': {'initial_state': [15.0, 15.0, 0.7] + AT_REST},
+            'follower_1': {'initial_state': [10.0, 10.0, 0.7] + AT_REST, 'offset': [-5.0, -5.0]},
+            'follower_2': {'initial_state': [20.0, 20.0, 0.7] + AT_REST, 'offset': [-5.0, 5.0]}}
     else:
-        assert [v.name for v in s.vehicles] == ['auv'] and not s.is_formation
+        tree['vehicles'] = {'auv': {'initial_state': [15.0, 15.0, 0.7] + AT_REST}}
+    if name == 'formation_etc':
+        tree['communication_trigger']['kind'] = 'joint'
+    elif name.endswith('_etc'):
+        tree['actuator_trigger']['kind'] = 'relative'
+    return tree
+
+
+@pytest.mark.parametrize('name', PRESETS)
+def test_presets_are_exactly_the_thesis_setups(name):
+    # Every field of every preset, whichever files (bases, thesis.yaml) it is spread over.
+    # Keys added to the layout later (not part of the thesis's setups) are not compared.
+    s = load_scenario(name)
+    tree = scenario_to_dict(s)
+    expected = thesis_setup(name)
+    assert {k: tree[k] for k in expected} == expected
+    assert s.description and s.steps == 40000
+    assert s.model.c / s.model.b == pytest.approx(1.07665, abs=1e-5)
 
 
 @pytest.mark.parametrize('name', PRESETS)
@@ -208,3 +240,235 @@ def test_both_model_forms_agree_no_warning():
         warnings.simplefilter('error')
         s = load_scenario('track', overrides)
     assert s.model.c == 0.694 and math.isfinite(s.model.kappa)
+
+
+# --------------------------------------------------------------------------- bases and merge
+
+def write(folder, name, text):
+    path = Path(folder) / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+MINIMAL = '''\
+    dt: 0.02
+    duration: 10.0
+    reference: {kind: goal, goal: [1.0, 2.0, 0.3]}
+    vehicles:
+      auv: {initial_state: [0.0, 0.0, 0.0]}
+    '''
+
+
+def test_file_without_model_takes_the_thesis_values(tmp_path):
+    path = write(tmp_path, 'mine.yaml', MINIMAL)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        s = load_scenario(str(path))
+    tree = scenario_to_dict(s)
+    assert {k: tree[k] for k in THESIS_SECTIONS} == THESIS_SECTIONS
+    assert (s.name, s.description, s.source) == ('mine', '', str(path))
+    assert (s.dt, s.duration, s.reference.goal) == (0.02, 10.0, (1.0, 2.0, 0.3))
+    assert s.vehicles[0].initial_state == (0.0,) * 6
+    # the dataclasses' own defaults (direct construction) are the thesis's as well
+    assert s.actuator_trigger == ActuatorTriggerConfig()
+    assert s.communication_trigger == CommunicationTriggerConfig()
+    assert s.los == LosConfig()
+
+
+@pytest.mark.parametrize('drop, key', [
+    ('dt', "'dt' = <missing>: required"),
+    ('reference', "'reference' = <missing>: required"),
+    ('vehicles', "'vehicles' = <missing>: must be a non-empty mapping"),
+])
+def test_sections_without_a_thesis_value_are_required(tmp_path, drop, key):
+    tree = yaml.safe_load(textwrap.dedent(MINIMAL))
+    del tree[drop]
+    path = tmp_path / 'mine.yaml'
+    path.write_text(yaml.safe_dump(tree))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(path))
+    assert str(info.value).startswith(f'{path}: key {key}')
+
+
+def test_deep_merge_vehicles_by_name_lists_whole(tmp_path):
+    path = write(tmp_path, 'mine.yaml', '''\
+        base: formation_etc
+        duration: 150.0
+        reference:
+          segments: [[150.0, 0.5, 0.0]]          # replaces both segments
+        actuator_trigger: {C: [0.2, 0.3]}        # replaces the list, keeps the kind
+        vehicles:
+          follower_1: {offset: [-4.0, -4.0]}     # merged over the base's follower_1
+          follower_3: {initial_state: [5.0, 5.0, 0.0], offset: [-10.0, 0.0]}   # added
+        ''')
+    s = load_scenario(str(path))
+    base = load_scenario('formation_etc')
+    assert (s.name, s.description, s.duration) == ('mine', '', 150.0)
+    assert s.reference.segments == ((150.0, 0.5, 0.0),)
+    assert s.reference.start == base.reference.start and s.reference.kind == 'trajectory'
+    assert s.actuator_trigger.C == (0.2, 0.3) and s.actuator_trigger.D == (0.003, 0.003)
+    assert s.communication_trigger == base.communication_trigger  # joint, from formation_etc
+    assert [v.name for v in s.vehicles] == ['leader', 'follower_1', 'follower_2', 'follower_3']
+    f1, f2, f3 = s.followers
+    assert f1.offset == (-4.0, -4.0) and f1.initial_state == base.followers[0].initial_state
+    assert f2 == base.followers[1]
+    assert f3.offset == (-10.0, 0.0) and f3.initial_state == (5.0, 5.0, 0.0, 0.0, 0.0, 0.0)
+    assert s.leader == base.leader and s.model == base.model and s.gains == base.gains
+
+
+def test_null_removes_an_inherited_key(tmp_path):
+    path = write(tmp_path, 'pair.yaml', '''\
+        base: formation
+        vehicles: {follower_2: null}
+        ''')
+    s = load_scenario(str(path))
+    assert [v.name for v in s.vehicles] == ['leader', 'follower_1']
+
+
+def test_physical_model_replaces_the_inherited_normalized_one(tmp_path):
+    phys = dict(m11=120e3, m22=172.9e3, m33=636e5, d11=215e2, d22=97e3, d33=8.02e6)
+    path = write(tmp_path, 'phys.yaml', 'base: track\nmodel: ' + yaml.safe_dump(
+        phys, default_flow_style=True))
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')  # no "both forms disagree" warning: one form only
+        s = load_scenario(str(path))
+    assert s.model == model_from_physical(**phys)
+    # one coefficient over the base merges into the base's normalized form
+    path = write(tmp_path, 'c.yaml', 'base: track\nmodel: {c: 0.694}\n')
+    m = load_scenario(str(path)).model
+    assert (m.a, m.b, m.c, m.d, m.kappa) == (0.179, 0.561, 0.694, 0.126, -8.32e-4)
+
+
+def test_chained_bases_and_relative_paths(tmp_path, monkeypatch):
+    write(tmp_path, 'common/team.yaml', '''\
+        base: formation_etc                      # a preset, by name
+        gains: {k_u: 4.0}
+        vehicles:
+          follower_1: {offset: [-6.0, -6.0]}
+        ''')
+    write(tmp_path, 'common/slow.yaml', '''\
+        base: team.yaml                          # beside slow.yaml, not the working folder
+        gains: {k_r: 0.4}
+        reference: {segments: [[400.0, 0.5, 0.0]]}
+        ''')
+    path = write(tmp_path, 'runs/mine.yaml', '''\
+        base: ../common/slow.yaml
+        gains: {k_h: 40.0}
+        ''')
+    monkeypatch.chdir(ROOT)  # relative to the including file, whatever the working folder
+    s = load_scenario(str(path))
+    g = s.gains
+    assert (g.k_u, g.k_r, g.k_h, g.k_delta) == (4.0, 0.4, 40.0, 1.8)
+    assert s.reference.segments == ((400.0, 0.5, 0.0),)
+    assert s.followers[0].offset == (-6.0, -6.0) and s.followers[1].offset == (-5.0, 5.0)
+    assert s.communication_trigger.kind == 'joint' and s.name == 'mine'
+
+
+def test_base_cycle_names_the_files(tmp_path):
+    a = write(tmp_path, 'a.yaml', 'base: b.yaml\ndt: 0.01\n')
+    b = write(tmp_path, 'b.yaml', 'base: ./a.yaml\n')
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(a))
+    assert str(info.value) == f'{a}: base cycle: {a} -> {b} -> {tmp_path / "./a.yaml"}'
+    me = write(tmp_path, 'me.yaml', 'base: me.yaml\n')
+    with pytest.raises(ScenarioError, match='base cycle'):
+        load_scenario(str(me))
+
+
+@pytest.mark.parametrize('base, why', [
+    ('nowhere.yaml', 'base file {folder}/nowhere.yaml not found'),
+    ('no_such_preset', 'no such preset (presets: formation, formation_etc'),
+    (5, 'must be a preset name or the path of a YAML file'),
+])
+def test_bad_base_exit_2_through_sim_and_show(tmp_path, base, why):
+    path = write(tmp_path, 'mine.yaml', f'base: {base}\n')
+    for command in ('sim', 'show'):
+        p = subprocess.run([str(EXE), command, str(path)], capture_output=True, text=True,
+                           timeout=60, cwd=ROOT)
+        assert p.returncode == 2 and p.stdout == '' and 'Traceback' not in p.stderr
+        assert f"{path}: key 'base' = {base!r}: " in p.stderr
+        assert why.format(folder=tmp_path) in p.stderr
+
+
+@pytest.mark.parametrize('where', ['base', 'child', 'set'])
+def test_error_names_the_file_the_bad_value_came_from(tmp_path, where):
+    base = write(tmp_path, 'base.yaml', 'base: track\ngains: {k_u: %s}\n'
+                 % ('-1.0' if where == 'base' else '4.0'))
+    child = write(tmp_path, 'child.yaml', 'base: base.yaml\ngains: {k_r: %s}\n'
+                  % ('-1.0' if where == 'child' else '0.4'))
+    overrides = ['gains.k_delta=-1'] if where == 'set' else []
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(child), overrides)
+    expected = {
+        'base': f"{base} (base of {child}): key 'gains.k_u' = -1.0: must be > 0",
+        'child': f"{child}: key 'gains.k_r' = -1.0: must be > 0",
+        'set': f"{child} (--set gains.k_delta=-1): key 'gains.k_delta' = -1: must be >= 0",
+    }[where]
+    assert str(info.value) == expected
+
+
+def test_set_applies_after_the_merge(tmp_path):
+    path = write(tmp_path, 'mine.yaml', '''\
+        base: track_etc
+        actuator_trigger: {C: [0.2, 0.2]}
+        ''')
+    s = load_scenario(str(path), ['actuator_trigger.C.0=0.3', 'actuator_trigger.D[1]=0.01',
+                                  'vehicles.auv.initial_state=[1, 2, 3]'])
+    assert s.actuator_trigger.C == (0.3, 0.2)          # the child's list, one element set
+    assert s.actuator_trigger.D == (0.003, 0.01)       # the thesis's list, one element set
+    assert s.actuator_trigger.kind == 'relative'       # track_etc's
+    assert s.vehicles[0].initial_state == (1.0, 2.0, 3.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ScenarioError, match=r"\(--set actuator_trigger\.D\[1\]=-1\): key "
+                       r"'actuator_trigger\.D\[1\]' = -1"):
+        load_scenario(str(path), ['actuator_trigger.D[1]=-1'])
+    # an element the --set did not touch still names the file
+    write(tmp_path, 'mine.yaml', 'base: track_etc\nactuator_trigger: {C: [0.2, -2]}\n')
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(path), ['actuator_trigger.C.0=0.3'])
+    assert str(info.value) == f"{path}: key 'actuator_trigger.C[1]' = -2: must be >= 0"
+
+
+def test_show_prints_the_merged_scenario_and_it_round_trips(tmp_path):
+    path = write(tmp_path, 'mine.yaml', '''\
+        base: formation_etc
+        vehicles:
+          follower_1: {offset: [-4.0, -4.0]}
+        ''')
+    overrides = ['duration=20', 'communication_trigger.A.0=0.02']
+    p = subprocess.run([str(EXE), 'show', str(path), *sum((['--set', o] for o in overrides),
+                                                         [])],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith(f'# {path}\n')
+    shown = yaml.safe_load(p.stdout)
+    expected = load_scenario(str(path), overrides)
+    assert shown == scenario_to_dict(expected)
+    assert 'base' not in shown and shown['vehicles']['follower_1']['offset'] == [-4.0, -4.0]
+    again = tmp_path / 'shown.yaml'
+    again.write_text(p.stdout)
+    assert load_scenario(str(again)) == dataclasses.replace(expected, source=str(again))
+
+
+def test_presets_and_their_bases_resolve_in_an_installed_share(tmp_path):
+    # share/auv_etc/config of an install (setup.py data_files) found through the ament index
+    prefix = tmp_path / 'install' / 'auv_etc'
+    share = prefix / 'share' / 'auv_etc'
+    (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages').mkdir(parents=True)
+    (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'auv_etc').touch()
+    shutil.copytree(ROOT / 'config', share / 'config')
+    installed = share / 'config' / 'track.yaml'
+    installed.write_text(installed.read_text().replace('duration: 400.0', 'duration: 123.0'))
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
+    p = subprocess.run([str(EXE), 'show', 'track_etc'], capture_output=True, text=True,
+                       timeout=60, cwd=tmp_path, env=env)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith(f'# {share / "config" / "track_etc.yaml"}\n')
+    shown = yaml.safe_load(p.stdout)
+    assert shown['duration'] == 123.0  # the installed track.yaml, not the checkout's
+    assert shown['actuator_trigger']['kind'] == 'relative'
+    p = subprocess.run([str(EXE), 'list'], capture_output=True, text=True, timeout=60,
+                       cwd=tmp_path, env=env)
+    assert p.returncode == 0, p.stderr
+    listed = [line.split()[0] for line in p.stdout.splitlines()]
+    assert listed == preset_names() and set(PRESETS) <= set(listed) and 'thesis' not in listed
