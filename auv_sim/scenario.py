@@ -1,10 +1,18 @@
 """Scenario configuration: one validated, typed object for the core, the engine and the graph.
 
 Only the dataclasses are fixed here (the contract); loading and validation fill them.
-YAML layout of a scenario file (``config/<name>.yaml``)::
+A file says only what differs from its base: ``base:`` names a preset or a file (relative
+to the including file's folder), the file is deep-merged over it (mappings key by key, so
+``vehicles`` by name; lists and scalars replaced whole; ``null`` removes an inherited key),
+bases chain, and every chain ends on ``config/thesis.yaml`` (:data:`THESIS_BASE`: the
+thesis's model, limits, gains, triggers and LOS constants). ``scenario`` and
+``description`` are not inherited. ``--set`` overrides apply to the merged tree. Every key
+keeps its origin (file, base file or ``--set``) for the error messages.
+Complete YAML layout (``auv-etc show NAME`` prints one)::
 
-    scenario: formation_etc          # name
+    scenario: formation_etc          # name (default: the file's stem)
     description: ...                 # free text, optional
+    base: formation                  # optional: preset name or path of a YAML file
     dt: 0.01                         # control and integration step, s (> 0)
     duration: 400.0                  # s (>= dt)
     record_every: 1                  # in-process engine: keep every n-th step's row (and N)
@@ -833,7 +841,8 @@ def _merged_tree(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
 
 def scenario_from_dict(tree: dict, *, source: str = '',
                        _origins: dict[str, str] | None = None) -> Scenario:
-    """Validate a scenario tree (the YAML layout of the module docstring).
+    """Validate a complete scenario tree (the YAML layout of the module docstring) as it is:
+    no ``base:``, no thesis defaults (:func:`load_scenario` merges those).
 
     Parameters
     ----------
@@ -904,7 +913,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
 
 
 def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Load a preset (``config/<name>.yaml``) or a path, apply overrides, validate.
+    """Load a preset (``config/<name>.yaml``) or a path over its bases, apply overrides,
+    validate.
 
     Parameters
     ----------
@@ -921,8 +931,9 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
     Raises
     ------
     ScenarioError
-        File missing or unreadable, YAML syntax error, bad override, or any validation
-        failure; the message names the file, the key and the value.
+        File missing or unreadable, YAML syntax error, bad ``base:`` (not found, a cycle),
+        bad override, or any validation failure; the message names the file (the base file
+        or ``--set`` a bad value came from), the key and the value.
     """
     tree, source, origins = _merged_tree(name_or_path, overrides)
     return scenario_from_dict(tree, source=source, _origins=origins)
