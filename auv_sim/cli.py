@@ -2,10 +2,11 @@
 
 Subcommands
 -----------
-``sim SCENARIO [--set k=v ...] [--json] [--plots DIR] [--out FILE]``
+``sim SCENARIO [--set k=v ...] [--json] [--plots DIR] [--out FILE] [--record-every N]``
     Run a scenario in-process (:func:`auv_sim.engine.run_scenario`), print the summary table
     (or exactly one JSON object with ``--json``), optionally write PNG figures and the full
-    time series (``.npz`` or ``.csv``).
+    time series (``.npz`` or ``.csv``). A run too large for the memory is refused (exit 2);
+    a diverged run (non-finite state) is summarized and written up to that step, exit 1.
 ``list``
     The scenario presets.
 ``show SCENARIO [--set k=v ...]``
@@ -89,6 +90,16 @@ def _warning_to_stderr(message, category, filename, lineno, file=None, line=None
     sys.stderr.write(f'{PROG}: warning: {message}\n')
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f'{text!r}: must be an integer >= 1')
+    return n
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=PROG, description='Event-triggered control of underactuated AUVs and AUV '
@@ -107,6 +118,11 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
     sim.add_argument('--out', metavar='FILE',
                      help='save the full time series (.npz, or .csv)')
+    sim.add_argument('--record-every', type=_positive_int, metavar='N',
+                     help='keep the time series of every N-th step and of the last one '
+                     '(overrides the scenario key record_every); the summary still covers '
+                     'every step. A run whose record would not fit in half of the available '
+                     'memory is refused (exit 2) with the N that would fit')
     show = sub.add_parser('show', help='print the validated scenario as YAML')
     show.add_argument('scenario', metavar='SCENARIO')
     show.add_argument('--set', dest='overrides', action='append', default=[],
@@ -140,13 +156,26 @@ def _sim(args) -> int:
         print(f'{PROG} sim: --out {args.out}: unsupported suffix (use .npz or .csv)',
               file=sys.stderr)
         return EXIT_USAGE
-    scenario = load_scenario(args.scenario, args.overrides)
-    from auv_sim.engine import run_scenario
+    overrides = list(args.overrides)
+    if args.record_every is not None:
+        overrides.append(f'record_every={args.record_every}')
+    scenario = load_scenario(args.scenario, overrides)
+    from auv_sim.engine import Diverged, RecordTooLarge, run_scenario
 
     progress = Progress(f'{scenario.name} ({scenario.duration:g} s, dt = {scenario.dt:g} s)')
-    # Keep stdout for the result: anything the engine prints goes to stderr.
-    with contextlib.redirect_stdout(sys.stderr):
-        record = run_scenario(scenario, progress=progress)
+    failure = None
+    try:
+        # Keep stdout for the result: anything the engine prints goes to stderr.
+        with contextlib.redirect_stdout(sys.stderr):
+            record = run_scenario(scenario, progress=progress)
+    except RecordTooLarge as err:
+        print(f'{PROG} sim: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    except Diverged as err:
+        # what was computed so far is still summarized and written
+        if err.record is None:
+            raise
+        failure, record = err, err.record
     progress.finish()
     from auv_sim.summary import format_table, summarize
 
@@ -165,13 +194,21 @@ def _sim(args) -> int:
         payload = dict(summary)
         if files:
             payload['files'] = files
+        if failure is not None:
+            payload['error'] = {'diverged': str(failure), 'vehicle': failure.vehicle,
+                                'step': failure.step, 'time': failure.time}
         sys.stdout.write(json.dumps(payload, allow_nan=False) + '\n')
     else:
+        if failure is not None:
+            print(f'(steps 0..{record.steps} of the run, up to where it diverged)')
         print(format_table(summary))
         for path in files.get('plots', []):
             print(f'plot: {path}')
         if 'out' in files:
             print(f'time series: {files["out"]}')
+    if failure is not None:
+        print(f'{PROG} sim: error: {failure}', file=sys.stderr)
+        return EXIT_FAIL
     return EXIT_OK
 
 

@@ -385,7 +385,8 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
         if not bad:
             size = [max((abs(x) if x == x else math.inf) for x in s) for s in states]
             i = int(np.argmax(size))
-            bad[:] = [i, k, err]
+            finite = math.isfinite(size[i])
+            bad[:] = [i, k, err if finite else None, states[i]]
         if k_end < 0:
             raise Diverged(f'the run diverged: vehicle {names[bad[0]]!r}: arithmetic failed '
                            f'({err}) at step 0 (t = 0 s)', vehicle=names[bad[0]],
@@ -399,9 +400,9 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                      broadcast_values)
     if k_end < N:
         i, k_bad = bad[0], bad[1]
-        what = (f'arithmetic failed ({bad[2]})' if len(bad) > 2 else
+        what = (f'arithmetic failed ({bad[2]})' if len(bad) > 2 and bad[2] is not None else
                 'its state became non-finite')
-        x = record.vehicles[names[i]].state[-1] if len(bad) == 2 else states[i]
+        x = record.vehicles[names[i]].state[-1] if len(bad) == 2 else bad[3]
         shown = ' (x, y, psi, u, v, r = ' + ', '.join(f'{v:.4g}' for v in x) + ')'
         raise Diverged(f'the run diverged: vehicle {names[i]!r}: {what} at step {k_bad} '
                        f'(t = {k_bad * dt:g} s){shown}; steps 0..{k_end} were computed',

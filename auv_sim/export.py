@@ -10,12 +10,15 @@ Two formats, chosen by the file suffix:
     ``formation.broadcast_steps``, ``formation.broadcast_values`` (M, 3: u, v, r) and per
     follower ``<name>.slot`` (N+1, 2), ``<name>.leader_velocity_used`` (N+1, 3),
     ``<name>.received_steps``; ``summary_json`` and ``meta_json`` (JSON strings); ``dt``,
-    ``duration`` (0-d arrays), ``scenario`` (0-d string array).
+    ``duration`` (0-d arrays), ``scenario`` (0-d string array); ``k`` (rows,) the step of
+    every row and ``record_every`` (0-d): a run decimated with ``--record-every n`` keeps
+    the rows of steps 0, n, 2n, ... and N, while the event step arrays stay complete (those
+    of a channel without trigger, an event at every step, are kept at the rows' steps).
 ``.csv``
     One row per step k, a header line naming every column: ``k, t``, then per vehicle
     ``<name>.x, .y, .psi, .u, .v, .r, .x_d, .y_d, .psi_d, .x_e, .y_e, .psi_e,
     .tau1_continuous, .tau2_continuous, .tau1_held, .tau2_held, .tau_u_event,
-    .tau_r_event`` (events 0/1); formations add ``leader.broadcast`` (0/1) and per follower
+    .tau_r_event`` (events 0/1: an event since the previous row); formations add ``leader.broadcast`` (0/1) and per follower
     ``.slot_x, .slot_y, .u_l_used, .v_l_used, .r_l_used``.
 """
 from __future__ import annotations
@@ -43,11 +46,22 @@ def _json_default(obj):
     return str(obj)
 
 
-def _flag(n: int, steps) -> np.ndarray:
-    out = np.zeros(n, dtype=np.int8)
+def _flag(rows: np.ndarray, steps) -> np.ndarray:
+    """1 on the rows (steps ``rows``) with an event since the previous row (at that very
+    step when every step is a row)."""
+    out = np.zeros(rows.size, dtype=np.int8)
     steps = np.asarray(steps, dtype=np.int64)
-    out[steps[(steps >= 0) & (steps < n)]] = 1
+    steps = steps[(steps >= 0) & (steps <= rows[-1])]
+    out[np.searchsorted(rows, steps)] = 1
     return out
+
+
+def _row_steps(record: RunRecord) -> np.ndarray:
+    """Step index of every row (decimated records keep every n-th step and the last)."""
+    n = len(next(iter(record.vehicles.values())).t)
+    if record.record_every == 1:
+        return np.arange(n, dtype=np.int64)
+    return record.row_steps
 
 
 def save_npz(record: RunRecord, path: Path, summary: dict | None = None) -> Path:
@@ -61,6 +75,8 @@ def save_npz(record: RunRecord, path: Path, summary: dict | None = None) -> Path
         arrays['summary_json'] = np.array(json.dumps(summary))
     first = next(iter(record.vehicles.values()))
     arrays['t'] = np.asarray(first.t)
+    arrays['k'] = _row_steps(record)
+    arrays['record_every'] = np.array(record.record_every)
     for name, v in record.vehicles.items():
         for field in ('state', 'reference', 'error', 'tau_continuous', 'tau_held'):
             arrays[f'{name}.{field}'] = np.asarray(getattr(v, field))
@@ -82,9 +98,9 @@ def save_npz(record: RunRecord, path: Path, summary: dict | None = None) -> Path
 def save_csv(record: RunRecord, path: Path) -> Path:
     """Write one row per step as CSV (columns in the module docstring)."""
     first = next(iter(record.vehicles.values()))
-    n = len(first.t)
+    rows = _row_steps(record)
     names = ['k', 't']
-    cols = [np.arange(n, dtype=float), np.asarray(first.t, dtype=float)]
+    cols = [rows.astype(float), np.asarray(first.t, dtype=float)]
     for name, v in record.vehicles.items():
         parts = [('state', ('x', 'y', 'psi', 'u', 'v', 'r')),
                  ('reference', ('x_d', 'y_d', 'psi_d')),
@@ -98,11 +114,11 @@ def save_csv(record: RunRecord, path: Path) -> Path:
                 cols.append(data[:, i])
         for ch in CHANNELS:
             names.append(f'{name}.{ch}_event')
-            cols.append(_flag(n, v.events.get(ch, ())).astype(float))
+            cols.append(_flag(rows, v.events.get(ch, ())).astype(float))
     if record.formation is not None:
         fm = record.formation
         names.append('leader.broadcast')
-        cols.append(_flag(n, fm.broadcast_steps).astype(float))
+        cols.append(_flag(rows, fm.broadcast_steps).astype(float))
         for name, link in fm.followers.items():
             for i, label in enumerate(('slot_x', 'slot_y')):
                 names.append(f'{name}.{label}')
