@@ -262,6 +262,9 @@ def resolve_preset(name: str) -> Path:
             return path
         raise ScenarioError(f'{name}: scenario file not found')
     preset = config_dir() / f'{name}.yaml'
+    if preset.name == THESIS_BASE:
+        raise ScenarioError(f'{name!r}: {preset} holds the thesis values every scenario sits '
+                            f'on, not a runnable scenario (presets: {", ".join(preset_names())})')
     if preset.is_file():
         return preset
     raise ScenarioError(

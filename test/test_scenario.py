@@ -29,6 +29,8 @@ PRESETS = ('stabilize', 'track', 'stabilize_etc', 'track_etc', 'formation', 'for
 def test_presets_listed_and_resolvable():
     assert set(PRESETS) <= set(preset_names())
     assert 'thesis' not in preset_names()  # the implicit base is not a runnable scenario
+    with pytest.raises(ScenarioError, match="'thesis': .*thesis.yaml holds the thesis values"):
+        load_scenario('thesis')
     for name in PRESETS:
         assert resolve_preset(name).name == f'{name}.yaml'
 
