@@ -260,27 +260,12 @@ class GraphRun:
         self.placement = {}
         if cpu_placement_mode == 'auto' and not composed and hasattr(os, 'sched_getaffinity'):
             self.placement = cpu_placement(self.nodes, os.sched_getaffinity(0))
-        plan = ros_params.topic_plan(scenario, recording=True)
-        # Scheduling (multi-process): every lockstep node SCHED_BATCH, so that a woken node
-        # does not preempt the one that is still publishing its step; the recorder on
-        # idle CPU (SCHED_IDLE), with the plant at most RECORDER_MAX_LAG steps ahead of it.
-        multi = not composed
-        extra = {n.name: {'scheduling': 'batch'} for n in self.nodes
-                 if multi and n.role != 'recorder'}
-        extra.setdefault('plant', {}).update(
-            progress_file=str(self.progress_file),
-            recorder_max_lag=RECORDER_MAX_LAG if multi else 0)
-        # The recorder takes ~20 messages a step; on a loaded machine it can fall behind
-        # by more than the design's KEEP_LAST 1000, and its reader history would then
-        # drop the oldest unread sample. A deeper reader queue (depth is not part of QoS
-        # matching) keeps every message.
-        extra['recorder'] = {'output': str(self.bag_dir), 'min_publishers': 1,
-                             'qos_depth': RECORDER_QUEUE_DEPTH,
-                             'types': [t.type for t in plan.values()]}
-        if multi:
-            extra['recorder'].update(
-                progress_topics=[t for t in plan if t.startswith('/sim/')],
-                dt=float(scenario.dt), scheduling='idle')
+        # the same parameters as the launch file's (auv_sim.launch_plan): recorder lag
+        # bound, deep recorder queue, scheduling, the scenario for the bag's metadata
+        from auv_sim.launch_plan import graph_parameters
+
+        extra = graph_parameters(scenario, bag_dir=self.bag_dir,
+                                 progress_file=self.progress_file, composed=composed)
         self.params = ros_params.write_params_files(scenario, self.run_dir / 'params',
                                                     recording=True, extra=extra)
         from auv_sim.bag_record import SCENARIO_FILE

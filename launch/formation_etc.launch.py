@@ -1,40 +1,66 @@
-"""formation_etc as a ROS 2 graph, for machines with a real ROS 2 Jazzy install.
+"""A scenario as a ROS 2 graph, for machines with a real ROS 2 Jazzy install.
 
     ros2 launch auv_etc formation_etc.launch.py [scenario:=<preset or file>]
+        [set:='duration=20 dt=0.01'] [out:=<run folder>]
+        [localhost_only:=false] [domain_id:=N]
 
-Writes one params file per node from the scenario (auv_sim.ros_params), then starts the
-same executables ``auv-etc run`` starts, one process each. The bag goes to
-``formation_etc_bag`` in the current folder. ``auv-etc run formation_etc`` does the same
-with progress, summary and fault handling; use this file when you want ``ros2 launch``.
-Export the project's DDS profile first if you want traffic to stay on this host
-(``auv_sim.ros_env``).
+Starts the executables ``auv-etc run`` starts, one process each, with the same
+parameters, in a run folder (``runs/<name>-<stamp>/``: bag/, params/, scenario.json).
+DDS stays on this host (the project's Fast DDS profile) on a free leased domain unless
+``localhost_only:=false`` / ``domain_id:=N``. The launch ends by itself when the plant
+has done its last step (every node is stopped, the recorder closes the bag; exit 0); a
+node that fails ends it with exit 1. ``auv-etc report <run folder>`` summarises the run.
+
+What is started, with which parameters and environment, and what ends the launch is
+decided by :func:`auv_sim.launch_plan.make_plan`; this file only turns it into actions.
 """
-import tempfile
-
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction,
+                            RegisterEventHandler, SetEnvironmentVariable,
+                            UnsetEnvironmentVariable)
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+ARGUMENTS = {
+    'scenario': ('formation_etc', 'preset name or scenario file'),
+    'set': ('', "overrides, as auv-etc run --set: 'duration=20 dt=0.01'"),
+    'out': ('', 'run folder (default runs/<scenario>-<stamp>)'),
+    'localhost_only': ('true', "false: keep the environment's DDS settings"),
+    'domain_id': ('', 'ROS_DOMAIN_ID (default: a free one, leased for the launch)'),
+}
 
-def _nodes(context):
-    from auv_sim import ros_params
-    from auv_sim.scenario import load_scenario
 
-    scenario = load_scenario(LaunchConfiguration('scenario').perform(context))
-    plan = ros_params.topic_plan(scenario, recording=True)
-    extra = {'recorder': {'output': LaunchConfiguration('bag').perform(context),
-                          'types': [t.type for t in plan.values()]}}
-    params = ros_params.write_params_files(scenario, tempfile.mkdtemp(prefix='auv_etc_'),
-                                           recording=True, extra=extra)
-    return [Node(package='auv_etc', executable=node.executable, name=node.name,
-                 parameters=[str(params[node.name])], output='screen')
-            for node in ros_params.graph_nodes(scenario, recording=True)]
+def _exit_handler(plan, name):
+    def on_exit(event, context):
+        reason = plan.on_exit(name, event.returncode, shutting_down=context.is_shutdown)
+        return None if reason is None else [EmitEvent(event=Shutdown(reason=reason))]
+    return on_exit
+
+
+def _graph(context):
+    from auv_sim.launch_plan import make_plan
+
+    def arg(name):
+        return LaunchConfiguration(name).perform(context)
+
+    plan = make_plan(arg('scenario'), overrides=arg('set'), out=arg('out'),
+                     localhost_only=arg('localhost_only'), domain_id=arg('domain_id'))
+    actions = [SetEnvironmentVariable(k, v) for k, v in plan.set_env.items()]
+    actions += [UnsetEnvironmentVariable(k) for k in plan.unset_env]
+    for n in plan.nodes:
+        node = Node(package='auv_etc', executable=n.executable, name=n.name,
+                    parameters=[str(n.params_file)], output='screen',
+                    sigterm_timeout=str(n.sigterm_timeout))
+        # the handlers hold the plan, and with it the domain lease, until the launch ends
+        actions += [node, RegisterEventHandler(OnProcessExit(
+            target_action=node, on_exit=_exit_handler(plan, n.name)))]
+    return actions
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        DeclareLaunchArgument('scenario', default_value='formation_etc'),
-        DeclareLaunchArgument('bag', default_value='formation_etc_bag'),
-        OpaqueFunction(function=_nodes),
-    ])
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text)
+         for name, (default, text) in ARGUMENTS.items()]
+        + [OpaqueFunction(function=_graph)])

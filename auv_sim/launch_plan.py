@@ -1,0 +1,240 @@
+"""What ``ros2 launch auv_etc formation_etc.launch.py`` starts and what ends it, as data.
+
+No ``launch``/``rclpy`` import: ``launch/formation_etc.launch.py`` turns a
+:class:`LaunchPlan` into launch actions one for one, and this module is tested without a
+ROS install.
+
+- **Nodes**: the graph of :func:`auv_sim.ros_params.graph_nodes`, each with its params
+  file, with the parameters :func:`graph_parameters` adds (the same as ``auv-etc run``):
+  the recorder's progress status and the plant's ``recorder_max_lag`` (so no writer's
+  history moves past a sample the recorder has not taken), the recorder's deep reader
+  queue, the scenario for the bag's metadata record, SCHED_BATCH nodes and a SCHED_IDLE
+  recorder.
+- **Environment**: :func:`auv_sim.ros_env.ros_environment` of a leased free domain
+  (localhost-only Fast DDS profile), expressed as variables to set and to unset;
+  ``localhost_only:=false`` keeps the user's DDS settings, ``domain_id:=N`` pins the
+  domain. The lease (an flock) lives in the plan, which the launch file's exit handlers
+  hold until ``ros2 launch`` ends.
+- **End** (:meth:`LaunchPlan.on_exit`): the plant exiting with 0 after step N ends the
+  launch (``Shutdown``: every other node gets SIGINT at once; each computing node then
+  waits for the recorder's acknowledgements of its last messages while the recorder keeps
+  taking messages until none came for ``drain_quiet`` s, then closes the bag). Any other
+  exit before that is a fault: the launch is shut down the same way and ``ros2 launch``
+  exits 1 (an exception in an event handler is how launch returns non-zero:
+  ``launch/launch_service.py`` ``run_async``).
+- **Stop timeouts**: launch escalates SIGINT to SIGTERM after ``sigterm_timeout`` s
+  (default 5) and the recorder treats a second signal as "skip the drain"; so the
+  recorder gets the launcher's :data:`~auv_sim.launcher.RECORDER_STOP_TIMEOUT`, the other
+  nodes :data:`~auv_sim.launcher.STOP_TIMEOUT` (more than their acknowledgement wait).
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from auv_sim.scenario import AuvEtcError
+
+#: The node whose exit ends the launch.
+ENDS_WITH = 'plant'
+
+
+class LaunchPlanError(AuvEtcError):
+    """A launch argument is invalid (names the argument and the value)."""
+
+
+class LaunchFault(AuvEtcError):
+    """A node exited before the run was over, or the plant failed."""
+
+
+def graph_parameters(scenario, *, bag_dir: Path, progress_file: Path | None = None,
+                     composed: bool = False) -> dict[str, dict]:
+    """Per-node parameters on top of :func:`auv_sim.ros_params.node_parameters` (its
+    ``extra``), for the launcher and the launch file alike.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    bag_dir : Path
+        The bag directory the recorder creates.
+    progress_file : Path, optional
+        Where the plant writes its progress (the launcher watches it).
+    composed : bool
+        All nodes in one process (no scheduling, no recorder lag bound).
+    """
+    from auv_sim import ros_params
+    from auv_sim.launcher import RECORDER_MAX_LAG, RECORDER_QUEUE_DEPTH
+
+    nodes = ros_params.graph_nodes(scenario, recording=True)
+    plan = ros_params.topic_plan(scenario, recording=True)
+    multi = not composed
+    # Scheduling (multi-process): every lockstep node SCHED_BATCH, so that a woken node
+    # does not preempt the one that is still publishing its step; the recorder on idle
+    # CPU (SCHED_IDLE), with the plant at most RECORDER_MAX_LAG steps ahead of it.
+    extra = {n.name: {'scheduling': 'batch'} for n in nodes
+             if multi and n.role != 'recorder'}
+    extra.setdefault('plant', {})['recorder_max_lag'] = RECORDER_MAX_LAG if multi else 0
+    if progress_file is not None:
+        extra['plant']['progress_file'] = str(progress_file)
+    # The recorder takes ~20 messages a step; on a loaded machine it can fall behind by
+    # more than the design's KEEP_LAST 1000, and its reader history would then drop the
+    # oldest unread sample. A deeper reader queue (depth is not part of QoS matching)
+    # keeps every message.
+    extra['recorder'] = {'output': str(bag_dir), 'min_publishers': 1,
+                         'qos_depth': RECORDER_QUEUE_DEPTH,
+                         'types': [t.type for t in plan.values()],
+                         'scenario': ros_params.scenario_json(scenario)}
+    if multi:
+        extra['recorder'].update(
+            progress_topics=[t for t in plan if t.startswith('/sim/')],
+            dt=float(scenario.dt), scheduling='idle')
+    return extra
+
+
+@dataclass(frozen=True)
+class NodeLaunch:
+    """One node process: ``ros2 run auv_etc <executable> --ros-args -r __node:=<name>
+    --params-file <params_file>``, as ``launch_ros.actions.Node`` starts it."""
+
+    name: str
+    executable: str
+    params_file: Path
+    sigterm_timeout: float
+
+
+@dataclass
+class LaunchPlan:
+    """Everything the launch file does, decided (see the module docstring)."""
+
+    scenario: object
+    run_dir: Path
+    bag_dir: Path
+    nodes: list[NodeLaunch]
+    set_env: dict[str, str]
+    unset_env: list[str]
+    domain_id: int
+    lease: object = field(default=None, repr=False)   # DomainLease held for the launch
+
+    def on_exit(self, name: str, returncode: int, *, shutting_down: bool) -> str | None:
+        """Verdict on a node process that exited.
+
+        Returns
+        -------
+        str or None
+            The reason to shut the launch down (the run is over), or None (an exit the
+            shutdown itself caused).
+
+        Raises
+        ------
+        LaunchFault
+            The plant failed, or another node exited while the run was going on.
+        """
+        if shutting_down:
+            return None
+        if name == ENDS_WITH:
+            if returncode == 0:
+                return (f'{ENDS_WITH} finished step {self.scenario.steps}: run over, bag '
+                        f'{self.bag_dir}')
+            raise LaunchFault(f'node {ENDS_WITH} exited with code {returncode}; bag '
+                              f'{self.bag_dir} holds what was recorded')
+        raise LaunchFault(f'node {name} exited with code {returncode} before {ENDS_WITH} '
+                          f'finished; bag {self.bag_dir} holds what was recorded')
+
+
+def _flag(name: str, value: str) -> bool:
+    text = str(value).strip().lower()
+    if text in ('true', '1', 'yes', 'on'):
+        return True
+    if text in ('false', '0', 'no', 'off'):
+        return False
+    raise LaunchPlanError(f'launch argument {name}:={value!r}: true or false')
+
+
+def _domain(value: str) -> int | None:
+    text = str(value).strip()
+    if not text:
+        return None
+    try:
+        domain = int(text)
+    except ValueError as err:
+        raise LaunchPlanError(f'launch argument domain_id:={value!r}: an integer 0..232 '
+                              f'or empty (lease a free one)') from err
+    if not 0 <= domain <= 232:
+        raise LaunchPlanError(f'launch argument domain_id:={value!r}: must be in 0..232')
+    return domain
+
+
+def environment_changes(domain_id: int, *, localhost_only: bool,
+                        base: dict | None = None) -> tuple[dict[str, str], list[str]]:
+    """(variables to set, variables to unset) that turn ``base`` (default: this process's
+    environment) into the node environment: :func:`auv_sim.ros_env.ros_environment`, or
+    with ``localhost_only=False`` only ``ROS_DOMAIN_ID``."""
+    from auv_sim.ros_env import ros_environment
+
+    base = dict(os.environ if base is None else base)
+    if localhost_only:
+        target = ros_environment(domain_id, base)
+    else:
+        target = dict(base, ROS_DOMAIN_ID=str(domain_id))
+    set_env = {k: v for k, v in target.items() if base.get(k) != v}
+    unset = sorted(k for k in base if k not in target)
+    return set_env, unset
+
+
+def make_plan(scenario: str, *, overrides: str = '', out: str = '',
+              localhost_only: str = 'true', domain_id: str = '',
+              base_env: dict | None = None) -> LaunchPlan:
+    """The plan for the launch arguments (all strings, as launch hands them over).
+
+    Parameters
+    ----------
+    scenario : str
+        Preset name or scenario file.
+    overrides : str
+        Whitespace-separated ``key=value`` items, as ``--set`` of ``auv-etc run``.
+    out : str
+        Run folder (``bag/``, ``params/``, ``scenario.json``); default
+        ``runs/<scenario name>-<stamp>`` in the current folder.
+    localhost_only : str
+        ``true`` (default): the project's localhost-only profile; ``false``: the user's.
+    domain_id : str
+        Empty (default): lease a free domain for the launch's lifetime; else pin it.
+    base_env : dict, optional
+        The environment the launch runs in (default ``os.environ``).
+
+    Raises
+    ------
+    LaunchPlanError, ScenarioError
+        Bad argument or scenario: raised before any process starts.
+    """
+    import json
+
+    from auv_sim import ros_params
+    from auv_sim.bag_record import RUN_BAG, SCENARIO_FILE
+    from auv_sim.launcher import RECORDER_STOP_TIMEOUT, STOP_TIMEOUT
+    from auv_sim.ros_env import lease_domain
+    from auv_sim.scenario import load_scenario, scenario_to_dict
+
+    local = _flag('localhost_only', localhost_only)
+    pinned = _domain(domain_id)
+    sc = load_scenario(scenario, overrides.split())
+    run_dir = Path(out or Path('runs') / f'{sc.name}-{time.strftime("%Y%m%d-%H%M%S")}')
+    run_dir = run_dir.resolve()
+    bag_dir = run_dir / RUN_BAG
+    if bag_dir.exists():
+        raise LaunchPlanError(f'launch argument out:={out!r}: {bag_dir} exists already')
+    params = ros_params.write_params_files(
+        sc, run_dir / 'params', recording=True,
+        extra=graph_parameters(sc, bag_dir=bag_dir))
+    (run_dir / SCENARIO_FILE).write_text(
+        json.dumps(scenario_to_dict(sc), indent=1, sort_keys=True))
+    nodes = [NodeLaunch(n.name, n.executable, params[n.name],
+                        RECORDER_STOP_TIMEOUT if n.role == 'recorder' else STOP_TIMEOUT)
+             for n in ros_params.graph_nodes(sc, recording=True)]
+    lease = lease_domain(pinned)
+    set_env, unset = environment_changes(lease.domain_id, localhost_only=local,
+                                         base=base_env)
+    return LaunchPlan(scenario=sc, run_dir=run_dir, bag_dir=bag_dir, nodes=nodes,
+                      set_env=set_env, unset_env=unset, domain_id=lease.domain_id,
+                      lease=lease)
