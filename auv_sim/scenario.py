@@ -806,7 +806,7 @@ def _merge_layers(layers: list[tuple[dict, str]]) -> tuple[dict, dict[str, str]]
 
 
 def _merged_tree(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
-                       ) -> tuple[dict, str, dict[str, str]]:
+                 ) -> tuple[dict, str, dict[str, str]]:
     """The merged tree of a scenario file over its bases, with overrides applied.
 
     Parameters

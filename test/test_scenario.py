@@ -372,7 +372,7 @@ def test_base_cycle_names_the_files(tmp_path):
     b = write(tmp_path, 'b.yaml', 'base: ./a.yaml\n')
     with pytest.raises(ScenarioError) as info:
         load_scenario(str(a))
-    assert str(info.value) == f'{a}: base cycle: {a} -> {b} -> {tmp_path / "./a.yaml"}'
+    assert str(info.value) == f'{a}: base cycle: {a} -> {b} -> {a}'
     me = write(tmp_path, 'me.yaml', 'base: me.yaml\n')
     with pytest.raises(ScenarioError, match='base cycle'):
         load_scenario(str(me))
