@@ -41,6 +41,8 @@ import numpy as np
 
 from auv_sim.bag import BagError, open_bag
 from auv_sim.scenario import AuvEtcError
+# one cell format and one grid for every table of ours (compact at any magnitude)
+from auv_sim.summary import format_grid as _grid, format_number as _num
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 LEADER_VELOCITY = '/formation/leader_velocity'
@@ -309,15 +311,6 @@ def build_report(path, scenario=None) -> BagReport:
 
 # --------------------------------------------------------------------------- text
 
-def _num(x, fmt='.4g'):
-    return '-' if x is None else format(x, fmt)
-
-
-def _grid(headers, rows):
-    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(headers)]
-    fmt = lambda cells: '  '.join(c.ljust(w) if i == 0 else c.rjust(w)  # noqa: E731
-                                  for i, (c, w) in enumerate(zip(cells, widths)))
-    return [fmt(headers), '  '.join('-' * w for w in widths)] + [fmt(r) for r in rows]
 
 
 def format_report(rep: BagReport) -> str:
@@ -326,7 +319,7 @@ def format_report(rep: BagReport) -> str:
     state = 'complete' if b['complete'] else 'INCOMPLETE (recovered up to the damage)'
     lines = [f"bag {b['path']}: {state}, {b['messages']} messages, {b['bytes']} payload "
              f"bytes, {b['size_on_disk'] / 1e6:.2f} MB on disk, "
-             f"{_num(b.get('duration'), '.3f')} s"]
+             f"{_num(b.get('duration'))} s"]
     if not b['complete']:
         lines.append(f"  damage: {b['damage']}")
     lines.append('')
@@ -336,7 +329,7 @@ def format_report(rep: BagReport) -> str:
     c = d.get('communication_cost')
     if c:
         lines += ['', f'communication cost: {LEADER_VELOCITY}']
-        rows = [['recorded', str(c['messages']), _num(c['bytes'], 'd') if c['bytes'] is not None else '-',
+        rows = [['recorded', _num(c['messages']), _num(c['bytes']),
                  _num(c.get('min_interval')), _num(c.get('mean_interval')),
                  _num(c.get('max_interval'))]]
         lines += _grid(['link', 'messages', 'bytes', 'min gap [s]', 'mean gap [s]',
@@ -357,7 +350,7 @@ def format_report(rep: BagReport) -> str:
         rows = []
         for v, chans in a.items():
             for ch, s in chans.items():
-                rows.append([f'{v} {ch}', str(s['count']), _num(s['min_interval']),
+                rows.append([f'{v} {ch}', _num(s['count']), _num(s['min_interval']),
                              _num(s['mean_interval']), _num(s['median_interval']),
                              _num(s['max_interval'])])
         lines += _grid(['channel', 'updates', 'min gap [s]', 'mean gap [s]',
@@ -441,28 +434,30 @@ def format_compare(cmp: dict) -> str:
     if c:
         ma, mb = c['messages']
         ba, bb = c['bytes']
-        rows.append(['leader_velocity messages', _num(ma, ''), _num(mb, ''),
-                     _num(None if c['messages_saved'] is None else -c['messages_saved'], '+d'),
+        rows.append(['leader_velocity messages', _num(ma), _num(mb),
+                     _num(None if c['messages_saved'] is None else -c['messages_saved'],
+                          signed=True),
                      _cost_note(c['messages_saved_fraction'])])
-        rows.append(['leader_velocity bytes', _num(ba, ''), _num(bb, ''),
-                     _num(None if c['bytes_saved'] is None else -c['bytes_saved'], '+d'),
+        rows.append(['leader_velocity bytes', _num(ba), _num(bb),
+                     _num(None if c['bytes_saved'] is None else -c['bytes_saved'],
+                          signed=True),
                      _cost_note(_f(1 - bb / ba) if ba and bb is not None else None)])
     for v, u in cmp['actuator_updates'].items():
         a_, b_ = u['updates']
-        rows.append([f'{v} actuator updates', _num(a_, ''), _num(b_, ''),
-                     _num(b_ - a_, '+d') if a_ is not None and b_ is not None else '-',
+        rows.append([f'{v} actuator updates', _num(a_), _num(b_),
+                     _num(b_ - a_, signed=True) if a_ is not None and b_ is not None else '-',
                      _cost_note(u['saved_fraction'])])
     for f, row in cmp['formation'].items():
         for key, label in (('mean_error_m_after_150s', 'mean formation error t>=150s [m]'),
                            ('final_error_m', 'final formation error [m]')):
             x, y = row[key]
             paid = row[key + '_paid']
-            rows.append([f'{f} {label}', _num(x, '.4f'), _num(y, '.4f'),
-                         _num(paid, '+.4f'), _error_note(paid)])
+            rows.append([f'{f} {label}', _num(x), _num(y),
+                         _num(paid, signed=True), _error_note(paid)])
     for v, row in cmp['tracking'].items():
         x, y = row['final_distance_m']
-        rows.append([f'{v} final distance to reference [m]', _num(x, '.4f'), _num(y, '.4f'),
-                     _num(row['paid'], '+.4f'), _error_note(row['paid'])])
+        rows.append([f'{v} final distance to reference [m]', _num(x), _num(y),
+                     _num(row['paid'], signed=True), _error_note(row['paid'])])
     lines += _grid(['quantity', 'A', 'B', 'B - A', ''], rows)
     return '\n'.join(lines)
 

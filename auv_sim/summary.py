@@ -235,11 +235,67 @@ def summarize(record: RunRecord) -> dict:
     return out
 
 
-def _num(x, fmt: str = '.4g') -> str:
-    return '-' if x is None else format(x, fmt)
+#: Magnitudes shown in fixed point by :func:`format_number`; scientific outside.
+FIXED_RANGE = (1e-3, 1e5)
+#: Widest cell :func:`format_number` makes: ``-1.234e+308``.
+NUMBER_WIDTH = 11
 
 
-def _grid(headers: list[str], rows: list[list[str]]) -> list[str]:
+def format_number(x, *, digits: int = 4, signed: bool = False) -> str:
+    """A table cell for any number: compact at every magnitude.
+
+    Parameters
+    ----------
+    x : int, float or None
+        Integers (counts) are written whole below 10^9; floats with ``digits`` significant
+        digits, fixed point for |x| in :data:`FIXED_RANGE` (trailing zeros dropped), else
+        scientific; NaN and
+        infinities as ``nan``, ``inf``, ``-inf``; ``None`` as ``-``.
+    digits : int
+        Significant digits of a float.
+    signed : bool
+        Write ``+`` before positive values (differences).
+
+    Returns
+    -------
+    str
+        At most :data:`NUMBER_WIDTH` characters (``digits = 4``).
+    """
+    if x is None:
+        return '-'
+    plus = '+' if signed else ''
+    if isinstance(x, (int, np.integer)) and not isinstance(x, bool) and abs(x) < 10 ** 9:
+        return format(int(x), f'{plus}d')
+    x = float(x)
+    if math.isnan(x):
+        return 'nan'
+    if math.isinf(x):
+        return ('-' if x < 0 else plus) + 'inf'
+    m = abs(x)
+    if m == 0.0:
+        return format(x, f'{plus}.0f')
+    low, high = FIXED_RANGE
+    if low <= m < high:
+        decimals = max(0, digits - 1 - math.floor(math.log10(m)))
+        text = format(x, f'{plus}.{decimals}f')
+        return text.rstrip('0').rstrip('.') if '.' in text else text
+    return format(x, f'{plus}.{digits - 1}e')
+
+
+def format_grid(headers: list[str], rows: list[list[str]]) -> list[str]:
+    """Aligned plain-text table: first column left, the others right.
+
+    Parameters
+    ----------
+    headers : list of str
+    rows : list of list of str
+        Cells, already formatted (:func:`format_number`).
+
+    Returns
+    -------
+    list of str
+        Header line, rule, one line per row.
+    """
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
               for i, h in enumerate(headers)]
     line = '  '.join(h.ljust(w) if i == 0 else h.rjust(w)
@@ -249,6 +305,10 @@ def _grid(headers: list[str], rows: list[list[str]]) -> list[str]:
         out.append('  '.join(c.ljust(w) if i == 0 else c.rjust(w)
                              for i, (c, w) in enumerate(zip(r, widths))))
     return out
+
+
+def _pct(x) -> str:
+    return '-' if x is None else format_number(100 * x, digits=3)
 
 
 def format_table(summary: dict) -> str:
@@ -270,35 +330,40 @@ def format_table(summary: dict) -> str:
     for name, v in summary['vehicles'].items():
         e = v['final_error']
         sat = v.get('saturated_fraction')
-        rows.append([name, _num(e[0], '.4f'), _num(e[1], '.4f'), _num(e[2], '.4f'),
-                     _num(v['max_abs_tau'][0], '.3f'), _num(v['max_abs_tau'][1], '.3f'),
-                     '-' if sat is None else f'{100 * sat[0]:.1f}',
-                     '-' if sat is None else f'{100 * sat[1]:.1f}'])
-    lines += _grid(['vehicle', 'x_e [m]', 'y_e [m]', 'psi_e [rad]', 'max|tau1|', 'max|tau2|',
-                    'sat1 [%]', 'sat2 [%]'], rows)
+        rows.append([name, *(format_number(x) for x in e),
+                     *(format_number(x) for x in v['max_abs_tau']),
+                     _pct(None if sat is None else sat[0]),
+                     _pct(None if sat is None else sat[1])])
+    lines += format_grid(['vehicle', 'x_e [m]', 'y_e [m]', 'psi_e [rad]', 'max|tau1|',
+                         'max|tau2|', 'sat1 [%]', 'sat2 [%]'], rows)
     rows = []
     for name, v in summary['vehicles'].items():
         upd = v.get('actuator_updates')
         if not upd:
             continue
         for ch, st in upd.items():
-            rows.append([f'{name} {ch}', str(st['count']), _num(st['min_interval']),
-                         _num(st['max_interval']), _num(st['last_time'])])
+            rows.append([f'{name} {ch}', format_number(st['count']),
+                         format_number(st['min_interval']), format_number(st['max_interval']),
+                         format_number(st['last_time'])])
     if rows:
         lines += ['', 'actuator updates (events at k = 0 included)']
-        lines += _grid(['channel', 'updates', 'min gap [s]', 'max gap [s]', 'last [s]'], rows)
+        lines += format_grid(['channel', 'updates', 'min gap [s]', 'max gap [s]', 'last [s]'],
+                             rows)
     if 'formation' in summary:
-        rows = [[name, _num(f['final_error_m'], '.4f'),
-                 _num(f['mean_error_m_after_150s'], '.4f'),
-                 _num(f.get('max_error_m_after_150s'), '.4f')]
+        rows = [[name, format_number(f['final_error_m']),
+                 format_number(f['mean_error_m_after_150s']),
+                 format_number(f.get('max_error_m_after_150s'))]
                 for name, f in summary['formation'].items()]
         lines += ['', 'formation: distance follower to its slot (112)']
-        lines += _grid(['follower', 'final [m]', 'mean t>=150s [m]', 'max t>=150s [m]'], rows)
+        lines += format_grid(['follower', 'final [m]', 'mean t>=150s [m]', 'max t>=150s [m]'],
+                             rows)
     if 'communication' in summary:
         c = summary['communication']['leader_velocity']
         mode = 'event-triggered' if c.get('triggered') else 'every step'
         lines += ['', f'communication: /formation/leader_velocity ({mode})']
-        lines += _grid(['link', 'messages', 'min gap [s]', 'max gap [s]', 'last [s]'],
-                       [['leader_velocity', str(c['messages']), _num(c.get('min_interval')),
-                         _num(c['max_interval']), _num(c['last_time'])]])
+        lines += format_grid(['link', 'messages', 'min gap [s]', 'max gap [s]', 'last [s]'],
+                             [['leader_velocity', format_number(c['messages']),
+                               format_number(c.get('min_interval')),
+                               format_number(c['max_interval']),
+                               format_number(c['last_time'])]])
     return '\n'.join(lines)
