@@ -36,6 +36,7 @@ import argparse
 import contextlib
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -84,8 +85,48 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--cpu-placement', choices=('auto', 'none'), default='auto',
                    help='auto (default): pin each node process to a CPU by lane (the '
                         "plant's, one per follower); none: leave placement to the OS")
+    p.add_argument('--exclude-topics', '--exclude-regex', dest='exclude_topics',
+                   metavar='REGEX', default='',
+                   help='do not record the topics whose name REGEX matches anywhere (Python '
+                        're.search; "ros2 bag record --exclude-regex" applies std::regex_search '
+                        'to topic and service names alike, and this graph has no services). '
+                        'Works on top of the full topic list, as --exclude-regex does on top '
+                        'of --all. Topics the summary needs (odometry, thruster commands, '
+                        'leader velocity, /sim/*/status) cannot be excluded (exit 2); e.g. '
+                        "'/sonar/|/reference$|^/clock$'")
     p.add_argument('--quiet', action='store_true', help='no progress line')
     return p
+
+
+def summary_topics(scenario) -> list[str]:
+    """Topics :func:`auv_sim.bag_record.record_from_bag` reads (odometry, thruster commands
+    as events, the leader velocity, every ``/sim/*/status``, which are also the recorder's
+    progress topics)."""
+    from auv_sim import ros_params
+
+    return [t for t in ros_params.topic_plan(scenario, recording=True)
+            if t.endswith('/odom') or '/thruster/' in t or t.startswith('/sim/')
+            or t == ros_params.LEADER_VELOCITY_TOPIC]
+
+
+def check_exclude(scenario, regex: str) -> str:
+    """The excluded topics' regex, checked: it compiles and spares :func:`summary_topics`.
+
+    Raises
+    ------
+    LaunchError
+        Naming the needed topics it would exclude.
+    """
+    try:
+        rx = re.compile(regex)
+    except re.error as err:
+        raise LaunchError(f'--exclude-topics {regex!r}: not a regular expression: {err}'
+                          ) from err
+    needed = [t for t in summary_topics(scenario) if rx.search(t)]
+    if needed:
+        raise LaunchError(f'--exclude-topics {regex!r} would exclude topics the summary needs: '
+                          f'{", ".join(needed)}')
+    return regex
 
 
 # -- CPU placement ----------------------------------------------------------------------
@@ -244,7 +285,7 @@ class GraphRun:
 
     def __init__(self, scenario, run_dir: Path, domain_id: int, composed: bool = False,
                  via_ros2_run: bool = False, progress: bool = True,
-                 cpu_placement_mode: str = 'auto') -> None:
+                 cpu_placement_mode: str = 'auto', exclude_topics: str = '') -> None:
         from auv_sim import ros_params
 
         self.scenario = scenario
@@ -266,6 +307,11 @@ class GraphRun:
 
         extra = graph_parameters(scenario, bag_dir=self.bag_dir,
                                  progress_file=self.progress_file, composed=composed)
+        if exclude_topics:
+            # the recorder leaves them out and their publishers do not wait for it there
+            for node in self.nodes:
+                key = 'exclude_regex' if node.role == 'recorder' else 'recorder_exclude_regex'
+                extra.setdefault(node.name, {})[key] = exclude_topics
         self.params = ros_params.write_params_files(scenario, self.run_dir / 'params',
                                                     recording=True, extra=extra)
         from auv_sim.bag_record import SCENARIO_FILE
@@ -411,6 +457,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(f'{PROG}: --domain-id must be in 0..232, got {args.domain_id}', file=sys.stderr)
         return EXIT_USAGE
+    if args.exclude_topics:
+        try:
+            check_exclude(scenario, args.exclude_topics)
+        except LaunchError as err:
+            print(f'{PROG}: {err}', file=sys.stderr)
+            return EXIT_USAGE
     run_dir = _run_folder(args, scenario)
     if (run_dir / 'bag').exists():
         print(f'{PROG}: {run_dir / "bag"} exists already; choose another --out',
@@ -434,7 +486,8 @@ def _launch(args, scenario, run_dir: Path) -> int:
     with lease, _Signals() as signals:
         run = GraphRun(scenario, run_dir, lease.domain_id, composed=args.composed,
                        via_ros2_run=args.via_ros2_run, progress=not args.quiet,
-                       cpu_placement_mode=args.cpu_placement)
+                       cpu_placement_mode=args.cpu_placement,
+                       exclude_topics=args.exclude_topics)
         t0 = time.perf_counter()
         code = EXIT_FAIL
         try:

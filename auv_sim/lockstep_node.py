@@ -15,7 +15,9 @@ The lockstep protocol (docs/design.md) lives in the nodes; this module gives the
 """
 from __future__ import annotations
 
+import dataclasses
 import json
+import re
 import signal
 import sys
 import time
@@ -64,7 +66,8 @@ class LockstepNode(Node):
     the graph, so every publisher also waits for it), ``vehicle`` (controller, guidance),
     ``scheduling`` (``normal`` | ``batch`` | ``idle``: Linux policy of the node's process,
     applied by :func:`run_node`; the launcher gives ``batch``, see
-    :func:`auv_sim.ros_env.set_process_scheduling`).
+    :func:`auv_sim.ros_env.set_process_scheduling`), ``recorder_exclude_regex`` (the
+    recorder's ``exclude_regex``: its publishers do not wait for the recorder there).
     """
 
     #: Role in the topic plan; subclasses set it.
@@ -93,6 +96,13 @@ class LockstepNode(Node):
         self.n_steps = self.scenario.steps
         self.plan_name = ros_params.plan_node_name(self.role, self.vehicle)
         self._plan = ros_params.topic_plan(self.scenario, self.recording)
+        # the recorder does not subscribe to topics it excludes: expect one peer less there
+        excluded = self.declare_parameter('recorder_exclude_regex', '').value
+        if excluded:
+            rx = re.compile(excluded)
+            self._plan = {t: dataclasses.replace(spec, subscribers=tuple(
+                s for s in spec.subscribers if s != 'recorder'))
+                if rx.search(t) else spec for t, spec in self._plan.items()}
         self._pubs = []       # (publisher, expected subscriptions)
         self._subs = []       # (subscription, expected publishers)
         self.announced = False

@@ -15,6 +15,10 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
     as soon as the bag is opened, before the first chunk, so that every bag, even one
     recovered after a kill, says which run it holds (``auv-etc report`` needs no
     ``--scenario``).
+``exclude_regex`` (string, optional)
+    Topics whose name this regular expression matches anywhere (``re.search``, as
+    ``ros2 bag record --exclude-regex`` applies ``std::regex_search``) are left out: the
+    node does not subscribe to them.
 ``qos_depth`` (int, 1000)
     KEEP_LAST depth of the RELIABLE, VOLATILE subscriptions (design.md).
 ``min_publishers`` (int, 1)
@@ -72,6 +76,7 @@ recovers it.
 from __future__ import annotations
 
 import json
+import re
 import signal
 import struct
 import sys
@@ -157,6 +162,17 @@ class Recorder(Node):
         types = [t for t in types if t]
         if types and len(types) != len(self.topics):
             raise BagError(f'recorder: {len(types)} types for {len(self.topics)} topics')
+        exclude = self.declare_parameter('exclude_regex', '').value
+        if exclude:
+            try:
+                rx = re.compile(exclude)
+            except re.error as err:
+                raise BagError(f'recorder: exclude_regex {exclude!r}: {err}') from err
+            keep = [i for i, t in enumerate(self.topics) if not rx.search(t)]
+            types = [types[i] for i in keep] if types else types
+            self.topics = [self.topics[i] for i in keep]
+            if not self.topics:
+                raise BagError(f'recorder: exclude_regex {exclude!r} leaves no topic')
         self.types: dict[str, str] = {}
         for topic, msgtype in zip(self.topics, types):
             self.types[topic] = normalize_type(msgtype)
