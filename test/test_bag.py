@@ -1,6 +1,7 @@
 """Bag writer/reader round trips (no ROS processes): rosbags reads what we write."""
 from __future__ import annotations
 
+import json
 import struct
 
 import pytest
@@ -321,3 +322,60 @@ def test_nonstandard_type_with_definition_decodes(tmp_path):
     with open_bag(path) as bag:
         (_, _, msg), = bag.decoded('/odd')
         assert msg.a == 2.5 and msg.b == 7
+
+
+SCENARIO_TEXT = '{"scenario": "formation_etc", "dt": 0.01, "note": "\u00e9t\u00e9"}'
+
+
+def test_metadata_record_written_at_open_is_read_back_by_us_and_by_mcap(tmp_path):
+    """A record added at open sits before the first chunk (the MCAP spec allows Metadata
+    records anywhere in the data section outside chunks) and is listed in the summary's
+    metadata index, next to the rosbag2 and topic_bytes records of close()."""
+    from mcap.reader import make_reader
+
+    path = tmp_path / 'run'
+    with BagWriter(path, chunk_size=2 * 1024) as bag:
+        bag.add_metadata('auv_etc', {'scenario': SCENARIO_TEXT})
+        clock = bag.add_topic('/clock', CLOCK)
+        for k in range(500):
+            bag.write(clock, k * 10_000_000, _clock(k))
+    with open_bag(path) as b:
+        assert b.complete
+        meta = b.mcap_metadata('auv_etc')
+        assert meta['scenario'] == SCENARIO_TEXT
+        assert json.loads(meta['topic_bytes']) == {'/clock': 500 * len(_clock(0))}
+        assert b.mcap_metadata('rosbag2')['ROS_DISTRO'] == 'jazzy'
+        assert b.mcap_metadata('nothing') == {}
+    with open(path / 'run_0.mcap', 'rb') as f:
+        reader = make_reader(f, validate_crcs=True)
+        records = [(m.name, m.metadata) for m in reader.iter_metadata()]
+        summary = reader.get_summary()
+    assert records[0] == ('auv_etc', {'scenario': SCENARIO_TEXT})
+    assert [name for name, _ in records] == ['auv_etc', 'rosbag2', 'auv_etc']
+    first_chunk = min(c.chunk_start_offset for c in summary.chunk_indexes)
+    assert len(summary.chunk_indexes) > 3
+    assert summary.metadata_indexes[0].offset < first_chunk
+
+
+@pytest.mark.parametrize('steps', [0, 1000])
+def test_metadata_record_survives_a_killed_writer(tmp_path, steps):
+    path = tmp_path / 'run'
+    bag = BagWriter(path, chunk_size=16 * 1024)
+    bag.add_metadata('auv_etc', {'scenario': SCENARIO_TEXT})
+    clock = bag.add_topic('/clock', CLOCK)
+    for k in range(steps):
+        bag.write(clock, k * 10_000_000, _clock(k))
+    bag.abort()
+    with open_bag(path) as b:
+        assert not b.complete
+        assert b.mcap_metadata('auv_etc') == {'scenario': SCENARIO_TEXT}
+        assert (b.counts()['/clock'] > 0) == (steps > 0)
+
+
+def test_metadata_items_must_be_strings(tmp_path):
+    bag = BagWriter(tmp_path / 'run')
+    with pytest.raises(BagError, match="metadata 'auv_etc': keys and values must be strings"):
+        bag.add_metadata('auv_etc', {'scenario': {'dt': 0.01}})
+    bag.close()
+    with pytest.raises(BagError, match='is closed'):
+        bag.add_metadata('auv_etc', {'k': 'v'})

@@ -269,6 +269,32 @@ def test_damaged_bag_plays_what_is_readable(rosprocs, tmp_path, bag):
     assert [(m[2], m[3]) for m in got] == full[:odom]
 
 
+def _run_folder(tmp_path, bag_path) -> Path:
+    """The layout ``auv-etc run`` leaves: bag/, params/, logs/, scenario.json."""
+    import shutil
+
+    run = tmp_path / 'formation_etc-20260101-000000'
+    shutil.copytree(bag_path, run / 'bag')
+    for sub in ('params', 'logs'):
+        (run / sub).mkdir()
+    (run / 'scenario.json').write_text('{}')
+    return run
+
+
+def test_the_run_folder_plays_its_bag(rosprocs, tmp_path, bag):
+    path, _ = bag
+    run = _run_folder(tmp_path, path)
+    rec = recorded(path)
+    topics = {'/leader/odom': 'nav_msgs/msg/Odometry'}
+    out = tmp_path / 'got.json'
+    lis = listen(rosprocs, out, topics, expect=len(rec['/leader/odom']))
+    rp = replay(rosprocs, run, '--rate', 5, '--topics', '/leader/odom',
+                '--wait-for-subscribers', 1)
+    assert rp.wait(60) == 0, rp.tail()
+    got = by_topic(received(lis, out))
+    assert [(s, d) for _, s, d in got['/leader/odom']] == rec['/leader/odom']
+
+
 def cli(*args, timeout=60):
     proc = subprocess.run([AUV_ETC, 'replay', *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, cwd=REPO)
@@ -292,6 +318,10 @@ def test_bad_input(tmp_path, bag):
     assert_clean_failure(cli(tmp_path / 'x.txt'), 'not an MCAP file')
     assert_clean_failure(cli(tmp_path / 'empty'), 'empty directory')
     assert_clean_failure(cli(tmp_path / 'missing'), 'no such file')
+    (tmp_path / 'notes').mkdir()
+    (tmp_path / 'notes' / 'readme.md').write_text('x')
+    assert_clean_failure(cli(tmp_path / 'notes'), str(tmp_path / 'notes'), 'neither a bag',
+                         'nor a run folder')
     assert_clean_failure(cli(path, '--topics', '/nope'), '/nope', '/leader/odom')
     assert_clean_failure(cli(path, '--rate', '0'), '--rate')
     assert_clean_failure(cli(path, '--playback-duration', '-1'), '--playback-duration')

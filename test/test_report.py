@@ -243,6 +243,64 @@ def test_compare_two_runs(graph_run, tmp_path):
             row['final_error_m'][1] - row['final_error_m'][0])
 
 
+def test_the_run_folder_is_reported_as_its_bag(graph_run, tmp_path):
+    """``auv-etc report`` takes the folder ``auv-etc run`` printed as well as its bag/,
+    for the first run and for ``--compare``."""
+    run_dir, _ = graph_run
+    by_folder = report_json(run_dir)
+    assert by_folder == report_json(run_dir / 'bag')
+    assert by_folder['bag']['path'] == str(run_dir / 'bag') and not by_folder['notes']
+    d = report_json(run_dir, '--compare', run_dir)
+    assert d['comparison']['communication']['messages'] == [
+        by_folder['communication_cost']['messages']] * 2
+    (tmp_path / 'odd').mkdir()
+    (tmp_path / 'odd' / 'scenario.json').write_text('{}')
+    assert_clean_failure(*report(run_dir, '--compare', tmp_path / 'odd'),
+                         str(tmp_path / 'odd'), 'neither a bag', 'nor a run folder')
+
+
+def test_the_bag_alone_carries_its_scenario(graph_run, tmp_path):
+    """The recorder stored the run's scenario in the bag (MCAP metadata auv_etc/scenario):
+    the bag copied anywhere, without scenario.json, gives the same summary, and the bag's
+    own scenario wins over a scenario.json that says something else."""
+    import shutil
+
+    from auv_sim.bag import open_bag
+    from auv_sim.scenario import load_scenario, scenario_to_dict
+
+    run_dir, _ = graph_run
+    with open_bag(run_dir / 'bag') as bag:
+        stored = json.loads(bag.mcap_metadata('auv_etc')['scenario'])
+    assert stored == json.loads((run_dir / 'scenario.json').read_text())
+    alone = tmp_path / 'elsewhere' / 'copy'
+    shutil.copytree(run_dir / 'bag', alone)
+    expected = report_json(run_dir)
+    got = report_json(alone)
+    assert not got['notes']
+    for key in ('steps', 'vehicles', 'formation', 'communication'):
+        assert got[key] == expected[key], key
+    other = load_scenario('formation_etc', ['duration=2'])
+    (alone.parent / 'scenario.json').write_text(json.dumps(scenario_to_dict(other)))
+    assert report_json(alone)['steps'] == expected['steps'] == 600
+
+
+def test_older_bags_fall_back_to_scenario_json(tmp_path):
+    """A bag without the metadata record (written before it existed): scenario.json of the
+    run folder; without one, the counts and a note saying what is missing (exit 0)."""
+    from auv_sim.scenario import load_scenario, scenario_to_dict
+
+    scenario = load_scenario('formation_etc', ['duration=1'])
+    run = tmp_path / 'run'
+    bf.write_fast_run_bag(run / 'bag', scenario)
+    (run / 'scenario.json').write_text(json.dumps(scenario_to_dict(scenario)))
+    d = report_json(run)
+    assert d['steps'] == 100 and not d['notes']
+    (run / 'scenario.json').unlink()
+    d = report_json(run)
+    assert 'steps' not in d and d['bag']['topics']['/leader/odom']['messages'] == 101
+    assert any('holds no scenario and there is no scenario.json' in n for n in d['notes'])
+
+
 def test_a_400_s_bag_is_summarised_in_a_few_seconds(tmp_path):
     from auv_sim.scenario import load_scenario
 
