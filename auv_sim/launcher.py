@@ -14,8 +14,10 @@
    ``sys.executable`` (venv), else ``<prefix>/lib/auv_etc`` of a colcon install, or
    through ``ros2 run`` (``--via-ros2-run``). ``--composed`` runs every node in one process
    on one executor instead (:mod:`auv_sim.composed`). Each process writes its log to
-   ``DIR/logs/<node>.log`` and runs in its own process group. With ``--cpu-placement
-   auto`` (default) each node process is pinned to a CPU by lane (:func:`cpu_placement`).
+   ``DIR/logs/<node>.log`` and runs in its own process group, which every signal goes to
+   (so that it reaches the node behind ``ros2 run``, a child of the ``ros2`` process).
+   With ``--cpu-placement auto`` (default) each node process is pinned to a CPU by lane
+   (:func:`cpu_placement`), from its start on (the node behind a wrapper included).
 4. The plant starts step 0 once every publisher and subscription matched; the launcher
    shows progress (simulated time, real-time factor) on stderr.
 5. End: the plant exits after step N. The launcher then stops the computing nodes (each
@@ -203,43 +205,74 @@ def executable(name: str, via_ros2_run: bool = False) -> list[str]:
 
 
 class Child:
-    """One started process: own process group, log file."""
+    """One started process and everything it starts: own process group, log file.
+
+    The process may be a wrapper of the node rather than the node: ``ros2 run`` (ros2run's
+    ``run_executable``) starts the node as its child with ``subprocess.Popen`` and waits,
+    swallowing KeyboardInterrupt: it relies on a terminal sending SIGINT to the whole
+    foreground process group. So signals go to the process group (the child is a session
+    leader, its group id is its pid), and the child counts as running while any process
+    of its group lives.
+    """
 
     def __init__(self, name: str, argv: list[str], env: dict, log_path: Path, cwd: Path,
-                 cpus=None):
+                 cpus=None, via_ros2_run: bool = False):
         self.name = name
         self.log_path = log_path
+        self.via_ros2_run = via_ros2_run
         self._log = open(log_path, 'wb')
-        self.popen = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, env=env, cwd=str(cwd),
-                                      start_new_session=True)
         self.cpus = None
-        if cpus:
-            # set before the child has started any thread (rclpy, DDS): they inherit it
-            try:
-                os.sched_setaffinity(self.popen.pid, cpus)
-                self.cpus = tuple(cpus)
-            except OSError:
-                pass     # the process is gone already or the CPU is not allowed: unpinned
+        # The child is forked from a thread pinned to its CPUs: it is born with that
+        # affinity, before it execs, before any thread of its own (rclpy, DDS) and before
+        # any process it starts (the node behind ros2 run), which all inherit it. Pinning
+        # the pid after Popen would race with a wrapper that starts the node meanwhile.
+        with _forking_affinity(cpus) as pinned:
+            self.popen = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                          stdin=subprocess.DEVNULL, env=env, cwd=str(cwd),
+                                          start_new_session=True)
+        if pinned:
+            self.cpus = tuple(cpus)
+        self.pgid = self.popen.pid
 
     @property
     def returncode(self):
+        """The exit code of the started process, None while it runs. Through ros2 run
+        that is ros2's, which exits with the node's code (see :meth:`exit_text`)."""
         return self.popen.poll()
 
+    def exit_text(self, code: int) -> str:
+        """``code 247`` and, through ros2 run, what it says of the node: ros2 exits with
+        ``sys.exit(returncode)``, so a node killed by signal N gives 256 - N."""
+        text = f'code {code}'
+        if self.via_ros2_run and 128 < code < 256:
+            with contextlib.suppress(ValueError):
+                sig = signal.Signals(256 - code)
+                text += f' (ros2 run: the node was killed by signal {sig.value}, {sig.name})'
+        return text
+
     def signal(self, sig) -> None:
-        if self.popen.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(self.popen.pid, sig)
+        """``sig`` to every process of the group, also when the started process is gone
+        already (a wrapper killed before its node)."""
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.pgid, sig)
 
     def wait(self, timeout: float):
+        """Wait until every process of the group has exited (at most ``timeout`` s);
+        the started process's exit code, None on timeout."""
+        deadline = time.monotonic() + timeout
         try:
-            return self.popen.wait(timeout)
+            self.popen.wait(max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             return None
+        while _group_members(self.pgid):
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.05)
+        return self.popen.returncode
 
     def kill_group(self) -> None:
         with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.popen.pid, signal.SIGKILL)
+            os.killpg(self.pgid, signal.SIGKILL)
         with contextlib.suppress(subprocess.TimeoutExpired):
             self.popen.wait(5)
         self._log.close()
@@ -250,6 +283,49 @@ class Child:
         except OSError:
             return ''
         return '\n'.join(text.splitlines()[-lines:])
+
+
+@contextlib.contextmanager
+def _forking_affinity(cpus):
+    """The calling thread restricted to ``cpus`` for the block (yields whether it is);
+    a process forked inside starts with that affinity."""
+    if not cpus or not hasattr(os, 'sched_setaffinity'):
+        yield False
+        return
+    before = os.sched_getaffinity(0)
+    try:
+        os.sched_setaffinity(0, cpus)
+    except OSError:          # a CPU this process may not use: the child runs unpinned
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        os.sched_setaffinity(0, before)
+
+
+def _group_members(pgid: int) -> list[int]:
+    """Live (not zombie) processes of process group ``pgid``."""
+    if not os.path.isdir('/proc'):
+        try:
+            os.killpg(pgid, 0)
+        except (ProcessLookupError, PermissionError):
+            return []
+        return [pgid]
+    members = []
+    for entry in os.scandir('/proc'):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry.name}/stat', 'rb') as f:
+                stat = f.read()
+        except OSError:
+            continue
+        # fields after the command name (which may hold spaces): state ppid pgrp ...
+        fields = stat[stat.rfind(b')') + 2:].split()
+        if len(fields) > 2 and int(fields[2]) == pgid and fields[0] not in (b'Z', b'X'):
+            members.append(int(entry.name))
+    return members
 
 
 class _Signals:
@@ -346,7 +422,8 @@ class GraphRun:
                 '--params-file', str(self.params[node.name])]
             self.children.append(Child(node.name, argv, env,
                                        self.log_dir / f'{node.name}.log', self.run_dir,
-                                       cpus=self.placement.get(node.name)))
+                                       cpus=self.placement.get(node.name),
+                                       via_ros2_run=self.via_ros2_run))
 
     def _child(self, name: str) -> Child:
         for c in self.children:
@@ -380,7 +457,7 @@ class GraphRun:
                     return EXIT_FAIL
                 self.timing['wall_step0_to_end_s'] = prog.get('wall_step0_to_end')
                 if plant.returncode != 0 and not self.composed:
-                    self.failure = f'plant exited with code {plant.returncode}'
+                    self.failure = f'plant exited with {plant.exit_text(plant.returncode)}'
                     self.failed_node = plant
                     return EXIT_FAIL
                 return EXIT_OK
@@ -391,8 +468,8 @@ class GraphRun:
                         prog = _read_progress(self.progress_file)
                         if prog.get('finished'):
                             continue
-                    self.failure = (f'node {child.name} exited with code {code} at step '
-                                    f'{max(step, 0)} of {n}')
+                    self.failure = (f'node {child.name} exited with {child.exit_text(code)} '
+                                    f'at step {max(step, 0)} of {n}')
                     self.failed_node = child
                     return EXIT_FAIL
             if step != last_step:
@@ -416,7 +493,10 @@ class GraphRun:
 
     def stop(self, clean: bool) -> None:
         """Clean end: computing nodes first (each flushes to the recorder), then the
-        recorder. Fault / signal: recorder first (it finalizes what it has), then the rest."""
+        recorder. Fault / signal: recorder first (it finalizes what it has), then the rest.
+        SIGINT goes to each process group, and a group is waited for until none of its
+        processes is left (a node behind ``ros2 run`` included); then every group is
+        SIGKILLed, so nothing outlives the run."""
         recorder = [c for c in self.children if c.name == 'recorder']
         others = [c for c in self.children if c.name != 'recorder']
         order = [others, recorder] if clean else [recorder, others]

@@ -25,10 +25,13 @@ def env() -> dict:
     return e
 
 
-def start(scenario: str, out: Path, *overrides: str, extra=()) -> subprocess.Popen:
+def start(scenario: str, out: Path, *overrides: str, extra=(), environ=None
+          ) -> subprocess.Popen:
+    """The launcher started (``environ``: its environment, default :func:`env`)."""
     return subprocess.Popen(launcher_argv(scenario, out, *overrides, extra=extra),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env(), cwd=str(REPO), start_new_session=True)
+                            env=env() if environ is None else environ, cwd=str(REPO),
+                            start_new_session=True)
 
 
 def finish(proc: subprocess.Popen, timeout: float = 600) -> dict:
@@ -38,8 +41,9 @@ def finish(proc: subprocess.Popen, timeout: float = 600) -> dict:
     return json.loads(out)
 
 
-def run(scenario: str, out: Path, *overrides: str, extra=(), timeout: float = 600) -> dict:
-    return finish(start(scenario, out, *overrides, extra=extra), timeout)
+def run(scenario: str, out: Path, *overrides: str, extra=(), timeout: float = 600,
+        environ=None) -> dict:
+    return finish(start(scenario, out, *overrides, extra=extra, environ=environ), timeout)
 
 
 def processes_mentioning(text: str) -> list[int]:
@@ -58,3 +62,23 @@ def processes_mentioning(text: str) -> list[int]:
         if text in cmd and entry.name != str(os.getpid()):
             out.append(int(entry.name))
     return out
+
+
+def parent_pid(pid: int) -> int:
+    stat = Path(f'/proc/{pid}/stat').read_text()
+    return int(stat[stat.rfind(')') + 2:].split()[1])
+
+
+def node_process(out: Path, node: str) -> tuple[int, int | None]:
+    """(pid of node ``node`` of the run in ``out``, pid of its ``ros2 run`` wrapper or
+    None). Found by its params file, which both the node and a wrapper (``ros2 run auv_etc
+    EXE --ros-args ... --params-file F``, the node its child) have on their command line."""
+    pids = processes_mentioning(str(out / 'params' / f'{node}.params.yaml'))
+    if len(pids) == 1:
+        return pids[0], None
+    assert len(pids) == 2, (node, pids)
+    a, b = pids
+    if parent_pid(a) == b:
+        return a, b
+    assert parent_pid(b) == a, (node, pids, 'neither is the other one\'s child')
+    return b, a

@@ -1,6 +1,9 @@
-"""Faults of ``auv-etc run`` with real processes: a node killed mid-run, SIGINT / SIGTERM to
-the launcher, bad input. In every case: the right exit code, the bag readable with its
-metadata, no process of the run left behind."""
+"""``auv-etc run`` with real processes, a clean run and its faults: a node or the recorder
+killed mid-run, SIGINT / SIGTERM to the launcher, bad input. In every case: the right exit
+code, the bag complete with its metadata (recoverable when the recorder was killed), no
+process of the run left behind. The runs go both directly and through ``ros2 run``
+(``--via-ros2-run``, the stand-in of :mod:`ros2run_standin` over a colcon workspace, the
+node a child of the ``ros2`` process as with the real one)."""
 from __future__ import annotations
 
 import json
@@ -17,8 +20,52 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import graphrun  # noqa: E402
+import ros2run_standin  # noqa: E402
 
 from auv_sim.bag import open_bag  # noqa: E402
+
+AUV_ETC = str(Path(sys.executable).with_name('auv-etc'))
+
+
+class Launch:
+    """How the launcher starts the nodes: ``direct`` or ``via-ros2-run``."""
+
+    def __init__(self, how: str, tmp_path: Path, workspace=None) -> None:
+        self.how = how
+        self.via = how == 'via-ros2-run'
+        self.extra = ['--via-ros2-run'] if self.via else []
+        self.environ = None
+        self.calls = tmp_path / 'ros2_calls.log'
+        if self.via:
+            ws, bindir = workspace
+            self.environ = ros2run_standin.workspace_env(ws, bindir, graphrun.env())
+            self.environ['ROS2_STANDIN_LOG'] = str(self.calls)
+            self.lib = ws / 'install' / 'auv_etc' / 'lib' / 'auv_etc'
+
+    def start(self, out: Path, *overrides: str, extra=()):
+        return graphrun.start('formation_etc', out, *overrides,
+                              extra=self.extra + list(extra), environ=self.environ)
+
+
+@pytest.fixture(scope='module')
+def ros2_workspace(tmp_path_factory):
+    """A colcon workspace with this package (built once for the module) and the folder
+    of the stand-in ``ros2``."""
+    if not ros2run_standin.COLCON.exists():
+        pytest.skip('colcon-common-extensions not installed (pip install -e .[test])')
+    tmp = tmp_path_factory.mktemp('ros2ws')
+    ws, _ = ros2run_standin.colcon_build(tmp)
+    return ws, tmp / 'bin'
+
+
+def make_launch(request, how: str, tmp_path: Path) -> Launch:
+    workspace = request.getfixturevalue('ros2_workspace') if how == 'via-ros2-run' else None
+    return Launch(how, tmp_path, workspace)
+
+
+@pytest.fixture(params=['direct', 'via-ros2-run'])
+def launch(request, tmp_path):
+    return make_launch(request, request.param, tmp_path)
 
 
 def wait_for_steps(out: Path, proc, steps: int, timeout: float = 120.0) -> None:
@@ -37,11 +84,14 @@ def wait_for_steps(out: Path, proc, steps: int, timeout: float = 120.0) -> None:
     raise AssertionError(f'run did not reach step {steps} in {timeout} s')
 
 
-def node_pid(out: Path, node: str) -> int:
-    params = str(out / 'params' / f'{node}.params.yaml')
-    pids = graphrun.processes_mentioning(params)
-    assert len(pids) == 1, (node, pids)
-    return pids[0]
+def node_pid(out: Path, node: str, via: bool = False) -> int:
+    """The node's own process (under ros2 run the child of the ``ros2`` process)."""
+    pid, wrapper = graphrun.node_process(out, node)
+    assert (wrapper is not None) == via, (node, pid, wrapper)
+    if via:
+        cmd = Path(f'/proc/{wrapper}/cmdline').read_bytes().split(b'\0')
+        assert cmd[1].endswith(b'/ros2') and cmd[2:4] == [b'run', b'auv_etc'], cmd
+    return pid
 
 
 def check_bag_and_no_orphans(out: Path, proc) -> None:
@@ -55,24 +105,119 @@ def check_bag_and_no_orphans(out: Path, proc) -> None:
         os.killpg(proc.pid, 0)
 
 
-def test_killed_node_stops_the_run_and_is_named(tmp_path):
+def test_clean_run_complete_bag_no_orphans(tmp_path, launch):
+    from auv_sim import ros_params
+    from auv_sim.scenario import load_scenario
+
     out = tmp_path / 'run'
-    proc = graphrun.start('formation_etc', out)
+    proc = launch.start(out, 'duration=5')
+    try:
+        summary = graphrun.finish(proc, timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert summary['graph']['topic_counts']['/leader/odom'] == 501
+    with open_bag(out / 'bag') as bag:
+        assert bag.counts()['/follower_2/odom'] == 501
+    check_bag_and_no_orphans(out, proc)
+    if launch.via:
+        # every node went through ros2 run, to the colcon-installed executable
+        nodes = ros_params.graph_nodes(load_scenario('formation_etc'), recording=True)
+        assert sorted(launch.calls.read_text().split()) == sorted(
+            str(launch.lib / n.executable) for n in nodes)
+
+
+def test_killed_node_stops_the_run_and_is_named(tmp_path, launch):
+    out = tmp_path / 'run'
+    proc = launch.start(out, 'duration=20')
     try:
         wait_for_steps(out, proc, 300)
-        os.kill(node_pid(out, 'follower_1_controller'), signal.SIGKILL)
+        os.kill(node_pid(out, 'follower_1_controller', launch.via), signal.SIGKILL)
         killed_at = time.monotonic()
         _, err = proc.communicate(timeout=90)
         noticed = time.monotonic() - killed_at
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode not in (0, 130), err
-    assert 'follower_1_controller' in err
-    assert 'exited with code -9' in err
+    assert proc.returncode == 1, err
+    assert 'node follower_1_controller exited with' in err
+    if launch.via:
+        # ros2 exits with sys.exit(-9) and says so on its stdout (the node's log)
+        assert 'exited with code 247 (ros2 run: the node was killed by signal 9, SIGKILL)' \
+            in err
+        assert '[ros2run]: Killed' in err
+    else:
+        assert 'exited with code -9' in err
     assert 'last lines of' in err
     assert noticed < 60
     check_bag_and_no_orphans(out, proc)
+
+
+def _first_chunk_written(out: Path, proc, timeout: float = 120.0) -> None:
+    """Until the recorder has written its first chunk (a 4 MiB chunk compresses to more
+    than 100 kB), i.e. until a SIGKILL leaves something to recover."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        files = list((out / 'bag').glob('*.mcap'))
+        if files and files[0].stat().st_size > 100_000:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f'launcher exited early ({proc.returncode})')
+        time.sleep(0.1)
+    raise AssertionError('the recorder wrote no chunk')
+
+
+def test_killed_recorder_stops_the_run_and_leaves_a_recoverable_bag(tmp_path, launch):
+    out = tmp_path / 'run'
+    proc = launch.start(out, 'duration=40')
+    try:
+        wait_for_steps(out, proc, 100)
+        _first_chunk_written(out, proc)
+        os.kill(node_pid(out, 'recorder', launch.via), signal.SIGKILL)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1, err
+    assert 'node recorder exited with code ' + ('247' if launch.via else '-9') in err
+    assert 'bag not finalized' in err
+    assert not (out / 'bag' / 'metadata.yaml').exists()
+    with open_bag(out / 'bag') as bag:
+        assert not bag.complete and bag.recovered
+        assert 0 < bag.counts()['/clock'] < 4001
+    # what was recovered is a run of fewer steps, which report summarizes
+    rep = subprocess.run([AUV_ETC, 'report', str(out), '--json'], capture_output=True,
+                         text=True, timeout=120, cwd=str(graphrun.REPO))
+    assert rep.returncode == 0, rep.stderr
+    d = json.loads(rep.stdout)
+    assert d['bag']['complete'] is False
+    assert 0 < d['steps'] < 4000
+    time.sleep(0.5)
+    assert graphrun.processes_mentioning(str(out)) == []
+
+
+def test_killed_ros2_wrapper_leaves_no_node_behind(request, tmp_path):
+    """SIGTERM kills the ``ros2`` process (Python's default) and not its node, which lives
+    on in the process group: the launcher notices, stops the run and ends the group."""
+    launch = make_launch(request, 'via-ros2-run', tmp_path)
+    out = tmp_path / 'run'
+    proc = launch.start(out, 'duration=20')
+    try:
+        wait_for_steps(out, proc, 300)
+        node, wrapper = graphrun.node_process(out, 'follower_2_guidance')
+        os.kill(wrapper, signal.SIGTERM)
+        while wrapper in graphrun.processes_mentioning(str(out)):
+            time.sleep(0.01)
+        # the node outlived its wrapper (reparented), until the launcher ends it
+        assert node in graphrun.processes_mentioning(str(out))
+        assert graphrun.parent_pid(node) != wrapper
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1, err
+    assert 'node follower_2_guidance exited with code -15' in err
+    check_bag_and_no_orphans(out, proc)     # the orphaned node included
 
 
 def _progress_step(out: Path) -> int:
@@ -124,27 +269,32 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
                                   engine.formation.broadcast_steps)
 
 
-@pytest.mark.parametrize('mode', ['auto', 'none'])
-def test_cpu_placement_of_every_thread_of_every_node(tmp_path, mode):
+@pytest.mark.parametrize('mode,how', [('auto', 'direct'), ('none', 'direct'),
+                                      ('auto', 'via-ros2-run')])
+def test_cpu_placement_of_every_thread_of_every_node(request, tmp_path, mode, how):
     """--cpu-placement auto pins every thread of each node process (rclpy's and the DDS
-    ones, started after the pinning) as cpu_placement says; none leaves them alone."""
+    ones, started after the pinning; under ros2 run the node's, not the wrapper's) as
+    cpu_placement says; none leaves them alone. The node's threads run under the
+    scheduling policy it was given (batch; idle for the recorder)."""
     from auv_sim import ros_params
     from auv_sim.launcher import cpu_placement
     from auv_sim.scenario import load_scenario
 
+    launch = make_launch(request, how, tmp_path)
     out = tmp_path / 'run'
-    proc = graphrun.start('formation_etc', out, 'duration=20',
-                          extra=['--cpu-placement', mode])
+    proc = launch.start(out, 'duration=20', extra=['--cpu-placement', mode])
     nodes = ros_params.graph_nodes(load_scenario('formation_etc'), recording=True)
     allowed = os.sched_getaffinity(0)
     want = cpu_placement(nodes, allowed) if mode == 'auto' else {}
     try:
         wait_for_steps(out, proc, 200)
-        seen = {}
+        seen, policies = {}, {}
         for node in nodes:
-            pid = node_pid(out, node.name)
-            seen[node.name] = {frozenset(os.sched_getaffinity(int(tid)))
-                               for tid in os.listdir(f'/proc/{pid}/task')}
+            pid = node_pid(out, node.name, launch.via)
+            tids = [int(tid) for tid in os.listdir(f'/proc/{pid}/task')]
+            assert len(tids) > 3, (node.name, tids)     # rclpy's and the DDS threads
+            seen[node.name] = {frozenset(os.sched_getaffinity(tid)) for tid in tids}
+            policies[node.name] = {os.sched_getscheduler(tid) for tid in tids}
         summary = graphrun.finish(proc, timeout=300)
     finally:
         if proc.poll() is None:
@@ -152,16 +302,23 @@ def test_cpu_placement_of_every_thread_of_every_node(tmp_path, mode):
     for node in nodes:
         expected = frozenset(want.get(node.name, allowed))
         assert seen[node.name] == {expected}, node.name
+        policy = os.SCHED_IDLE if node.role == 'recorder' else os.SCHED_BATCH
+        assert policies[node.name] == {policy}, node.name
     assert summary['graph']['cpu_placement'] == {k: list(v) for k, v in want.items()}
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_signal_to_launcher_exits_130(tmp_path, sig):
+@pytest.mark.parametrize('sig,how', [(signal.SIGINT, 'direct'), (signal.SIGTERM, 'direct'),
+                                     (signal.SIGINT, 'via-ros2-run')],
+                         ids=['SIGINT-direct', 'SIGTERM-direct', 'SIGINT-via-ros2-run'])
+def test_signal_to_launcher_exits_130(request, tmp_path, sig, how):
+    """Ctrl-C (SIGINT, from a terminal to the launcher's process group, which holds no
+    node) or SIGTERM: every node stops, the recorder first, the bag complete."""
+    launch = make_launch(request, how, tmp_path)
     out = tmp_path / 'run'
-    proc = graphrun.start('formation_etc', out)
+    proc = launch.start(out, 'duration=20')
     try:
         wait_for_steps(out, proc, 200)
-        proc.send_signal(sig)
+        os.killpg(proc.pid, sig)
         _, err = proc.communicate(timeout=90)
     finally:
         if proc.poll() is None:
