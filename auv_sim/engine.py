@@ -61,8 +61,10 @@ class Diverged(AuvEtcError):
         First step k whose state x_k is non-finite (or the step whose arithmetic failed).
     time : float
         t_k, s.
-    record : RunRecord
-        Steps 0..k as computed (the last row is step k).
+    record : RunRecord or None
+        What was computed: steps 0..k when a block's check found the non-finite state x_k,
+        0..k-1 when step k's arithmetic failed part-way (its last row, the final one, is
+        kept also when decimated); None when step 0 failed.
     """
 
     def __init__(self, message: str, *, vehicle: str, step: int, time: float,

@@ -153,8 +153,8 @@ def recorded_steps(n_steps: int, record_every: int) -> np.ndarray:
 #: and per follower the slot copy (2) and its own leader_velocity_used copy (3).
 _PER_VEHICLE, _SHARED, _FORMATION, _PER_FOLLOWER = 6 + 3 + 9 + 3 + 2 + 2, 1, 3, 2 + 3
 #: Bytes the engine holds whatever the length: the block buffers and scratch arrays
-#: (a few hundred kB) and what summarize() allocates for a formation's distances.
-_FIXED_BYTES = 4 << 20
+#: (a few hundred kB, measured with tracemalloc).
+_FIXED_BYTES = 1 << 20
 
 
 #: Bytes per event a trigger holds while the run goes (list slot with over-allocation,

@@ -167,3 +167,183 @@ def test_first_row_is_initial_state_and_measured_error():
     np.testing.assert_allclose(v.error[0], [c * (m[0] - gx) + s * (m[1] - gy),
                                             -s * (m[0] - gx) + c * (m[1] - gy), m[2] - gp],
                                rtol=1e-14)
+
+
+# -- record decimation (issue 8, point 4) ------------------------------------------------
+
+def _assert_same_summary(got: dict, want: dict, path: str = '') -> None:
+    """Counts and flags exactly, floats to the last few bits (the decimated run sums the
+    late formation error block by block instead of over one array)."""
+    assert type(got) is type(want), path
+    if isinstance(want, dict):
+        assert got.keys() == want.keys(), path
+        for k in want:
+            _assert_same_summary(got[k], want[k], f'{path}.{k}')
+    elif isinstance(want, list):
+        assert len(got) == len(want), path
+        for i, (g, w) in enumerate(zip(got, want)):
+            _assert_same_summary(g, w, f'{path}[{i}]')
+    elif isinstance(want, float):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=0, err_msg=path)
+    else:
+        assert got == want, path
+
+
+@pytest.mark.parametrize('preset', ['track_etc', 'formation_etc'])
+@pytest.mark.parametrize('every', [3, 128, 1000])
+def test_decimated_run_has_the_full_summary_and_the_kept_rows(preset, every):
+    from auv_sim.summary import summarize
+
+    # 200 s: the formation's window t >= 150 s is there; 20000 steps, not a multiple of 3
+    full = run_scenario(load_scenario(preset, ['duration=200']))
+    dec = run_scenario(load_scenario(preset, ['duration=200', f'record_every={every}']))
+    assert full.step_stats is None and dec.step_stats is not None
+    _assert_same_summary(summarize(dec), summarize(full))
+    steps = dec.row_steps
+    want = np.unique(np.r_[np.arange(0, 20001, every), 20000])
+    np.testing.assert_array_equal(steps, want)
+    for name, v in dec.vehicles.items():
+        fv = full.vehicles[name]
+        np.testing.assert_array_equal(v.t, fv.t[steps])
+        for field in ('state', 'reference', 'error', 'tau_continuous', 'tau_held'):
+            np.testing.assert_array_equal(getattr(v, field), getattr(fv, field)[steps])
+        for ch in v.events:
+            # event-triggered: every event kept; without a trigger (an event at every step)
+            # the events of the kept rows
+            want_events = fv.events[ch] if v.actuator_trigger else steps
+            np.testing.assert_array_equal(v.events[ch], want_events)
+    if full.formation is not None:
+        np.testing.assert_array_equal(dec.formation.broadcast_steps,
+                                      full.formation.broadcast_steps)
+        for f, link in dec.formation.followers.items():
+            np.testing.assert_array_equal(link.slot, full.formation.followers[f].slot[steps])
+
+
+def test_record_every_one_is_the_plain_run():
+    sc = load_scenario('formation_etc', ['duration=20'])
+    a = run_scenario(sc)
+    b = run_scenario(load_scenario('formation_etc', ['duration=20', 'record_every=1']))
+    assert a.vehicles['leader'].t.size == 2001 and a.record_every == 1
+    for n in a.vehicles:
+        np.testing.assert_array_equal(a.vehicles[n].state, b.vehicles[n].state)
+
+
+# VmHWM, not ru_maxrss: getrusage(2) keeps ru_maxrss across execve (the forked pytest's)
+_RSS = '''
+import sys
+from auv_sim.engine import estimate_run_bytes, run_scenario
+from auv_sim.scenario import load_scenario
+from auv_sim.summary import summarize
+def status(key):
+    text = open('/proc/self/status').read()
+    return int(text.split(key + ':')[1].split()[0]) * 1024
+sc = load_scenario(sys.argv[1], sys.argv[2:])
+before = status('VmHWM')
+summarize(run_scenario(sc))
+print(status('VmHWM') - before, estimate_run_bytes(sc))
+'''
+
+
+@pytest.mark.parametrize('overrides,low,high', [
+    # the continuous controller keeps an event per step and channel: the costliest layout
+    (['dt=0.002', 'duration=200'], 0.67, 1.5),
+    # decimated: a few hundred kB of rows, the estimate's fixed MB dominates
+    (['dt=0.002', 'duration=200', 'record_every=100'], 0.0, 4.0),
+])
+def test_memory_estimate_against_the_peak_rss_of_a_run(overrides, low, high):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, '-c', _RSS, 'track', *overrides],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    grown, estimate = map(int, out.split())
+    assert low * estimate <= grown <= high * estimate, (grown, estimate)
+
+
+def test_check_memory_refuses_and_names_a_record_every_that_fits():
+    from auv_sim.engine import RecordTooLarge, check_memory, estimate_run_bytes
+
+    sc = load_scenario('formation_etc', ['dt=0.001', 'duration=4000'])   # 4 M steps
+    need = estimate_run_bytes(sc)
+    assert check_memory(sc, available=2 * need) == need
+    with pytest.raises(RecordTooLarge) as info:
+        check_memory(sc, available=need)          # half of it is the budget
+    text = str(info.value)
+    assert '4000000 steps' in text and f'{need / 1e6:.0f} MB' in text
+    n = int(text.split('--record-every ')[1].split()[0])
+    assert estimate_run_bytes(sc, record_every=n) <= need / 2
+    assert estimate_run_bytes(sc, record_every=n - 1) > need / 2 or n == 2
+
+
+# -- diverged runs (issue 8, point 5) ------------------------------------------------------
+
+def _step_by_hand(sc):
+    """Single AUV stepped with the controller and the model directly: (states x_0..x_m,
+    m), m the first step whose state is non-finite or whose arithmetic raised."""
+    import math
+
+    from auv_control.controller import VehicleController
+    from auv_sim.model import Plant, rk4_plant_step
+
+    ctrl = VehicleController(sc, 'auv')
+    plant = Plant.from_scenario(sc)
+    p = plant.params
+    x = tuple(sc.vehicles[0].initial_state)
+    states = []
+    for k in range(sc.steps + 1):
+        if not all(math.isfinite(c) for c in x):
+            return states, k
+        states.append(x)
+        try:
+            out = ctrl.step_raw(k, measure(x), ctrl.reference.at_raw(k))
+            t1 = min(max(out[2], -p.tau1_max), p.tau1_max)
+            t2 = min(max(out[3], -p.tau2_max), p.tau2_max)
+            x = rk4_plant_step(x, t1, t2, plant.dt, p.a, p.b, p.c, p.d, p.kappa)
+        except (ValueError, OverflowError):
+            return states, k
+    return states, None
+
+
+@pytest.mark.parametrize('overrides,expected_step', [
+    # tau1(0) = sat(1e308 * ...) = 1e308: the RK4 sum k1 + 2 k2 + 2 k3 + k4 of u overflows,
+    # u_1 = inf: the state of step 1 is the first non-finite one
+    (['gains.k_u=1e308', 'limits.surge_force_limit=1e308'], 1),
+    # RK4 unstable at dt = 2 s (|R(-b dt)| > 1 for the sway damping b = 0.561)
+    (['dt=2', 'duration=2000'], None),
+])
+def test_diverged_run_names_the_first_non_finite_step(overrides, expected_step):
+    from auv_sim.engine import Diverged
+
+    sc = load_scenario('track', overrides)
+    states, step = _step_by_hand(sc)
+    assert step is not None
+    if expected_step is not None:
+        assert step == expected_step
+    with pytest.raises(Diverged) as info:
+        run_scenario(sc)
+    err = info.value
+    assert (err.vehicle, err.step) == ('auv', step)
+    assert err.time == pytest.approx(step * sc.dt)
+    assert f"vehicle 'auv'" in str(err) and f'at step {step} ' in str(err)
+    rec = err.record.vehicles['auv']
+    # what was computed so far: the finite rows, as stepped by hand
+    np.testing.assert_array_equal(rec.state, np.array(states)[:len(rec.state)])
+    assert len(rec.state) >= step
+
+
+def test_diverged_decimated_run_ends_on_the_same_step():
+    from auv_sim.engine import Diverged
+
+    over = ['dt=0.3', 'duration=3000']      # a follower's state turns NaN at some step
+    errs = {}
+    for every in (1, 7):
+        with pytest.raises(Diverged) as info:
+            run_scenario(load_scenario('formation_etc', over + [f'record_every={every}']))
+        errs[every] = info.value
+    a, b = errs[1], errs[7]
+    assert (a.vehicle, a.step) == (b.vehicle, b.step)
+    assert a.vehicle.startswith('follower_')
+    for n, v in b.record.vehicles.items():
+        np.testing.assert_array_equal(v.state[-1], a.record.vehicles[n].state[-1])
+        np.testing.assert_array_equal(v.t[-1], a.record.vehicles[n].t[-1])
+    assert b.record.row_steps[-1] == a.record.steps
