@@ -18,8 +18,9 @@ ROS install.
 - **End** (:meth:`LaunchPlan.on_exit`): the plant exiting with 0 after step N ends the
   launch (``Shutdown``: every other node gets SIGINT at once; each computing node then
   waits for the recorder's acknowledgements of its last messages while the recorder keeps
-  taking messages until none came for ``drain_quiet`` s, then closes the bag). Any other
-  exit before that is a fault: the launch is shut down the same way and ``ros2 launch``
+  taking messages until none came for ``drain_quiet`` s, then closes the bag). A node
+  stopped by SIGINT (Ctrl-C) ends it as launch's own Ctrl-C does. Any other exit before
+  that is a fault: the launch is shut down the same way and ``ros2 launch``
   exits 1 (an exception in an event handler is how launch returns non-zero:
   ``launch/launch_service.py`` ``run_async``).
 - **Stop timeouts**: launch escalates SIGINT to SIGTERM after ``sigterm_timeout`` s
@@ -30,6 +31,7 @@ ROS install.
 from __future__ import annotations
 
 import os
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -116,14 +118,20 @@ class LaunchPlan:
     domain_id: int
     lease: object = field(default=None, repr=False)   # DomainLease held for the launch
 
-    def on_exit(self, name: str, returncode: int, *, shutting_down: bool) -> str | None:
+    def on_exit(self, name: str, returncode: int, *,
+                shutting_down: bool) -> tuple[str, bool] | None:
         """Verdict on a node process that exited.
 
         Returns
         -------
-        str or None
-            The reason to shut the launch down (the run is over), or None (an exit the
-            shutdown itself caused).
+        (str, bool) or None
+            The reason to shut the launch down and whether that is due to SIGINT, or None
+            (an exit the shutdown itself caused). A node stopped by SIGINT (exit 130, or
+            killed by it: -2) was interrupted, not faulty: Ctrl-C in a terminal reaches
+            every process of the group at once, and a node may exit before launch has
+            handled its own SIGINT. Then the shutdown is one due to SIGINT, which launch
+            does not signal again in a terminal (a second SIGINT would make the recorder
+            skip its drain): ``execute_local.py`` ``__on_shutdown``.
 
         Raises
         ------
@@ -132,10 +140,12 @@ class LaunchPlan:
         """
         if shutting_down:
             return None
+        if returncode in (130, -signal.SIGINT):
+            return f'node {name} stopped by SIGINT (exit {returncode})', True
         if name == ENDS_WITH:
             if returncode == 0:
                 return (f'{ENDS_WITH} finished step {self.scenario.steps}: run over, bag '
-                        f'{self.bag_dir}')
+                        f'{self.bag_dir}', False)
             raise LaunchFault(f'node {ENDS_WITH} exited with code {returncode}; bag '
                               f'{self.bag_dir} holds what was recorded')
         raise LaunchFault(f'node {name} exited with code {returncode} before {ENDS_WITH} '

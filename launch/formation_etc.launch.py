@@ -34,8 +34,11 @@ ARGUMENTS = {
 
 def _exit_handler(plan, name):
     def on_exit(event, context):
-        reason = plan.on_exit(name, event.returncode, shutting_down=context.is_shutdown)
-        return None if reason is None else [EmitEvent(event=Shutdown(reason=reason))]
+        verdict = plan.on_exit(name, event.returncode, shutting_down=context.is_shutdown)
+        if verdict is None:
+            return None
+        reason, due_to_sigint = verdict
+        return [EmitEvent(event=Shutdown(reason=reason, due_to_sigint=due_to_sigint))]
     return on_exit
 
 

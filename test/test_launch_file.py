@@ -279,6 +279,12 @@ def test_every_node_the_env_and_the_exit_handlers(monkeypatch, tmp_path):
     assert len(emitted) == 1 and isinstance(emitted[0], EmitEvent)
     assert isinstance(emitted[0].event, Shutdown) and not emitted[0].event.due_to_sigint
     assert 'plant finished step 200' in emitted[0].event.reason
+    # Ctrl-C reaches every node of the terminal's group at once; one that exits before
+    # launch handled its own SIGINT ends the launch as a SIGINT shutdown (no 2nd SIGINT)
+    for code in (130, -signal.SIGINT):
+        emitted = by_name['follower_1_controller'](types.SimpleNamespace(returncode=code),
+                                                   context)
+        assert emitted[0].event.due_to_sigint and 'stopped by SIGINT' in emitted[0].event.reason
     with pytest.raises(LaunchFault, match='node recorder exited with code 0 before plant'):
         by_name['recorder'](types.SimpleNamespace(returncode=0), context)
     with pytest.raises(LaunchFault, match='node plant exited with code 2'):
