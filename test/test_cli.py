@@ -138,3 +138,70 @@ def test_delegated_subcommands_pass_argv_and_exit_code(monkeypatch):
     monkeypatch.setitem(sys.modules, 'auv_sim.report', fake)
     assert cli.main(['report', 'bag_dir', '--json']) == 3
     assert seen['argv'] == ['bag_dir', '--json']
+
+
+# -- long missions and diverged runs (issue 8, points 4 and 5) -----------------------------
+
+def test_sim_record_every_keeps_every_nth_row_and_the_whole_summary(tmp_path):
+    full = run('sim', 'track_etc', '--set', 'duration=20', '--json')
+    out = tmp_path / 'run.csv'
+    dec = run('sim', 'track_etc', '--set', 'duration=20', '--record-every', '30', '--json',
+              '--out', str(out), '--plots', str(tmp_path / 'plots'))
+    assert full.returncode == 0 and dec.returncode == 0, dec.stderr
+    a, b = json.loads(full.stdout), json.loads(dec.stdout)
+    b.pop('files')
+    assert a == b        # single vehicle, ETC: no sum whose order changes
+    rows = list(csv.reader(out.open()))
+    k = [int(r[0]) for r in rows[1:]]
+    assert k == list(range(0, 2000, 30)) + [2000]
+    t = [float(r[1]) for r in rows[1:]]
+    np.testing.assert_allclose(t, np.array(k) * 0.01, rtol=1e-12)
+    # a row's event flag: an update since the previous row (k = 0: the first update)
+    flags = [int(r[rows[0].index('auv.tau_u_event')]) for r in rows[1:]]
+    assert flags[0] == 1 and 0 < sum(flags) <= len(flags)
+    assert (tmp_path / 'plots' / 'inputs_auv.png').is_file()
+
+
+def test_sim_record_every_must_be_a_positive_integer():
+    for bad in ('0', '-3', 'x'):
+        p = run('sim', 'track', '--record-every', bad)
+        assert p.returncode == 2 and '--record-every' in p.stderr and 'Traceback' not in p.stderr
+    p = run('sim', 'track', '--set', 'record_every=1.5')
+    assert p.returncode == 2 and "key 'record_every' = 1.5" in p.stderr
+
+
+def test_sim_too_large_for_the_memory_is_refused_at_once():
+    import time
+
+    # the CLI in a process that reports its own peak RSS (VmHWM) when main returns
+    code = ('import sys; from auv_sim.cli import main; c = main(sys.argv[1:]); '
+            'hwm = open("/proc/self/status").read().split("VmHWM:")[1].split()[0]; '
+            'print("VmHWM", hwm, file=sys.stderr); sys.exit(c)')
+    t0 = time.monotonic()
+    p = subprocess.run([sys.executable, '-c', code, 'sim', 'track', '--set', 'dt=1e-9',
+                        '--set', 'duration=1'], capture_output=True, text=True, timeout=60,
+                       cwd=ROOT)
+    assert p.returncode == 2, p.stderr
+    assert time.monotonic() - t0 < 20
+    assert '1000000000 steps' in p.stderr and 'GB of memory' in p.stderr
+    n = int(p.stderr.split('--record-every ')[1].split()[0])
+    assert n > 1 and 'Traceback' not in p.stderr
+    # nothing allocated: the peak is that of an interpreter with numpy and the scenario
+    hwm_kb = int(p.stderr.split('VmHWM ')[1].split()[0])
+    assert hwm_kb < 200_000, hwm_kb
+
+
+def test_sim_diverged_run_exit_1_with_what_was_computed(tmp_path):
+    out = tmp_path / 'run.npz'
+    p = run('sim', 'track', '--set', 'dt=2', '--set', 'duration=2000', '--out', str(out))
+    assert p.returncode == 1
+    assert "the run diverged: vehicle 'auv'" in p.stderr and 'Traceback' not in p.stderr
+    step = int(p.stderr.split('at step ')[1].split()[0])
+    assert f't = {2 * step:g} s' in p.stderr
+    assert 'x_e [m]' in p.stdout          # the summary of the part computed
+    data = np.load(out)
+    assert 0 < data['auv.state'].shape[0] <= step + 1
+    assert np.isfinite(data['auv.state'][:step]).all()
+    p = run('sim', 'track', '--set', 'dt=2', '--set', 'duration=2000', '--json')
+    assert p.returncode == 1
+    assert json.loads(p.stdout)['error']['step'] == step

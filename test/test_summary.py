@@ -1,5 +1,6 @@
 """Summary keys and numbers on synthetic records with known answers."""
 import json
+from decimal import Decimal
 
 import numpy as np
 import pytest
@@ -87,3 +88,60 @@ def test_format_table_mentions_every_number_group():
     text = format_table(summarize(S.single(triggered=True)))
     assert 'actuator updates' in text and 'auv tau_r' in text
     assert 'actuator updates' not in format_table(summarize(S.single(triggered=False)))
+
+
+# -- compact cells at every magnitude (issue 8, point 5) ---------------------------------
+
+MAGNITUDES = [0.0, 1e-308, 5e-324, 1e-12, 9.99949e-4, 1e-3, 0.012345678, 1.0, 21.13594,
+              99999.4, 99999.96, 1e5, 123456789.0, 1e15, 1e308, 1.7976931348623157e308,
+              float('inf'), float('nan')]
+
+
+@pytest.mark.parametrize('x', MAGNITUDES + [-x for x in MAGNITUDES])
+@pytest.mark.parametrize('signed', [False, True])
+def test_format_number_is_compact_and_reads_back(x, signed):
+    from auv_sim.summary import NUMBER_WIDTH, format_number
+
+    text = format_number(x, signed=signed)
+    assert len(text) <= NUMBER_WIDTH, text
+    if not np.isfinite(x) or x == 0:
+        back = float(text)          # 'inf', '-inf', 'nan', '0'
+        assert back == x or (np.isnan(x) and np.isnan(back)), text
+    else:
+        # 4 significant digits (in decimal: 1.798e+308 is beyond the largest float)
+        assert abs(float(Decimal(text) / Decimal(x)) - 1) <= 5e-4, text
+    if signed and x > 0:
+        assert text.startswith('+')
+    if 1e-3 <= abs(x) < 1e5:
+        assert 'e' not in text
+    elif np.isfinite(x) and x != 0:
+        assert 'e' in text
+
+
+@pytest.mark.parametrize('n', [0, 7, 20001, 8640001, 10 ** 12])
+def test_format_number_counts(n):
+    from auv_sim.summary import NUMBER_WIDTH, format_number
+
+    text = format_number(n)
+    assert len(text) <= NUMBER_WIDTH
+    assert text == str(n) if n < 10 ** 9 else float(text) == pytest.approx(n, rel=5e-4)
+
+
+@pytest.mark.parametrize('x', [1e308, -1e300, 1e-300, float('inf'), float('nan'), 12345.678])
+def test_table_of_absurd_numbers_stays_narrow(x):
+    from auv_sim.summary import NUMBER_WIDTH
+
+    rec = S.formation(duration=200.0, dt=0.05)
+    s = summarize(rec)
+    for v in s['vehicles'].values():
+        v['final_error'] = [x, -x, x]
+        v['max_abs_tau'] = [x, x]
+        for st in v.get('actuator_updates', {}).values():
+            st['max_interval'] = x
+    for f in s['formation'].values():
+        f['final_error_m'] = f['mean_error_m_after_150s'] = f['max_error_m_after_150s'] = x
+    s['communication']['leader_velocity']['max_interval'] = x
+    text = format_table(s)
+    # widest row: name + 7 cells of at most NUMBER_WIDTH (or their header) + separators
+    width = 10 + 7 * (NUMBER_WIDTH + 2)
+    assert max(len(line) for line in text.splitlines()) <= width, text
