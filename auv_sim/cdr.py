@@ -1,339 +1,327 @@
-"""CDR (XCDR1, little endian) of the few standard messages the graph sends, by ``struct``.
+"""CDR (XCDR1) of the standard messages the graph sends, laid out by rosbags' typestore.
 
-The nodes publish serialized bytes (``Publisher.publish(bytes)``) and take raw
-subscriptions, because building and reading nested rclpy message objects costs far more
-than the maths of a step (an Odometry: ~11 us to serialize from Python, ~38 us to turn
-back into Python objects; packing it here: ~1 us). The bytes deserialize
-with ``rclpy.serialization`` to exactly the standard message (tested in test_cdr; they
-differ from rclpy's own serialization only in padding, which rclpy leaves
-uninitialised), so any ROS 2 tool reads them as usual. No rclpy import.
+The nodes publish serialized bytes and take raw subscriptions: building and reading nested
+message objects costs more than the maths of a step. The typestore alone would too
+(bench/bench_cdr.py, us per message, one run on this 2-core machine):
 
-Encoders take the step stamp as (sec, nanosec) and the values; constant parts (frame ids,
-names) are laid out once per encoder. Decoders accept either endianness and any string
-lengths.
+    ============  ==========  ==========  ===========  ===========
+    message       encode fast  typestore  decode fast  typestore
+    ============  ==========  ==========  ===========  ===========
+    FIGURES
+    ============  ==========  ==========  ===========  ===========
+
+and the graph sends ~20 messages a step and reads ~40 at ~1 ms of wall time a step. So each
+codec asks the typestore once for the layout: it serializes a template message with every
+variable field (stamp, the doubles) set to a distinct sentinel, and the sentinels' places
+give one ``struct`` format for the whole message (a sequence count: the first byte that
+changes when the sequence grows). Encoding is then one ``struct`` call; decoding is one when
+a little-endian message has the cached length and the cached constant bytes between the
+stamp and the next field (frame ids, names, counts); any other message is parsed by the
+typestore and, if little-endian, teaches the layout. No rclpy import.
 """
 from __future__ import annotations
 
 import struct
 
-ENCAPSULATION_LE = b'\x00\x01\x00\x00'
+import numpy as np
+from rosbags.interfaces import Nodetype
+
+ODOM, POSE, WRENCH, CLOCK = ('nav_msgs/msg/Odometry', 'geometry_msgs/msg/PoseStamped',
+                             'geometry_msgs/msg/WrenchStamped', 'rosgraph_msgs/msg/Clock')
+JOINTS, REF = 'sensor_msgs/msg/JointState', 'trajectory_msgs/msg/MultiDOFJointTrajectory'
+STAMP = ('header.stamp.sec', 'header.stamp.nanosec')
 
 
-class _Layout:
-    """Build the constant byte runs of a message with CDR alignment (relative to byte 4)."""
-
-    def __init__(self, pos: int = 0) -> None:
-        self.pos = pos          # relative to the end of the encapsulation header
-        self.out = bytearray()
-
-    def align(self, n: int) -> None:
-        r = self.pos % n
-        if r:
-            self.out += b'\x00' * (n - r)
-            self.pos += n - r
-
-    def u32(self, v: int) -> None:
-        self.align(4)
-        self.out += struct.pack('<I', v)
-        self.pos += 4
-
-    def string(self, s: str) -> None:
-        b = s.encode() + b'\x00'
-        self.u32(len(b))
-        self.out += b
-        self.pos += len(b)
-
-    def take(self) -> bytes:
-        b = bytes(self.out)
-        self.out = bytearray()
-        return b
+def _f(base: str, names: str) -> tuple:
+    return tuple(f'{base}.{n}' for n in names)
 
 
-_STAMP = struct.Struct('<4siI')
+_P, _T = 'points.0.', 'points.0.transforms.0.'
+#: Field paths (``a.b``; ``0`` indexes a sequence) the encoders take, in byte order.
+ODOM_PACK = (STAMP + _f('pose.pose.position', 'xy') + _f('pose.pose.orientation', 'zw')
+             + _f('twist.twist.linear', 'xy') + ('twist.twist.angular.z',))
+POSE_PACK = STAMP + _f('pose.position', 'xy') + _f('pose.orientation', 'zw')
+WRENCH_PACK = STAMP + _f('wrench.force', 'xyz') + _f('wrench.torque', 'xyz')
+REF_PACK = (STAMP + _f(_T + 'translation', 'xy') + _f(_T + 'rotation', 'zw')
+            + sum((_f(f'{_P}{s}.0.linear', 'xy') + (f'{_P}{s}.0.angular.z',)
+                   for s in ('velocities', 'accelerations')), ()))
+
+
+def _store():
+    from auv_sim.bag import typestore
+    return typestore()
+
+
+def _get(msg, path: str):
+    for key in path.split('.'):
+        msg = msg[int(key)] if key.isdigit() else getattr(msg, key)
+    return msg
+
+
+def _set(msg, path: str, value) -> None:
+    head, _, key = path.rpartition('.')
+    obj = _get(msg, head) if head else msg
+    if isinstance(obj, np.ndarray) and not obj.flags.writeable:   # deserialized: a view
+        obj = obj.copy()
+        _set(msg, head, obj)
+    if key.isdigit():
+        obj[int(key)] = value
+    else:
+        setattr(obj, key, value)
+
+
+def _new(typename: str, **given):
+    """A typestore message with the ``given`` fields, the others zero or empty."""
+    for name, (kind, arg) in _store().fielddefs[typename][1]:
+        if name not in given and kind == Nodetype.NAME:
+            given[name] = _new(arg)
+        elif name not in given and kind == Nodetype.BASE:
+            given[name] = '' if arg[0] == 'string' else 0
+        elif name not in given:   # ARRAY (fixed length) or SEQUENCE (empty)
+            (ekind, earg), n = arg
+            n *= kind == Nodetype.ARRAY
+            given[name] = (np.zeros(n, earg[0]) if ekind == Nodetype.BASE and earg[0] != 'string'
+                           else [_new(earg) if ekind == Nodetype.NAME else '' for _ in range(n)])
+    return _store().types[typename](**given)
+
+
+def _layout(msg, typename: str, paths) -> tuple[bytes, list] | None:
+    """(little-endian CDR of ``msg`` with each field at ``paths`` set to a sentinel,
+    [(offset, struct code)] of those fields); None if one is not found once. Changes ``msg``."""
+    store, fields, tags = _store(), [], []
+    for k, path in enumerate(paths):
+        desc = (Nodetype.NAME, typename)
+        for key in path.split('.'):
+            desc = desc[1][0] if key.isdigit() else dict(store.fielddefs[desc[1]][1])[key]
+        code = 'I' if desc[0] == Nodetype.SEQUENCE else np.dtype(desc[1][0]).char
+        tag = bytes((k % 256, 0xA5, 0x5A, 0xC3, 0x96, 0x69, 0xF1, 0x3C))[:struct.calcsize(code)]
+        if desc[0] != Nodetype.SEQUENCE:
+            _set(msg, path, struct.unpack('<' + code, tag)[0])
+        tags.append((path, code, None if desc[0] == Nodetype.SEQUENCE else tag))
+    raw = bytes(store.serialize_cdr(msg, typename, little_endian=True))
+    for path, code, tag in tags:
+        if tag is None:   # a count: the first byte that changes with one element more
+            seq = _get(msg, path)
+            _set(msg, path, np.concatenate([seq, seq[:1]]) if isinstance(seq, np.ndarray)
+                 else [*seq, *seq[:1]])
+            more = bytes(store.serialize_cdr(msg, typename, little_endian=True))
+            _set(msg, path, seq)
+            off = next((i for i, (a, b) in enumerate(zip(raw, more)) if a != b), -1)
+        else:
+            off = raw.find(tag) if raw.count(tag) == 1 else -1
+        if off < 4 or (off - 4) % struct.calcsize(code):
+            return None
+        fields.append((off, code))
+    return raw, fields
 
 
 class Encoder:
-    """Base: ``ENC + stamp + const + dynamic``; subclasses define :meth:`pack`."""
+    """``pack(*values)``: the CDR of the template ``msg`` with the fields at ``paths`` (in
+    byte order) set to ``values``, by one ``struct`` call."""
 
-    def _stamp(self, sec: int, nsec: int) -> bytes:
-        return _STAMP.pack(ENCAPSULATION_LE, sec, nsec)
+    def __init__(self, msg, typename: str, paths) -> None:
+        raw, fields = _layout(msg, typename, paths)
+        fmt, consts, slots, pos = '<', [], [], 0   # slot: constant run i >= 0, value ~k < 0
+        for k, (off, code) in enumerate([*fields, (len(raw), '')]):
+            if off < pos:
+                raise ValueError(f'{typename}: fields {paths} not in byte order')
+            gap = raw[pos:off]
+            if gap.strip(b'\0'):
+                fmt += f'{len(gap)}s'
+                slots.append(len(consts))
+                consts.append(gap)
+            elif gap:
+                fmt += f'{len(gap)}x'
+            if code:
+                fmt += code
+                slots.append(~k)
+            pos = off + (struct.calcsize(code) if code else 0)
+        # one call with the constant runs as globals: half the time of building the arguments
+        params = ', '.join(f'v{k}' for k in range(len(fields)))
+        args = ', '.join(f'c{s}' if s >= 0 else f'v{~s}' for s in slots)
+        self.pack = eval(f'lambda {params}: pk({args})', {  # noqa: S307 (our own text)
+            'pk': struct.Struct(fmt).pack, **{f'c{i}': c for i, c in enumerate(consts)}})
+
+
+def _header(frame_id: str):
+    return _new('std_msgs/msg/Header', frame_id=frame_id)
 
 
 class OdometryEncoder(Encoder):
-    """nav_msgs/Odometry: pose (x, y, yaw quaternion), body twist (u, v, r), zero covariance."""
+    """nav_msgs/Odometry: ``pack(sec, nsec, x, y, qz, qw, u, v, r)``, the rest zero."""
 
     def __init__(self, frame_id: str, child_frame_id: str) -> None:
-        lay = _Layout(8)
-        lay.string(frame_id)
-        lay.string(child_frame_id)
-        lay.align(8)
-        self.const = lay.take()
-        self.body = struct.Struct('<7d288x6d288x')
-
-    def pack(self, sec, nsec, x, y, qz, qw, u, v, r) -> bytes:
-        return b''.join((self._stamp(sec, nsec), self.const,
-                         self.body.pack(x, y, 0.0, 0.0, 0.0, qz, qw, u, v, 0.0, 0.0, 0.0, r)))
+        super().__init__(_new(ODOM, header=_header(frame_id), child_frame_id=child_frame_id),
+                         ODOM, ODOM_PACK)
 
 
 class PoseStampedEncoder(Encoder):
-    def __init__(self, frame_id: str) -> None:
-        lay = _Layout(8)
-        lay.string(frame_id)
-        lay.align(8)
-        self.const = lay.take()
-        self.body = struct.Struct('<7d')
+    """geometry_msgs/PoseStamped: ``pack(sec, nsec, x, y, qz, qw)``."""
 
-    def pack(self, sec, nsec, x, y, qz, qw) -> bytes:
-        return b''.join((self._stamp(sec, nsec), self.const,
-                         self.body.pack(x, y, 0.0, 0.0, 0.0, qz, qw)))
+    def __init__(self, frame_id: str) -> None:
+        super().__init__(_new(POSE, header=_header(frame_id)), POSE, POSE_PACK)
 
 
 class Vector6StampedEncoder(Encoder):
-    """geometry_msgs/WrenchStamped or TwistStamped: header + 6 doubles."""
+    """geometry_msgs/WrenchStamped, whose layout TwistStamped shares: ``pack(sec, nsec, *6)``."""
 
     def __init__(self, frame_id: str) -> None:
-        lay = _Layout(8)
-        lay.string(frame_id)
-        lay.align(8)
-        self.const = lay.take()
-        self.body = struct.Struct('<6d')
-
-    def pack(self, sec, nsec, a, b, c, d, e, f) -> bytes:
-        return b''.join((self._stamp(sec, nsec), self.const, self.body.pack(a, b, c, d, e, f)))
+        super().__init__(_new(WRENCH, header=_header(frame_id)), WRENCH, WRENCH_PACK)
 
 
 class ClockEncoder(Encoder):
-    def pack(self, sec, nsec) -> bytes:
-        return self._stamp(sec, nsec)
+    """rosgraph_msgs/Clock: ``pack(sec, nsec)``."""
+
+    def __init__(self) -> None:
+        super().__init__(_new(CLOCK), CLOCK, ('clock.sec', 'clock.nanosec'))
 
 
 class JointStateEncoder(Encoder):
-    """sensor_msgs/JointState with constant ``name`` and ``position`` only."""
+    """sensor_msgs/JointState, constant ``name``: ``pack(sec, nsec, positions)``."""
 
     def __init__(self, names, frame_id: str = '') -> None:
-        lay = _Layout(8)
-        lay.string(frame_id)
-        lay.u32(len(names))
-        for n in names:
-            lay.string(n)
-        lay.u32(len(names))
-        lay.align(8)
-        self.const = lay.take()
-        self.n = len(names)
-        # after n doubles the position is 8-aligned: velocity and effort counts (0, 0)
-        self.body = struct.Struct(f'<{self.n}dII')
-
-    def pack(self, sec, nsec, values) -> bytes:
-        return b''.join((self._stamp(sec, nsec), self.const, self.body.pack(*values, 0, 0)))
+        msg = _new(JOINTS, header=_header(frame_id), name=list(names),
+                   position=np.zeros(len(names)))
+        super().__init__(msg, JOINTS, STAMP + _f('position', map(str, range(len(names)))))
+        pack = self.pack
+        self.pack = lambda sec, nsec, values: pack(sec, nsec, *values)
 
 
 class ReferenceEncoder(Encoder):
-    """trajectory_msgs/MultiDOFJointTrajectory with one joint and one point:
-    transform (x, y, yaw quaternion), velocity (u, v, r), acceleration (udot, vdot, rdot)."""
+    """trajectory_msgs/MultiDOFJointTrajectory, one joint, one point: ``pack(sec, nsec, x, y,
+    qz, qw, u, v, r, udot, vdot, rdot)`` (transform, velocity, acceleration)."""
 
     def __init__(self, joint: str, frame_id: str = 'world') -> None:
-        lay = _Layout(8)
-        lay.string(frame_id)
-        lay.u32(1)
-        lay.string(joint)
-        lay.u32(1)        # points
-        lay.u32(1)        # transforms
-        lay.align(8)
-        self.const = lay.take()
-        # transform (7 d), velocities count (u32 at an 8-aligned pos: no pad), pad to 8,
-        # twist (6 d), accelerations count, pad, twist (6 d), time_from_start (i, I)
-        self.body = struct.Struct('<7dI4x6dI4x6diI')
-
-    def pack(self, sec, nsec, x, y, qz, qw, u, v, r, udot, vdot, rdot) -> bytes:
-        return b''.join((self._stamp(sec, nsec), self.const, self.body.pack(
-            x, y, 0.0, 0.0, 0.0, qz, qw, 1, u, v, 0.0, 0.0, 0.0, r,
-            1, udot, vdot, 0.0, 0.0, 0.0, rdot, 0, 0)))
+        twist = 'geometry_msgs/msg/Twist'
+        point = _new(REF + 'Point', transforms=[_new('geometry_msgs/msg/Transform')],
+                     velocities=[_new(twist)], accelerations=[_new(twist)])
+        super().__init__(_new(REF, header=_header(frame_id), joint_names=[joint],
+                              points=[point]), REF, REF_PACK)
 
 
 # -- decoding ---------------------------------------------------------------------------
-class Reader:
-    """Sequential XCDR1 reader (alignment relative to the byte after the header)."""
-
-    __slots__ = ('data', 'pos', 'e')
-
-    def __init__(self, data) -> None:
-        self.data = data
-        self.e = '<' if data[1] & 1 else '>'
-        self.pos = 4
-
-    def align(self, n: int) -> None:
-        r = (self.pos - 4) % n
-        if r:
-            self.pos += n - r
-
-    def u32(self) -> int:
-        self.align(4)
-        (v,) = struct.unpack_from(self.e + 'I', self.data, self.pos)
-        self.pos += 4
-        return v
-
-    def header(self) -> tuple[int, int]:
-        """(sec, nanosec) of a leading std_msgs/Header; skips its frame_id."""
-        sec, nsec = struct.unpack_from(self.e + 'iI', self.data, 4)
-        self.pos = 12
-        n = self.u32()
-        self.pos += n
-        return sec, nsec
-
-    def skip_string(self) -> None:
-        n = self.u32()
-        self.pos += n
-
-    def doubles(self, n: int) -> tuple:
-        self.align(8)
-        v = struct.unpack_from(f'{self.e}{n}d', self.data, self.pos)
-        self.pos += 8 * n
-        return v
-
-    def double_seq(self) -> tuple:
-        n = self.u32()
-        return self.doubles(n) if n else ()
-
-
 def stamp_ns(data) -> int:
     """Header stamp (or Clock) of a serialized message, ns."""
-    sec, nsec = struct.unpack_from(('<' if data[1] & 1 else '>') + 'iI', data, 4)
+    sec, nsec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
     return sec * 1_000_000_000 + nsec
+
+
+class PrefixDecoder:
+    """Decoder of one topic's ``typename`` messages -> the values at ``paths`` (or at
+    ``paths(msg)``; a sequence's path gives its length).
+
+    ``locate(data)`` is the slow parse, by the typestore (it sets ``values``); from a
+    little-endian message it caches the layout when re-serializing the message with
+    sentinels gives its length. A message of that length, little-endian, with the same bytes
+    between the stamp and the next field as the cached one, is read by one ``unpack_from``.
+    """
+
+    def __init__(self, typename: str, paths) -> None:
+        self.typename, self.paths = typename, paths
+        self.size = self.lo = self.hi = self.prefix = self.body = None
+        self.values = ()
+
+    def __call__(self, data):
+        if len(data) == self.size and data[1] == 1 and data[self.lo:self.hi] == self.prefix:
+            return self.body.unpack_from(data)
+        self.locate(data)
+        return self.values
+
+    def locate(self, data) -> None:
+        store = _store()
+        if len(data) < 4 or data[0] or data[1] > 1:
+            raise ValueError(f'{self.typename}: not plain CDR (header {bytes(data[:4])!r})')
+        d = store.get_msgdef(self.typename)
+        # not store.deserialize_cdr: it refuses the trailing bytes rclpy leaves on some messages
+        deserialize = d.deserialize_cdr_le if data[1] else d.deserialize_cdr_be
+        msg = deserialize(memoryview(data)[4:], 0, d.cls, store)[0]
+        paths = self.paths(msg) if callable(self.paths) else self.paths
+        try:
+            vals = [_get(msg, p) for p in paths]
+        except (IndexError, AttributeError) as err:
+            raise ValueError(f'{self.typename} without the field {err}') from err
+        self.values = tuple(len(v) if isinstance(v, (list, np.ndarray))
+                            else v.item() if isinstance(v, np.generic) else v for v in vals)
+        got = _layout(msg, self.typename, paths) if data[1] else None
+        if got is None or len(got[0]) != len(data):
+            return
+        fmt, pos, fields = '<', 0, got[1]
+        for off, code in fields:
+            fmt += f'{off - pos}x{code}'
+            pos = off + struct.calcsize(code)
+        run = next((i for i in range(1, len(fields)) if fields[i][0] != fields[i - 1][0]
+                    + struct.calcsize(fields[i - 1][1])), len(fields))
+        self.lo = fields[run - 1][0] + struct.calcsize(fields[run - 1][1])
+        self.hi = fields[run][0] if run < len(fields) else len(data)
+        self.prefix, self.body = bytes(data[self.lo:self.hi]), struct.Struct(fmt)
+        self.size, self.values = len(data), self.body.unpack_from(data)
+
+
+def _joint_paths(msg):
+    return STAMP + _f('position', map(str, range(len(msg.position))))
+
+
+_ODOM_ALL = (STAMP + _f('pose.pose.position', 'xyz') + _f('pose.pose.orientation', 'xyzw')
+             + _f('twist.twist.linear', 'xyz') + _f('twist.twist.angular', 'xyz'))
+_REF_ALL = STAMP + _f(_T + 'translation', 'xyz') + _f(_T + 'rotation', 'xyzw') + sum(
+    ((_P + s,) + _f(f'{_P}{s}.0.linear', 'xyz') + _f(f'{_P}{s}.0.angular', 'xyz')
+     for s in ('velocities', 'accelerations')), ())
+
+
+def odometry_decoder() -> PrefixDecoder:
+    """-> (sec, nsec, x, y, z, qx, qy, qz, qw, u, v, w, p, q, r)."""
+    return PrefixDecoder(ODOM, _ODOM_ALL)
+
+
+def pose_stamped_decoder() -> PrefixDecoder:
+    """-> (sec, nsec, x, y, z, qx, qy, qz, qw)."""
+    return PrefixDecoder(POSE, STAMP + _f('pose.position', 'xyz') + _f('pose.orientation', 'xyzw'))
+
+
+def vector6_stamped_decoder() -> PrefixDecoder:
+    """WrenchStamped / TwistStamped (one layout) -> (sec, nsec, a, b, c, d, e, f)."""
+    return PrefixDecoder(WRENCH, WRENCH_PACK)
+
+
+def joint_state_position_decoder() -> PrefixDecoder:
+    """JointState -> (sec, nsec, *position)."""
+    return PrefixDecoder(JOINTS, _joint_paths)
+
+
+def reference_decoder() -> PrefixDecoder:
+    """MultiDOFJointTrajectory, first point -> (sec, nsec, x, y, z, qx, qy, qz, qw, n_vel,
+    u, v, w, p, q, r, n_acc, udot, vdot, wdot, pdot, qdot, rdot)."""
+    return PrefixDecoder(REF, _REF_ALL)
+
+
+# one decoder per kind for whole bags, read topic by topic (the layout is learnt per topic)
+_BAG = {k: PrefixDecoder(t, p) for k, t, p in (
+    ('odom', ODOM, ODOM_PACK), ('pose', POSE, POSE_PACK), ('v6', WRENCH, WRENCH_PACK),
+    ('joints', JOINTS, _joint_paths), ('ref', REF, REF_PACK))}
 
 
 def decode_odometry(data):
     """-> (sec, nsec, x, y, qz, qw, u, v, r)."""
-    c = Reader(data)
-    sec, nsec = c.header()
-    c.skip_string()
-    px, py, _pz, _qx, _qy, qz, qw = c.doubles(7)
-    c.doubles(36)
-    u, v, _lz, _ax, _ay, r = c.doubles(6)
-    return sec, nsec, px, py, qz, qw, u, v, r
+    return _BAG['odom'](data)
 
 
 def decode_pose_stamped(data):
     """-> (sec, nsec, x, y, qz, qw)."""
-    c = Reader(data)
-    sec, nsec = c.header()
-    px, py, _pz, _qx, _qy, qz, qw = c.doubles(7)
-    return sec, nsec, px, py, qz, qw
+    return _BAG['pose'](data)
 
 
 def decode_vector6_stamped(data):
     """WrenchStamped / TwistStamped -> (sec, nsec, a, b, c, d, e, f)."""
-    c = Reader(data)
-    sec, nsec = c.header()
-    return (sec, nsec, *c.doubles(6))
+    return _BAG['v6'](data)
 
 
 def decode_joint_state_position(data):
     """-> (sec, nsec, position tuple)."""
-    c = Reader(data)
-    sec, nsec = c.header()
-    for _ in range(c.u32()):
-        c.skip_string()
-    return sec, nsec, c.double_seq()
+    sec, nsec, *position = _BAG['joints'](data)
+    return sec, nsec, tuple(position)
 
 
 def decode_reference(data):
     """First point of a MultiDOFJointTrajectory ->
     (sec, nsec, x, y, qz, qw, u, v, r, udot, vdot, rdot)."""
-    c = Reader(data)
-    sec, nsec = c.header()
-    for _ in range(c.u32()):
-        c.skip_string()
-    if c.u32() < 1:
-        raise ValueError('MultiDOFJointTrajectory without points')
-    if c.u32() < 1:
-        raise ValueError('trajectory point without transforms')
-    x, y, _z, _qx, _qy, qz, qw = c.doubles(7)   # the first joint's transform
-    if c.u32() < 1:
-        raise ValueError('trajectory point without velocities')
-    u, v, _vz, _wx, _wy, r = c.doubles(6)
-    if c.u32() < 1:
-        raise ValueError('trajectory point without accelerations')
-    udot, vdot, _az, _bx, _by, rdot = c.doubles(6)
-    return sec, nsec, x, y, qz, qw, u, v, r, udot, vdot, rdot
-
-
-# -- fast decoders for a topic whose constant prefix repeats ------------------------------
-_STAMP_LE = struct.Struct('<iI')
-
-
-class PrefixDecoder:
-    """Decoder for one topic: the first message is parsed field by field; after that, when
-    the bytes between the stamp and the body (frame ids, names, counts) are the same as
-    before, the body is unpacked at the known offset in one ``struct`` call.
-
-    ``locate(reader)`` moves a :class:`Reader` positioned after the header to the start of
-    the body; ``body(reader)`` returns the body format (after ``<``/``>``).
-    Returns ``(sec, nsec, *body values)``.
-    """
-
-    def __init__(self, locate, body_format) -> None:
-        self.locate = locate
-        self.body_format = body_format
-        self.off = None
-        self.prefix = None
-        self.body = None
-
-    def __call__(self, data):
-        off = self.off
-        # bytes 4..11 are the stamp, which changes every message; the prefix starts after
-        if off is not None and data[12:off] == self.prefix and data[1] == 1:
-            return _STAMP_LE.unpack_from(data, 4) + self.body.unpack_from(data, off)
-        r = Reader(data)
-        sec, nsec = r.header()
-        self.locate(r)
-        st = struct.Struct(r.e + self.body_format(r))
-        if r.e == '<':
-            self.off, self.prefix, self.body = r.pos, bytes(data[12:r.pos]), st
-        return (sec, nsec) + st.unpack_from(data, r.pos)
-
-
-def _align8(r: Reader) -> None:
-    r.align(8)
-
-
-def _odom_locate(r: Reader) -> None:
-    r.skip_string()
-    r.align(8)
-
-
-def odometry_decoder() -> PrefixDecoder:
-    """-> (sec, nsec, x, y, z, qx, qy, qz, qw, u, v, w, p, q, r)."""
-    return PrefixDecoder(_odom_locate, lambda r: '7d288x6d')
-
-
-def pose_stamped_decoder() -> PrefixDecoder:
-    """-> (sec, nsec, x, y, z, qx, qy, qz, qw)."""
-    return PrefixDecoder(_align8, lambda r: '7d')
-
-
-def vector6_stamped_decoder() -> PrefixDecoder:
-    """WrenchStamped / TwistStamped -> (sec, nsec, a, b, c, d, e, f)."""
-    return PrefixDecoder(_align8, lambda r: '6d')
-
-
-def joint_state_position_decoder() -> PrefixDecoder:
-    """JointState -> (sec, nsec, *position)."""
-    def locate(r):
-        for _ in range(r.u32()):
-            r.skip_string()
-        n = r.u32()
-        locate.n = n
-        r.align(8)
-    return PrefixDecoder(locate, lambda r: f'{locate.n}d')
-
-
-def reference_decoder() -> PrefixDecoder:
-    """MultiDOFJointTrajectory (one joint, one point) ->
-    (sec, nsec, x, y, z, qx, qy, qz, qw, n_vel, u, v, w, p, q, r, n_acc, udot, vdot, ..., rdot)."""
-    def locate(r):
-        for _ in range(r.u32()):
-            r.skip_string()
-        if r.u32() != 1 or r.u32() != 1:
-            raise ValueError('reference: expected one point with one transform')
-        r.align(8)
-    return PrefixDecoder(locate, lambda r: '7dI4x6dI4x6d')
+    return _BAG['ref'](data)

@@ -1,0 +1,102 @@
+"""What CDR costs per message: auv_sim.cdr's template codecs against rosbags' typestore.
+
+For each message the graph sends (the frame ids, names and sizes of formation_etc):
+encode (``Encoder.pack`` vs ``typestore.serialize_cdr`` of the message object) and decode
+(a topic's cached ``PrefixDecoder`` vs ``typestore.deserialize_cdr``), microseconds per
+message, best of ``--repeat`` runs. ``--compare FILE`` adds the same figures for another
+version of the module (e.g. ``git show HEAD~1:auv_sim/cdr.py > /tmp/old_cdr.py``) and
+checks that both encode the same bytes.
+
+Usage: ``python bench/bench_cdr.py [--repeat 5] [--number 20000] [--compare FILE]``.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import timeit
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+def _cases(cdr):
+    """(name, typename, encoder, pack args, decoder factory) of the graph's messages."""
+    from auv_sim import ros_params
+
+    status = ros_params.CONTROLLER_STATUS
+    return [
+        ('Odometry', 'nav_msgs/msg/Odometry', cdr.OdometryEncoder('world', 'follower_1/base_link'),
+         (12, 340_000_000, 1.5, -2.25, 0.29, 0.96, 0.7, -0.01, 0.002), cdr.odometry_decoder),
+        ('PoseStamped', 'geometry_msgs/msg/PoseStamped', cdr.PoseStampedEncoder('world'),
+         (12, 340_000_000, 4.0, 5.0, 0.6, 0.8), cdr.pose_stamped_decoder),
+        ('WrenchStamped', 'geometry_msgs/msg/WrenchStamped',
+         cdr.Vector6StampedEncoder('follower_1/base_link'),
+         (12, 340_000_000, 1.25, 0.0, 0.0, 0.0, 0.0, -0.5), cdr.vector6_stamped_decoder),
+        ('Clock', 'rosgraph_msgs/msg/Clock', cdr.ClockEncoder(), (12, 340_000_000), None),
+        (f'JointState ({len(status)})', 'sensor_msgs/msg/JointState',
+         cdr.JointStateEncoder(status), (12, 340_000_000, [0.5 * i for i in range(len(status))]),
+         cdr.joint_state_position_decoder),
+        ('MultiDOFJointTrajectory', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+         cdr.ReferenceEncoder('follower_1', 'world'),
+         (12, 340_000_000, 1.0, 2.0, 0.1, 0.995, 0.5, 0.01, 0.02, 0.003, 0.004, 0.005),
+         cdr.reference_decoder),
+    ]
+
+
+def _us(fn, number, repeat) -> float:
+    return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+
+
+def _figures(cdr, number, repeat):
+    """{name: (encode us, decode us, bytes)} of one cdr module."""
+    out = {}
+    for name, _, enc, args, make_decoder in _cases(cdr):
+        data = enc.pack(*args)
+        t_enc = _us(lambda: enc.pack(*args), number, repeat)
+        if make_decoder is None:
+            dec = cdr.stamp_ns
+        else:
+            dec = make_decoder()
+            dec(data)                       # the first message: slow parse, layout cached
+        t_dec = _us(lambda: dec(data), number, repeat)
+        out[name] = (t_enc, t_dec, data)
+    return out
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    p.add_argument('--repeat', type=int, default=5)
+    p.add_argument('--number', type=int, default=20000)
+    p.add_argument('--compare', type=Path, help='another version of auv_sim/cdr.py')
+    args = p.parse_args()
+    from auv_sim import cdr
+    from auv_sim.bag import typestore
+
+    store = typestore()
+    other = None
+    if args.compare:
+        spec = importlib.util.spec_from_file_location('other_cdr', args.compare)
+        other = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(other)
+    n, r = args.number, args.repeat
+    ours = _figures(cdr, n, r)
+    theirs = _figures(other, n, r) if other else {}
+    head = f'{"us per message":26s} {"encode":>7s} {"typestore":>9s} {"decode":>7s} {"typestore":>9s}'
+    print(head + ('   compare: encode decode same bytes' if other else ''))
+    for name, typename, *_ in _cases(cdr):
+        t_enc, t_dec, data = ours[name]
+        msg = store.deserialize_cdr(data, typename)
+        t_ser = _us(lambda: store.serialize_cdr(msg, typename), n // 4, r)
+        t_des = _us(lambda: store.deserialize_cdr(data, typename), n // 4, r)
+        line = f'{name:26s} {t_enc:7.2f} {t_ser:9.2f} {t_dec:7.2f} {t_des:9.2f}'
+        if other:
+            o_enc, o_dec, o_data = theirs[name]
+            line += f'   {o_enc:15.2f} {o_dec:6.2f} {str(o_data == data):>10s}'
+        print(line)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
