@@ -18,8 +18,9 @@ Two formats, chosen by the file suffix:
     One row per step k, a header line naming every column: ``k, t``, then per vehicle
     ``<name>.x, .y, .psi, .u, .v, .r, .x_d, .y_d, .psi_d, .x_e, .y_e, .psi_e,
     .tau1_continuous, .tau2_continuous, .tau1_held, .tau2_held, .tau_u_event,
-    .tau_r_event`` (events 0/1: an event since the previous row); formations add ``leader.broadcast`` (0/1) and per follower
-    ``.slot_x, .slot_y, .u_l_used, .v_l_used, .r_l_used``.
+    .tau_r_event`` (events 0/1: an event since the previous row); formations add
+    ``leader.broadcast`` (0/1) and per follower ``.slot_x, .slot_y, .u_l_used, .v_l_used,
+    .r_l_used``.
 """
 from __future__ import annotations
 
