@@ -170,3 +170,80 @@ def test_decoders_read_big_endian_and_never_cache_it():
     assert dec(bytes(body)) == (5, 20, 9.0, -1.5)
     assert dec.slow == 3
     assert dec(little) == (5, 20, 9.0, -1.5) and dec.slow == 3
+
+
+def test_a_foreign_little_endian_layout_is_learnt_once_then_read_fast():
+    """Odometry serialized by rclpy (another node's layout: other frame ids) is parsed by the
+    typestore once; its layout, learnt from the sentinel CDR of that message, then serves every
+    later message of the topic. Frame ids without padding after them: rclpy leaves padding
+    uninitialised, which would make the cached bytes differ from message to message."""
+    dec = _Counting(cdr.odometry_decoder())
+    for k in range(40):
+        odom = _odometry(k, 25_000_000 * k, 0.5 * k, -1.0, 0.6, 0.8, 0.1 * k, 0.2, -0.3,
+                         frame='map', child='vehicle_1/b')   # 4 and 12 bytes with the NUL
+        got = dec(serialization.serialize_message(odom))
+        assert got == (k, 25_000_000 * k, 0.5 * k, -1.0, 0.0, 0.0, 0.0, 0.6, 0.8, 0.1 * k,
+                       0.2, 0.0, 0.0, 0.0, -0.3)
+    assert dec.slow == 1
+    assert dec.decoder.size == len(serialization.serialize_message(odom))
+    # the layout learnt from rclpy's message reads our encoder's (same frame ids) too
+    ours = cdr.OdometryEncoder('map', 'vehicle_1/b').pack(7, 9, 1.0, 2.0, 0.0, 1.0, 3.0, 4.0, 5.0)
+    assert dec(ours)[:3] == (7, 9, 1.0) and dec.slow == 1
+    assert cdr.decode_odometry(ours) == (7, 9, 1.0, 2.0, 0.0, 1.0, 3.0, 4.0, 5.0)
+
+
+def test_reference_decoder_follows_the_sequence_counts():
+    """A point with two velocities (its own layout, the counts' places learnt by growing a
+    sequence by one element) between standard ones: each decodes to its own fields."""
+    from geometry_msgs.msg import Transform, Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint
+
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp.sec, msg.joint_names = 4, ['follower_1']
+    point = MultiDOFJointTrajectoryPoint()
+    point.transforms = [Transform()]
+    point.transforms[0].translation.x, point.transforms[0].rotation.w = 3.0, 1.0
+    point.velocities = [Twist(), Twist()]
+    point.velocities[0].linear.x, point.velocities[1].linear.x = 0.5, 9.0
+    point.accelerations = [Twist()]
+    point.accelerations[0].angular.z = -2.0
+    msg.points = [point]
+    two = serialization.serialize_message(msg)
+    ours = cdr.ReferenceEncoder('follower_1', 'world').pack(5, 0, 1.0, 2.0, 0.0, 1.0, 0.25,
+                                                            0.0, 0.0, 0.125, 0.0, 0.0)
+    dec = _Counting(cdr.reference_decoder())
+    for data in (two, two, ours, ours, two):
+        got = dec(data)
+        if data is two:
+            assert got == (4, 0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 2, 0.5, 0.0, 0.0, 0.0,
+                           0.0, 0.0, 1, 0.0, 0.0, 0.0, 0.0, 0.0, -2.0)
+        else:
+            assert (got[:3], got[9:11], got[16:18]) == ((5, 0, 1.0), (1, 0.25), (1, 0.125))
+    assert dec.slow == 3    # each layout is learnt once, the second message is read fast
+
+
+def test_reference_decoder_without_a_velocity_says_so():
+    msg = MultiDOFJointTrajectory()
+    msg.joint_names = ['follower_1']
+    from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint
+    from geometry_msgs.msg import Transform
+
+    point = MultiDOFJointTrajectoryPoint()
+    point.transforms = [Transform()]
+    msg.points = [point]
+    with pytest.raises(ValueError, match=r'MultiDOFJointTrajectory without points\.0\.velocities\.0'):
+        cdr.reference_decoder()(serialization.serialize_message(msg))
+    with pytest.raises(ValueError, match='not plain CDR'):
+        cdr.odometry_decoder()(b'\x00\x03\x00\x00' + bytes(704))
+
+
+def test_vector6_encoder_is_a_twist_stamped_too():
+    from geometry_msgs.msg import TwistStamped
+
+    twist = TwistStamped()
+    twist.header.stamp.sec, twist.header.frame_id = 8, 'leader/base_link'
+    twist.twist.linear.x, twist.twist.linear.y, twist.twist.angular.z = 0.5, -0.25, 0.125
+    data = cdr.Vector6StampedEncoder('leader/base_link').pack(8, 0, 0.5, -0.25, 0, 0, 0, 0.125)
+    _same(data, twist)
+    assert cdr.decode_vector6_stamped(serialization.serialize_message(twist)) == (
+        8, 0, 0.5, -0.25, 0.0, 0.0, 0.0, 0.125)
