@@ -1,27 +1,33 @@
 """CDR (XCDR1) of the standard messages the graph sends, laid out by rosbags' typestore.
 
-The nodes publish serialized bytes and take raw subscriptions; the graph sends ~20 messages
-a step and reads ~40, at ~1 ms of wall time a step. The typestore alone would cost it far
-more than that (bench/bench_cdr.py, us per message, one run on this 2-core machine):
+The nodes publish serialized bytes and take raw subscriptions. The graph sends ~20 messages
+a step and reads ~40 at ~1 ms of wall time a step, so the typestore on every message would
+cost it dearly (``bench/bench_cdr.py``, us per message, one run, machine loaded):
 
-    ==================  =====  =========  =====  =========
-    message             pack   typestore  read   typestore
-    ==================  =====  =========  =====  =========
-    FIGURES
-    ==================  =====  =========  =====  =========
+    =======================  ========  =========  ========  ===========
+    message                  our pack  serialize  our read  deserialize
+    =======================  ========  =========  ========  ===========
+    Odometry                 0.22      6.85       0.41      11.35
+    PoseStamped              0.15      3.69       0.33      5.12
+    WrenchStamped            0.16      2.41       0.32      3.67
+    Clock (read: stamp_ns)   0.10      0.83       0.17      1.18
+    JointState (15 names)    0.41      11.44      0.45      14.18
+    MultiDOFJointTrajectory  0.21      7.42       0.50      21.52
+    =======================  ========  =========  ========  ===========
 
-So each codec asks the typestore only for the layout: it serializes a template message with
-each variable field (stamp, doubles) set to a distinct sentinel; where the sentinels land
-gives one ``struct`` format for the whole message (a sequence count: the first byte that
-changes with one element more). Encoding is one ``struct`` call; decoding too, for a
+So a codec asks the typestore only for the layout: it serializes a message with each
+variable field (stamp, doubles) set to a distinct sentinel, and where the sentinels land
+gives one ``struct`` format for the whole message (a sequence's count: the first byte that
+changes with one element more). Encoding is then one ``struct`` call; decoding too, for a
 little-endian message of the cached length with the cached bytes between the stamp and the
-next field (frame ids, names, counts); any other is parsed by the typestore and, if
-little-endian, teaches its layout. Paths name fields: ``points.0.velocities.0.linear.x``.
+next field (frame ids, names, counts). Any other message is parsed by the typestore and, if
+little-endian, teaches its layout. Fields are named by paths: ``points.0.velocities``.
 """
 from __future__ import annotations
 
 import struct
 from functools import partial
+from operator import itemgetter
 
 import numpy as np
 from rosbags.interfaces import Nodetype
@@ -32,25 +38,42 @@ ODOM, POSE, WRENCH = ('nav_msgs/msg/Odometry', 'geometry_msgs/msg/PoseStamped',
                       'geometry_msgs/msg/WrenchStamped')   # TwistStamped: the same layout
 CLOCK, JOINTS = 'rosgraph_msgs/msg/Clock', 'sensor_msgs/msg/JointState'
 REF = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
-STAMP = ('header.stamp.sec', 'header.stamp.nanosec')
 
 
-def _f(base: str, names) -> tuple:
-    return tuple(f'{base}.{n}' for n in names)
+def _paths(spec: str) -> tuple:
+    """``'a.{x,y} b'`` -> ``('a.x', 'a.y', 'b')``."""
+    out = []
+    for word in spec.split():
+        head, brace, names = word.partition('{')
+        out += [head + n for n in names.rstrip('}').split(',')] if brace else [word]
+    return tuple(out)
 
 
-_T, _V, _A = (f'points.0.{s}' for s in ('transforms.0', 'velocities', 'accelerations'))
-ODOM_PACK = (STAMP + _f('pose.pose.position', 'xy') + _f('pose.pose.orientation', 'zw')
-             + _f('twist.twist.linear', 'xy') + ('twist.twist.angular.z',))
-ODOM_ALL = STAMP + sum((_f(f'{p}.{q}', c) for p, q, c in (
-    ('pose.pose', 'position', 'xyz'), ('pose.pose', 'orientation', 'xyzw'),
-    ('twist.twist', 'linear', 'xyz'), ('twist.twist', 'angular', 'xyz'))), ())
-POSE_PACK = STAMP + _f('pose.position', 'xy') + _f('pose.orientation', 'zw')
-WRENCH_PACK = STAMP + _f('wrench.force', 'xyz') + _f('wrench.torque', 'xyz')
-REF_PACK = STAMP + _f(f'{_T}.translation', 'xy') + _f(f'{_T}.rotation', 'zw') + sum(
-    (_f(f'{s}.0.linear', 'xy') + (f'{s}.0.angular.z',) for s in (_V, _A)), ())
-REF_ALL = STAMP + _f(f'{_T}.translation', 'xyz') + _f(f'{_T}.rotation', 'xyzw') + sum(
-    ((s,) + _f(f'{s}.0.linear', 'xyz') + _f(f'{s}.0.angular', 'xyz') for s in (_V, _A)), ())
+STAMP = 'header.stamp.{sec,nanosec} '
+ODOM_PACK = _paths(STAMP + 'pose.pose.position.{x,y} pose.pose.orientation.{z,w} '
+                   'twist.twist.linear.{x,y} twist.twist.angular.z')
+ODOM_ALL = _paths(STAMP + 'pose.pose.position.{x,y,z} pose.pose.orientation.{x,y,z,w} '
+                  'twist.twist.linear.{x,y,z} twist.twist.angular.{x,y,z}')
+POSE_PACK = _paths(STAMP + 'pose.position.{x,y} pose.orientation.{z,w}')
+WRENCH_PACK = _paths(STAMP + 'wrench.force.{x,y,z} wrench.torque.{x,y,z}')
+REF_PACK = _paths(STAMP + 'points.0.transforms.0.translation.{x,y} '
+                  'points.0.transforms.0.rotation.{z,w} '
+                  'points.0.velocities.0.linear.{x,y} points.0.velocities.0.angular.z '
+                  'points.0.accelerations.0.linear.{x,y} points.0.accelerations.0.angular.z')
+REF_ALL = _paths(STAMP + 'points.0.transforms.0.translation.{x,y,z} '
+                 'points.0.transforms.0.rotation.{x,y,z,w} points.0.velocities '
+                 'points.0.velocities.0.linear.{x,y,z} points.0.velocities.0.angular.{x,y,z} '
+                 'points.0.accelerations points.0.accelerations.0.linear.{x,y,z} '
+                 'points.0.accelerations.0.angular.{x,y,z}')
+
+
+def _joint_paths(n: int) -> tuple:
+    return _paths(STAMP) + tuple(f'position.{i}' for i in range(n))
+
+
+def _positions(msg) -> tuple:
+    """The paths a JointState decoder reads: the stamp and all positions."""
+    return _joint_paths(len(msg.position))
 
 
 def _at(msg, path: str, *value):
@@ -67,6 +90,8 @@ def _at(msg, path: str, *value):
 
 def _new(typename: str, given=()):
     """A typestore message: the ``given`` {path: value}, other numbers 0, sequences empty."""
+    store = bag.typestore()
+
     def zero(kind, arg):
         if kind == Nodetype.NAME:
             return _new(arg)
@@ -76,7 +101,6 @@ def _new(typename: str, given=()):
         n *= kind == Nodetype.ARRAY
         base = ekind == Nodetype.BASE and earg[0] != 'string'
         return np.zeros(n, earg[0]) if base else [zero(ekind, earg) for _ in range(n)]
-    store = bag.typestore()
     msg = store.types[typename](*(zero(*desc) for _, desc in store.fielddefs[typename][1]))
     for path, value in dict(given).items():
         _at(msg, path, value)
@@ -84,33 +108,34 @@ def _new(typename: str, given=()):
 
 
 def _layout(msg, typename: str, paths):
-    """(LE CDR of ``msg`` with its fields at ``paths`` set to sentinels, their [(offset, struct
-    code)]); None if one is not found once, in order. Changes ``msg``."""
-    store, fields, found = bag.typestore(), [], []
+    """(LE CDR of ``msg`` with its fields at ``paths`` set to sentinels, [(offset, struct
+    code)] of those fields), or None if one is not found once, in order. Changes ``msg``."""
+    store, todo, fields = bag.typestore(), [], []
     for k, path in enumerate(paths):
         desc = (Nodetype.NAME, typename)
         for key in path.split('.'):
             desc = desc[1][0] if key.isdigit() else dict(store.fielddefs[desc[1]][1])[key]
-        code = 'I' if desc[0] == Nodetype.SEQUENCE else np.dtype(desc[1][0]).char
+        count = desc[0] == Nodetype.SEQUENCE
+        code = 'I' if count else np.dtype(desc[1][0]).char
         tag = bytes((k % 256, 0xA5, 0x5A, 0xC3, 0x96, 0x69, 0xF1, 0x3C))[:struct.calcsize(code)]
-        if desc[0] != Nodetype.SEQUENCE:
+        if not count:
             _at(msg, path, struct.unpack('<' + code, tag)[0])
-        fields.append((path, code, desc[0] != Nodetype.SEQUENCE and tag))
+        todo.append((path, code, not count and tag))
     raw = bytes(store.serialize_cdr(msg, typename, little_endian=True))
-    for path, code, tag in fields:
+    for path, code, tag in todo:
         if tag:
             off = raw.find(tag) if raw.count(tag) == 1 else -1
         else:
             seq = _at(msg, path)
             _at(msg, path, np.append(seq, seq[:1]) if isinstance(seq, np.ndarray)
-                 else seq + seq[:1])
+                else seq + seq[:1])
             more = bytes(store.serialize_cdr(msg, typename, little_endian=True))
             _at(msg, path, seq)
             off = next((i for i, (a, b) in enumerate(zip(raw, more)) if a != b), -1)
-        if off < (found[-1][0] + struct.calcsize(found[-1][1]) if found else 4):
+        if off < (fields[-1][0] + struct.calcsize(fields[-1][1]) if fields else 4):
             return None
-        found.append((off, code))
-    return raw, found
+        fields.append((off, code))
+    return raw, fields
 
 
 def _format(raw: bytes, fields, consts=None) -> tuple[str, list]:
@@ -131,18 +156,17 @@ def _format(raw: bytes, fields, consts=None) -> tuple[str, list]:
 
 
 class Encoder:
-    """``pack(*values)``: the CDR of the typestore message ``typename`` built by :func:`_new`
-    from ``given``, with its fields at ``paths`` (in byte order) set to ``values``."""
+    """``pack(*values)``: CDR of the message ``_new(typename, given)`` with its fields at
+    ``paths`` (in byte order) set to ``values``, by one ``struct`` call."""
 
     def __init__(self, typename: str, paths, given=()) -> None:
-        got = _layout(_new(typename, given), typename, paths)
-        if got is None:
+        layout = _layout(_new(typename, given), typename, paths)
+        if layout is None:
             raise ValueError(f'{typename}: fields {paths} not found in byte order')
-        raw, fields = got
         consts = []
-        fmt, names = _format(raw, [*fields, (len(raw), '')], consts)
-        # one call with the constant runs as globals: half the time of building a tuple
-        self.pack = eval(f'lambda {", ".join(f"v{k}" for k in range(len(fields)))}: '  # noqa: S307
+        fmt, names = _format(layout[0], [*layout[1], (len(layout[0]), '')], consts)
+        # the constant runs as globals of the call: half the time of building a tuple
+        self.pack = eval(f'lambda {", ".join(f"v{k}" for k in range(len(paths)))}: '  # noqa: S307
                          f'pk({", ".join(names)})', {'pk': struct.Struct(fmt).pack,
                                                      **{f'c{i}': c for i, c in enumerate(consts)}})
 
@@ -173,9 +197,9 @@ class ClockEncoder(Encoder):
 
 
 class JointStateEncoder(Encoder):
-    """sensor_msgs/JointState with ``names`` and positions: ``pack(sec, nsec, positions)``."""
+    """sensor_msgs/JointState of ``names`` and positions: ``pack(sec, nsec, positions)``."""
     def __init__(self, names, frame_id: str = '') -> None:
-        super().__init__(JOINTS, STAMP + _f('position', map(str, range(len(names)))), {
+        super().__init__(JOINTS, _joint_paths(len(names)), {
             'header.frame_id': frame_id, 'name': list(names), 'position': np.zeros(len(names))})
         pack = self.pack
         self.pack = lambda sec, nsec, values: pack(sec, nsec, *values)
@@ -199,17 +223,20 @@ def stamp_ns(data) -> int:
 
 
 class PrefixDecoder:
-    """One topic's ``typename`` messages -> the values at ``paths`` (or ``paths(msg)``, stamp
+    """One topic's ``typename`` messages -> the values at ``paths`` (or ``paths(msg)``; stamp
     first; a sequence's path gives its length). ``locate(data)`` is the slow parse, by the
-    typestore: it sets ``values`` and caches a little-endian message's layout (when the
-    sentinel CDR has its length) for the one-``struct`` reads of :class:`PrefixDecoder`."""
+    typestore: it sets ``values`` and, from a little-endian message whose sentinel CDR has its
+    length, caches the layout for the one-``struct`` reads."""
 
     def __init__(self, typename: str, paths) -> None:
         self.typename, self.paths, self.size, self.values = typename, paths, None, ()
 
     def __call__(self, data):
         if len(data) == self.size and data[1] == 1 and data[12:self.hi] == self.prefix:
-            return self.body.unpack_from(data)
+            values = self.body.unpack_from(data)
+            # counts after the prefix move what follows (same length: 2+1 vs 1+2 elements)
+            if self.counts is None or self.counts(values) == self.counted:
+                return values
         self.locate(data)
         return self.values
 
@@ -217,52 +244,50 @@ class PrefixDecoder:
         store, d = bag.typestore(), bag.typestore().get_msgdef(self.typename)
         if len(data) < 4 or data[0] or data[1] > 1:
             raise ValueError(f'{self.typename}: not plain CDR (header {bytes(data[:4])!r})')
-        # not store.deserialize_cdr: it refuses the trailing bytes rclpy leaves on some
-        # messages; a copy, so that arrays are writable for the sentinels
+        # not store.deserialize_cdr: it refuses the trailing bytes rclpy leaves after some
+        # messages. A copy of the bytes: the arrays of the message must take the sentinels.
         deserialize = d.deserialize_cdr_le if data[1] else d.deserialize_cdr_be
         msg = deserialize(memoryview(bytearray(data))[4:], 0, d.cls, store)[0]
-        paths = self.paths(msg) if callable(self.paths) else self.paths
-        values = []
+        paths, values = self.paths(msg) if callable(self.paths) else self.paths, []
         for path in paths:
             try:
                 values.append(_at(msg, path))
             except (IndexError, AttributeError) as err:
                 raise ValueError(f'{self.typename} without {path} ({err})') from err
-        self.values = tuple(len(v) if isinstance(v, (list, np.ndarray)) else v for v in values)
+        counts = [i for i, v in enumerate(values) if isinstance(v, (list, np.ndarray))]
+        self.values = tuple(len(v) if i in counts else v for i, v in enumerate(values))
         raw, fields = (_layout(msg, self.typename, paths) if data[1] else None) or (b'', ())
         if len(raw) == len(data):
+            self.counts = itemgetter(*counts) if counts else None
+            self.counted = self.counts and self.counts(self.values)
+            self.body = struct.Struct(_format(raw, fields)[0])
             self.hi = fields[2][0] if len(fields) > 2 else len(data)
             self.prefix, self.size = bytes(data[12:self.hi]), len(data)
-            self.body = struct.Struct(_format(raw, fields)[0])
             self.values = self.body.unpack_from(data)
-
-
-def _joint_paths(msg) -> tuple:
-    return STAMP + _f('position', map(str, range(len(msg.position))))
 
 
 #: -> (sec, nsec, x, y, z, qx, qy, qz, qw, u, v, w, p, q, r)
 odometry_decoder = partial(PrefixDecoder, ODOM, ODOM_ALL)
 #: -> (sec, nsec, x, y, z, qx, qy, qz, qw)
-pose_stamped_decoder = partial(PrefixDecoder, POSE, STAMP + _f('pose.position', 'xyz')
-                               + _f('pose.orientation', 'xyzw'))
+pose_stamped_decoder = partial(PrefixDecoder, POSE, _paths(
+    STAMP + 'pose.position.{x,y,z} pose.orientation.{x,y,z,w}'))
 #: WrenchStamped / TwistStamped -> (sec, nsec, a, b, c, d, e, f)
 vector6_stamped_decoder = partial(PrefixDecoder, WRENCH, WRENCH_PACK)
 #: JointState -> (sec, nsec, *position)
-joint_state_position_decoder = partial(PrefixDecoder, JOINTS, _joint_paths)
+joint_state_position_decoder = partial(PrefixDecoder, JOINTS, _positions)
 #: MultiDOFJointTrajectory, first point -> (sec, nsec, x, y, z, qx, qy, qz, qw, n_vel, u, v,
 #: w, p, q, r, n_acc, udot, vdot, wdot, pdot, qdot, rdot)
 reference_decoder = partial(PrefixDecoder, REF, REF_ALL)
-# For whole bags, read topic by topic (a layout is learnt once a topic).
+# For whole bags, read topic by topic: a layout is learnt once a topic.
 #: -> (sec, nsec, x, y, qz, qw, u, v, r)
 decode_odometry = PrefixDecoder(ODOM, ODOM_PACK).__call__
 #: -> (sec, nsec, x, y, qz, qw)
 decode_pose_stamped = PrefixDecoder(POSE, POSE_PACK).__call__
 #: WrenchStamped / TwistStamped -> (sec, nsec, a, b, c, d, e, f)
 decode_vector6_stamped = PrefixDecoder(WRENCH, WRENCH_PACK).__call__
-#: -> (sec, nsec, x, y, qz, qw, u, v, r, udot, vdot, rdot), of the first point
+#: -> (sec, nsec, x, y, qz, qw, u, v, r, udot, vdot, rdot) of the first point
 decode_reference = PrefixDecoder(REF, REF_PACK).__call__
-_JOINTS = PrefixDecoder(JOINTS, _joint_paths)
+_JOINTS = PrefixDecoder(JOINTS, _positions)
 
 
 def decode_joint_state_position(data):

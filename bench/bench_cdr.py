@@ -3,7 +3,7 @@
 For each message the graph sends (the frame ids, names and sizes of formation_etc):
 encode (``Encoder.pack`` vs ``typestore.serialize_cdr`` of the message object) and decode
 (a topic's cached ``PrefixDecoder`` vs ``typestore.deserialize_cdr``), microseconds per
-message, best of ``--repeat`` runs. ``--compare FILE`` adds the same figures for another
+message, best of ``--repeat`` runs taken in turn. ``--compare FILE`` adds the same figures for another
 version of the module (e.g. ``git show HEAD~1:auv_sim/cdr.py > /tmp/old_cdr.py``) and
 checks that both encode the same bytes.
 
@@ -45,24 +45,26 @@ def _cases(cdr):
     ]
 
 
-def _us(fn, number, repeat) -> float:
-    return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
-
-
-def _figures(cdr, number, repeat):
-    """{name: (encode us, decode us, bytes)} of one cdr module."""
-    out = {}
-    for name, _, enc, args, make_decoder in _cases(cdr):
+def _codecs(cdr):
+    """[(encode, decode)] thunks of one cdr module, in :func:`_cases` order, and the bytes."""
+    out = []
+    for _, _, enc, args, make_decoder in _cases(cdr):
         data = enc.pack(*args)
-        t_enc = _us(lambda: enc.pack(*args), number, repeat)
-        if make_decoder is None:
-            dec = cdr.stamp_ns
-        else:
-            dec = make_decoder()
-            dec(data)                       # the first message: slow parse, layout cached
-        t_dec = _us(lambda: dec(data), number, repeat)
-        out[name] = (t_enc, t_dec, data)
+        dec = cdr.stamp_ns if make_decoder is None else make_decoder()
+        dec(data)                           # the first message: slow parse, layout cached
+        out.append(((lambda enc=enc, args=args: enc.pack(*args)),
+                    (lambda dec=dec, data=data: dec(data)), data))
     return out
+
+
+def _best(fns, number, repeat) -> list[float]:
+    """us per call of each of ``fns``, best of ``repeat``, measured in turn (this machine
+    drifts: alternating keeps the comparison fair)."""
+    best = [float('inf')] * len(fns)
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            best[i] = min(best[i], timeit.timeit(fn, number=number) / number * 1e6)
+    return best
 
 
 def main() -> int:
@@ -81,20 +83,20 @@ def main() -> int:
         other = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(other)
     n, r = args.number, args.repeat
-    ours = _figures(cdr, n, r)
-    theirs = _figures(other, n, r) if other else {}
+    ours = _codecs(cdr)
+    theirs = _codecs(other) if other else [(None, None, None)] * len(ours)
     head = f'{"us per message":26s} {"encode":>7s} {"typestore":>9s} {"decode":>7s} {"typestore":>9s}'
     print(head + ('   compare: encode decode same bytes' if other else ''))
-    for name, typename, *_ in _cases(cdr):
-        t_enc, t_dec, data = ours[name]
+    for (name, typename, *_), (enc, dec, data), (o_enc, o_dec, o_data) in zip(
+            _cases(cdr), ours, theirs):
         msg = store.deserialize_cdr(data, typename)
-        t_ser = _us(lambda: store.serialize_cdr(msg, typename), n // 4, r)
-        t_des = _us(lambda: store.deserialize_cdr(data, typename), n // 4, r)
-        line = f'{name:26s} {t_enc:7.2f} {t_ser:9.2f} {t_dec:7.2f} {t_des:9.2f}'
+        fns = [enc, dec, lambda: store.serialize_cdr(msg, typename),
+               lambda: store.deserialize_cdr(data, typename)] + ([o_enc, o_dec] if other else [])
+        t = _best(fns, n, r)
+        line = f'{name:26s} {t[0]:7.2f} {t[2]:9.2f} {t[1]:7.2f} {t[3]:9.2f}'
         if other:
-            o_enc, o_dec, o_data = theirs[name]
-            line += f'   {o_enc:15.2f} {o_dec:6.2f} {str(o_data == data):>10s}'
-        print(line)
+            line += f'   {t[4]:15.2f} {t[5]:6.2f} {str(o_data == data):>10s}'
+        print(line, flush=True)
     return 0
 
 

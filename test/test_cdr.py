@@ -247,3 +247,29 @@ def test_vector6_encoder_is_a_twist_stamped_too():
     _same(data, twist)
     assert cdr.decode_vector6_stamped(serialization.serialize_message(twist)) == (
         8, 0, 0.5, -0.25, 0.0, 0.0, 0.0, 0.125)
+
+
+def test_reference_decoder_checks_the_counts_of_a_cached_layout():
+    """Two velocities and one acceleration, then one and two: the same length and the same
+    bytes before the transform, but the acceleration elsewhere."""
+    from geometry_msgs.msg import Transform, Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint
+
+    def reference(n_vel, n_acc):
+        msg = MultiDOFJointTrajectory()
+        msg.joint_names = ['follower_1']
+        point = MultiDOFJointTrajectoryPoint()
+        point.transforms = [Transform()]
+        point.velocities = [Twist() for _ in range(n_vel)]
+        point.accelerations = [Twist() for _ in range(n_acc)]
+        point.velocities[0].linear.x, point.accelerations[0].angular.z = float(n_vel), 10.0 * n_acc
+        msg.points = [point]
+        return serialization.serialize_message(msg)
+
+    a, b = reference(2, 1), reference(1, 2)
+    assert len(a) == len(b) and a[12:48] == b[12:48]
+    dec = _Counting(cdr.reference_decoder())
+    for data, n_vel, n_acc in ((a, 2, 1), (a, 2, 1), (b, 1, 2), (b, 1, 2), (a, 2, 1)):
+        got = dec(data)
+        assert (got[9], got[10], got[16], got[22]) == (n_vel, n_vel, n_acc, 10.0 * n_acc)
+    assert dec.slow == 3
