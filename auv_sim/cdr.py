@@ -67,13 +67,9 @@ REF_ALL = _paths(STAMP + 'points.0.transforms.0.translation.{x,y,z} '
                  'points.0.accelerations.0.angular.{x,y,z}')
 
 
-def _joint_paths(n: int) -> tuple:
-    return _paths(STAMP) + tuple(f'position.{i}' for i in range(n))
-
-
 def _positions(msg) -> tuple:
-    """The paths a JointState decoder reads: the stamp and all positions."""
-    return _joint_paths(len(msg.position))
+    """The stamp and every position of a JointState."""
+    return _paths(STAMP) + tuple(f'position.{i}' for i in range(len(msg.position)))
 
 
 def _at(msg, path: str, *value):
@@ -157,10 +153,12 @@ def _format(raw: bytes, fields, consts=None) -> tuple[str, list]:
 
 class Encoder:
     """``pack(*values)``: CDR of the message ``_new(typename, given)`` with its fields at
-    ``paths`` (in byte order) set to ``values``, by one ``struct`` call."""
+    ``paths`` (or ``paths(msg)``; in byte order) set to ``values``, by one ``struct`` call."""
 
     def __init__(self, typename: str, paths, given=()) -> None:
-        layout = _layout(_new(typename, given), typename, paths)
+        msg = _new(typename, given)
+        paths = paths(msg) if callable(paths) else paths
+        layout = _layout(msg, typename, paths)
         if layout is None:
             raise ValueError(f'{typename}: fields {paths} not found in byte order')
         consts = []
@@ -199,7 +197,7 @@ class ClockEncoder(Encoder):
 class JointStateEncoder(Encoder):
     """sensor_msgs/JointState of ``names`` and positions: ``pack(sec, nsec, positions)``."""
     def __init__(self, names, frame_id: str = '') -> None:
-        super().__init__(JOINTS, _joint_paths(len(names)), {
+        super().__init__(JOINTS, _positions, {
             'header.frame_id': frame_id, 'name': list(names), 'position': np.zeros(len(names))})
         pack = self.pack
         self.pack = lambda sec, nsec, values: pack(sec, nsec, *values)
@@ -229,13 +227,16 @@ class PrefixDecoder:
     length, caches the layout for the one-``struct`` reads."""
 
     def __init__(self, typename: str, paths) -> None:
-        self.typename, self.paths, self.size, self.values = typename, paths, None, ()
+        self.typename, self.paths, self.values = typename, paths, ()
+        #: (length, end of the prefix, prefix, struct, counts getter, counts) of the layout
+        self.cache = (None, 0, None, None, None, None)
 
     def __call__(self, data):
-        if len(data) == self.size and data[1] == 1 and data[12:self.hi] == self.prefix:
-            values = self.body.unpack_from(data)
+        size, hi, prefix, body, counts, counted = self.cache
+        if len(data) == size and data[1] == 1 and data[12:hi] == prefix:
+            values = body.unpack_from(data)
             # counts after the prefix move what follows (same length: 2+1 vs 1+2 elements)
-            if self.counts is None or self.counts(values) == self.counted:
+            if counts is None or counts(values) == counted:
                 return values
         self.locate(data)
         return self.values
@@ -258,12 +259,11 @@ class PrefixDecoder:
         self.values = tuple(len(v) if i in counts else v for i, v in enumerate(values))
         raw, fields = (_layout(msg, self.typename, paths) if data[1] else None) or (b'', ())
         if len(raw) == len(data):
-            self.counts = itemgetter(*counts) if counts else None
-            self.counted = self.counts and self.counts(self.values)
-            self.body = struct.Struct(_format(raw, fields)[0])
-            self.hi = fields[2][0] if len(fields) > 2 else len(data)
-            self.prefix, self.size = bytes(data[12:self.hi]), len(data)
-            self.values = self.body.unpack_from(data)
+            body = struct.Struct(_format(raw, fields)[0])
+            hi = fields[2][0] if len(fields) > 2 else len(data)
+            self.values, getter = body.unpack_from(data), itemgetter(*counts) if counts else None
+            self.cache = (len(data), hi, bytes(data[12:hi]), body, getter,
+                          getter and getter(self.values))
 
 
 #: -> (sec, nsec, x, y, z, qx, qy, qz, qw, u, v, w, p, q, r)

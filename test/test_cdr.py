@@ -185,7 +185,7 @@ def test_a_foreign_little_endian_layout_is_learnt_once_then_read_fast():
         assert got == (k, 25_000_000 * k, 0.5 * k, -1.0, 0.0, 0.0, 0.0, 0.6, 0.8, 0.1 * k,
                        0.2, 0.0, 0.0, 0.0, -0.3)
     assert dec.slow == 1
-    assert dec.decoder.size == len(serialization.serialize_message(odom))
+    assert dec.decoder.cache[0] == len(serialization.serialize_message(odom))
     # the layout learnt from rclpy's message reads our encoder's (same frame ids) too
     ours = cdr.OdometryEncoder('map', 'vehicle_1/b').pack(7, 9, 1.0, 2.0, 0.0, 1.0, 3.0, 4.0, 5.0)
     assert dec(ours)[:3] == (7, 9, 1.0) and dec.slow == 1
