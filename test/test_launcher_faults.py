@@ -231,6 +231,7 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
     from auv_sim.bag_record import record_from_bag
     from auv_sim.engine import run_scenario
     from auv_sim.launcher import RECORDER_MAX_LAG
+    from auv_sim.plant_node import STALL_REPORT
     from auv_sim.scenario import load_scenario
 
     out = tmp_path / 'run'
@@ -241,9 +242,17 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
         wait_for_steps(out, proc, 500)
         recorder = node_pid(out, 'recorder')
         os.kill(recorder, signal.SIGSTOP)
-        time.sleep(2.0)
-        held = _progress_step(out)
-        time.sleep(4.0)
+        stopped_at = _progress_step(out)
+        # the plant runs on until it is RECORDER_MAX_LAG steps ahead (seconds on a
+        # loaded machine), then holds; it logs why after STALL_REPORT s of holding
+        held, since = stopped_at, time.monotonic()
+        while time.monotonic() - since < 1.0:
+            time.sleep(0.1)
+            step = _progress_step(out)
+            if step != held:
+                held, since = step, time.monotonic()
+            assert step - stopped_at <= RECORDER_MAX_LAG + 1, 'the plant did not hold'
+        time.sleep(STALL_REPORT + 1.0)
         assert _progress_step(out) == held, 'the plant went on without the recorder'
         os.kill(recorder, signal.SIGCONT)
         recorder = None
