@@ -3,8 +3,8 @@
 For each message the graph sends (the frame ids, names and sizes of formation_etc):
 encode (``Encoder.pack`` vs ``typestore.serialize_cdr`` of the message object) and decode
 (a topic's cached ``PrefixDecoder`` vs ``typestore.deserialize_cdr``), microseconds per
-message, best of ``--repeat`` runs taken in turn. ``--compare FILE`` adds the same figures for another
-version of the module (e.g. ``git show HEAD~1:auv_sim/cdr.py > /tmp/old_cdr.py``) and
+message, best of ``--repeat`` runs taken in turn. ``--compare FILE`` adds the same figures
+for another version of the module (``git show REV:auv_sim/cdr.py > /tmp/old_cdr.py``) and
 checks that both encode the same bytes.
 
 Usage: ``python bench/bench_cdr.py [--repeat 5] [--number 20000] [--compare FILE]``.
@@ -85,8 +85,8 @@ def main() -> int:
     n, r = args.number, args.repeat
     ours = _codecs(cdr)
     theirs = _codecs(other) if other else [(None, None, None)] * len(ours)
-    head = f'{"us per message":26s} {"encode":>7s} {"typestore":>9s} {"decode":>7s} {"typestore":>9s}'
-    print(head + ('   compare: encode decode same bytes' if other else ''))
+    print(f'{"us per message":26s} {"encode":>7s} {"typestore":>9s} {"decode":>7s} '
+          f'{"typestore":>9s}' + ('   compare: encode decode same bytes' if other else ''))
     for (name, typename, *_), (enc, dec, data), (o_enc, o_dec, o_data) in zip(
             _cases(cdr), ours, theirs):
         msg = store.deserialize_cdr(data, typename)

@@ -9,11 +9,11 @@ from auv_sim import cdr
 
 serialization = pytest.importorskip('rclpy.serialization')
 
-from geometry_msgs.msg import PoseStamped, WrenchStamped  # noqa: E402
+from geometry_msgs.msg import PoseStamped, Transform, Twist, TwistStamped, WrenchStamped  # noqa
 from nav_msgs.msg import Odometry  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint  # noqa
 
 STAMPS = [(0, 0), (3, 10_000_000), (399, 990_000_000)]
 
@@ -195,9 +195,6 @@ def test_a_foreign_little_endian_layout_is_learnt_once_then_read_fast():
 def test_reference_decoder_follows_the_sequence_counts():
     """A point with two velocities (its own layout, the counts' places learnt by growing a
     sequence by one element) between standard ones: each decodes to its own fields."""
-    from geometry_msgs.msg import Transform, Twist
-    from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint
-
     msg = MultiDOFJointTrajectory()
     msg.header.stamp.sec, msg.joint_names = 4, ['follower_1']
     point = MultiDOFJointTrajectoryPoint()
@@ -225,21 +222,16 @@ def test_reference_decoder_follows_the_sequence_counts():
 def test_reference_decoder_without_a_velocity_says_so():
     msg = MultiDOFJointTrajectory()
     msg.joint_names = ['follower_1']
-    from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint
-    from geometry_msgs.msg import Transform
-
     point = MultiDOFJointTrajectoryPoint()
     point.transforms = [Transform()]
     msg.points = [point]
-    with pytest.raises(ValueError, match=r'MultiDOFJointTrajectory without points\.0\.velocities\.0'):
+    with pytest.raises(ValueError, match=r'Trajectory without points\.0\.velocities\.0'):
         cdr.reference_decoder()(serialization.serialize_message(msg))
     with pytest.raises(ValueError, match='not plain CDR'):
         cdr.odometry_decoder()(b'\x00\x03\x00\x00' + bytes(704))
 
 
 def test_vector6_encoder_is_a_twist_stamped_too():
-    from geometry_msgs.msg import TwistStamped
-
     twist = TwistStamped()
     twist.header.stamp.sec, twist.header.frame_id = 8, 'leader/base_link'
     twist.twist.linear.x, twist.twist.linear.y, twist.twist.angular.z = 0.5, -0.25, 0.125
@@ -251,25 +243,26 @@ def test_vector6_encoder_is_a_twist_stamped_too():
 
 def test_reference_decoder_checks_the_counts_of_a_cached_layout():
     """Two velocities and one acceleration, then one and two: the same length and the same
-    bytes before the transform, but the acceleration elsewhere."""
-    from geometry_msgs.msg import Transform, Twist
-    from trajectory_msgs.msg import MultiDOFJointTrajectoryPoint
-
+    bytes before the transform, but the acceleration elsewhere. (Frame id and joint name
+    leave no padding before the transform: rclpy leaves padding uninitialised.)"""
     def reference(n_vel, n_acc):
         msg = MultiDOFJointTrajectory()
-        msg.joint_names = ['follower_1']
+        msg.header.frame_id, msg.joint_names = 'map', ['vehicle']
         point = MultiDOFJointTrajectoryPoint()
         point.transforms = [Transform()]
         point.velocities = [Twist() for _ in range(n_vel)]
         point.accelerations = [Twist() for _ in range(n_acc)]
-        point.velocities[0].linear.x, point.accelerations[0].angular.z = float(n_vel), 10.0 * n_acc
+        point.velocities[0].linear.x = float(n_vel)
+        point.accelerations[0].angular.z = 10.0 * n_acc
         msg.points = [point]
         return serialization.serialize_message(msg)
 
     a, b = reference(2, 1), reference(1, 2)
-    assert len(a) == len(b) and a[12:48] == b[12:48]
     dec = _Counting(cdr.reference_decoder())
-    for data, n_vel, n_acc in ((a, 2, 1), (a, 2, 1), (b, 1, 2), (b, 1, 2), (a, 2, 1)):
+    dec(a)
+    size, hi, prefix = dec.decoder.cache[:3]
+    assert (len(b), b[12:hi]) == (size, prefix)     # what the cached layout compares
+    for data, n_vel, n_acc in ((a, 2, 1), (b, 1, 2), (b, 1, 2), (a, 2, 1)):
         got = dec(data)
         assert (got[9], got[10], got[16], got[22]) == (n_vel, n_vel, n_acc, 10.0 * n_acc)
     assert dec.slow == 3
