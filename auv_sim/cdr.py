@@ -2,26 +2,27 @@
 
 The nodes publish serialized bytes and take raw subscriptions. The graph sends ~20 messages
 a step and reads ~40 at ~1 ms of wall time a step, so the typestore on every message would
-cost it dearly (``bench/bench_cdr.py``, us per message, one run, machine loaded):
+cost it dearly (``bench/bench_cdr.py``, us per message, one run, load ~9 on 2 cores):
 
     =======================  ========  =========  ========  ===========
     message                  our pack  serialize  our read  deserialize
     =======================  ========  =========  ========  ===========
-    Odometry                 0.22      6.85       0.41      11.35
-    PoseStamped              0.15      3.69       0.33      5.12
-    WrenchStamped            0.16      2.41       0.32      3.67
-    Clock (read: stamp_ns)   0.10      0.83       0.17      1.18
-    JointState (15 names)    0.41      11.44      0.45      14.18
-    MultiDOFJointTrajectory  0.21      7.42       0.50      21.52
+    Odometry                 0.18      5.72       0.37      9.34
+    PoseStamped              0.14      2.71       0.34      4.53
+    WrenchStamped            0.14      2.67       0.30      4.03
+    Clock (read: stamp_ns)   0.10      1.03       0.17      1.24
+    JointState (15 names)    0.40      13.15      0.44      15.14
+    MultiDOFJointTrajectory  0.20      7.01       0.59      13.39
     =======================  ========  =========  ========  ===========
 
-So a codec asks the typestore only for the layout: it serializes a message with each
-variable field (stamp, doubles) set to a distinct sentinel, and where the sentinels land
-gives one ``struct`` format for the whole message (a sequence's count: the first byte that
-changes with one element more). Encoding is then one ``struct`` call; decoding too, for a
-little-endian message of the cached length with the cached bytes between the stamp and the
-next field (frame ids, names, counts). Any other message is parsed by the typestore and, if
-little-endian, teaches its layout. Fields are named by paths: ``points.0.velocities``.
+So a codec asks the typestore only for the layout (once; the typestore itself costs a
+process ~0.2 s): it serializes a message with each variable field (stamp, doubles) set to a
+distinct sentinel, and where the sentinels land gives one ``struct`` format for the whole
+message (a sequence's count: the first byte that changes with one element more). Encoding
+is then one ``struct`` call, the same bytes as the hand-written layouts this replaced;
+decoding too, for a little-endian message of the cached length, bytes between the stamp and
+the next field (frame ids, names, counts) and counts read. Any other message is parsed by
+the typestore and, if little-endian, teaches its layout. Fields are named by paths.
 """
 from __future__ import annotations
 
