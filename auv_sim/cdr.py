@@ -27,7 +27,7 @@ the typestore and, if little-endian, teaches its layout. Fields are named by pat
 from __future__ import annotations
 
 import struct
-from functools import partial
+from functools import lru_cache, partial
 from operator import itemgetter
 
 import numpy as np
@@ -104,16 +104,24 @@ def _new(typename: str, given=()):
     return msg
 
 
-def _layout(msg, typename: str, paths):
-    """(LE CDR of ``msg`` with its fields at ``paths`` set to sentinels, [(offset, struct
-    code)] of those fields), or None if one is not found once, in order. Changes ``msg``."""
-    store, todo, fields = bag.typestore(), [], []
-    for k, path in enumerate(paths):
+@lru_cache(maxsize=None)
+def _codes(typename: str, paths: tuple) -> tuple:
+    """(struct code, is a sequence's count) of each field at ``paths``, from the typestore."""
+    store, out = bag.typestore(), []
+    for path in paths:
         desc = (Nodetype.NAME, typename)
         for key in path.split('.'):
             desc = desc[1][0] if key.isdigit() else dict(store.fielddefs[desc[1]][1])[key]
         count = desc[0] == Nodetype.SEQUENCE
-        code = 'I' if count else np.dtype(desc[1][0]).char
+        out.append(('I' if count else np.dtype(desc[1][0]).char, count))
+    return tuple(out)
+
+
+def _layout(msg, typename: str, paths):
+    """(LE CDR of ``msg`` with its fields at ``paths`` set to sentinels, [(offset, struct
+    code)] of those fields), or None if one is not found once, in order. Changes ``msg``."""
+    store, todo, fields = bag.typestore(), [], []
+    for k, (path, (code, count)) in enumerate(zip(paths, _codes(typename, tuple(paths)))):
         tag = bytes((k % 256, 0xA5, 0x5A, 0xC3, 0x96, 0x69, 0xF1, 0x3C))[:struct.calcsize(code)]
         if not count:
             _at(msg, path, struct.unpack('<' + code, tag)[0])
@@ -229,6 +237,7 @@ class PrefixDecoder:
 
     def __init__(self, typename: str, paths) -> None:
         self.typename, self.paths, self.values = typename, paths, ()
+        self.raw, self.spurious, self.misses = None, 0, 0
         #: (length, end of the prefix, prefix, struct, counts getter, counts) of the layout
         self.cache = (None, 0, None, None, None, None)
 
@@ -258,8 +267,13 @@ class PrefixDecoder:
                 raise ValueError(f'{self.typename} without {path} ({err})') from err
         counts = [i for i, v in enumerate(values) if isinstance(v, (list, np.ndarray))]
         self.values = tuple(len(v) if i in counts else v for i, v in enumerate(values))
-        raw, fields = (_layout(msg, self.typename, paths) if data[1] else None) or (b'', ())
+        # a layout learnt again, unchanged: its padding differed (rclpy leaves padding
+        # uninitialised); if that goes on, learn only every 64th slow parse
+        self.misses += 1
+        learn = data[1] and (self.spurious < 3 or self.misses % 64 == 0)
+        raw, fields = (_layout(msg, self.typename, paths) if learn else None) or (b'', ())
         if len(raw) == len(data):
+            self.spurious, self.raw = self.spurious + 1 if raw == self.raw else 0, raw
             body = struct.Struct(_format(raw, fields)[0])
             hi = fields[2][0] if len(fields) > 2 else len(data)
             self.values, getter = body.unpack_from(data), itemgetter(*counts) if counts else None

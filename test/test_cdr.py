@@ -266,3 +266,24 @@ def test_reference_decoder_checks_the_counts_of_a_cached_layout():
         got = dec(data)
         assert (got[9], got[10], got[16], got[22]) == (n_vel, n_vel, n_acc, 10.0 * n_acc)
     assert dec.slow == 3
+
+
+def test_a_layout_whose_padding_changes_every_message_is_learnt_only_now_and_then(
+        monkeypatch):
+    """rclpy leaves padding uninitialised: a publisher may send other padding bytes each
+    time. Each message then misses the cache (its bytes differ) but would teach the same
+    layout; after three such, the decoder learns only every 64th slow parse."""
+    data = bytearray(cdr.OdometryEncoder('world', 'leader/base_link').pack(
+        1, 2, 3.0, 4.0, 0.0, 1.0, 5.0, 6.0, 7.0))
+    pad = 16 + len('world\0')                   # the 2 bytes before child_frame_id's length
+    assert data[pad:pad + 2] == b'\0\0'
+    learnt = []
+    layout = cdr._layout
+    monkeypatch.setattr(cdr, '_layout', lambda *a: learnt.append(1) or layout(*a))
+    dec = _Counting(cdr.odometry_decoder())
+    for k in range(200):
+        data[pad:pad + 2] = k.to_bytes(2, 'little')
+        assert dec(bytes(data))[:3] == (1, 2, 3.0)
+    assert dec.slow == 200 and len(learnt) == 1 + 3 + 3     # messages 1-4, 64, 128, 192
+    data[pad:pad + 2] = (191).to_bytes(2, 'little')         # the 192nd, the last learnt
+    assert dec(bytes(data))[:3] == (1, 2, 3.0) and dec.slow == 200
