@@ -82,3 +82,17 @@ def node_process(out: Path, node: str) -> tuple[int, int | None]:
         return a, b
     assert parent_pid(b) == a, (node, pids, 'neither is the other one\'s child')
     return b, a
+
+
+def kill(proc: subprocess.Popen, out: Path) -> None:
+    """SIGKILL the launcher's group and every process of the run folder ``out``: each node
+    has a session of its own, so a test that fails midway would leave the graph running."""
+    import contextlib
+    import signal
+
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    for pid in processes_mentioning(str(out)):
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)

@@ -114,8 +114,7 @@ def test_clean_run_complete_bag_no_orphans(tmp_path, launch):
     try:
         summary = graphrun.finish(proc, timeout=300)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+        graphrun.kill(proc, out)
     assert summary['graph']['topic_counts']['/leader/odom'] == 501
     with open_bag(out / 'bag') as bag:
         assert bag.counts()['/follower_2/odom'] == 501
@@ -137,8 +136,7 @@ def test_killed_node_stops_the_run_and_is_named(tmp_path, launch):
         _, err = proc.communicate(timeout=90)
         noticed = time.monotonic() - killed_at
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+        graphrun.kill(proc, out)
     assert proc.returncode == 1, err
     assert 'node follower_1_controller exited with' in err
     if launch.via:
@@ -176,8 +174,7 @@ def test_killed_recorder_stops_the_run_and_leaves_a_recoverable_bag(tmp_path, la
         os.kill(node_pid(out, 'recorder', launch.via), signal.SIGKILL)
         _, err = proc.communicate(timeout=90)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+        graphrun.kill(proc, out)
     assert proc.returncode == 1, err
     assert 'node recorder exited with code ' + ('247' if launch.via else '-9') in err
     assert 'bag not finalized' in err
@@ -213,8 +210,7 @@ def test_killed_ros2_wrapper_leaves_no_node_behind(request, tmp_path):
         assert graphrun.parent_pid(node) != wrapper
         _, err = proc.communicate(timeout=90)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+        graphrun.kill(proc, out)
     assert proc.returncode == 1, err
     assert 'node follower_2_guidance exited with code -15' in err
     check_bag_and_no_orphans(out, proc)     # the orphaned node included
@@ -231,7 +227,6 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
     from auv_sim.bag_record import record_from_bag
     from auv_sim.engine import run_scenario
     from auv_sim.launcher import RECORDER_MAX_LAG
-    from auv_sim.plant_node import STALL_REPORT
     from auv_sim.scenario import load_scenario
 
     out = tmp_path / 'run'
@@ -243,16 +238,17 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
         recorder = node_pid(out, 'recorder')
         os.kill(recorder, signal.SIGSTOP)
         stopped_at = _progress_step(out)
-        # the plant runs on until it is RECORDER_MAX_LAG steps ahead (seconds on a
-        # loaded machine), then holds; it logs why after STALL_REPORT s of holding
-        held, since = stopped_at, time.monotonic()
-        while time.monotonic() - since < 1.0:
-            time.sleep(0.1)
-            step = _progress_step(out)
-            if step != held:
-                held, since = step, time.monotonic()
-            assert step - stopped_at <= RECORDER_MAX_LAG + 1, 'the plant did not hold'
-        time.sleep(STALL_REPORT + 1.0)
+        # the plant runs on until it is RECORDER_MAX_LAG steps ahead (seconds on a loaded
+        # machine), then holds, and says so in its log after STALL_REPORT s of holding
+        plant_log = out / 'logs' / 'plant.log'
+        deadline = time.monotonic() + 120
+        while 'the recorder (at step' not in plant_log.read_text():
+            assert time.monotonic() < deadline, 'the plant never said it waits'
+            assert proc.poll() is None, 'the launcher ended while the recorder was stopped'
+            time.sleep(0.2)
+        held = _progress_step(out)
+        assert held - stopped_at <= RECORDER_MAX_LAG + 1, 'the plant did not hold'
+        time.sleep(1.5)
         assert _progress_step(out) == held, 'the plant went on without the recorder'
         os.kill(recorder, signal.SIGCONT)
         recorder = None
@@ -260,8 +256,7 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
     finally:
         if recorder is not None:
             os.kill(recorder, signal.SIGCONT)
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+        graphrun.kill(proc, out)
     plant_log = (out / 'logs' / 'plant.log').read_text()
     assert 'the recorder (at step' in plant_log
     waited_at = int(plant_log.split('the recorder (at step ')[1].split(')')[0])
@@ -306,8 +301,7 @@ def test_cpu_placement_of_every_thread_of_every_node(request, tmp_path, mode, ho
             policies[node.name] = {os.sched_getscheduler(tid) for tid in tids}
         summary = graphrun.finish(proc, timeout=300)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+        graphrun.kill(proc, out)
     for node in nodes:
         expected = frozenset(want.get(node.name, allowed))
         assert seen[node.name] == {expected}, node.name
@@ -330,8 +324,7 @@ def test_signal_to_launcher_exits_130(request, tmp_path, sig, how):
         os.killpg(proc.pid, sig)
         _, err = proc.communicate(timeout=90)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+        graphrun.kill(proc, out)
     assert proc.returncode == 130, err
     assert 'interrupted' in err
     check_bag_and_no_orphans(out, proc)

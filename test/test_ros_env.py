@@ -26,9 +26,10 @@ def test_every_thread_and_later_ones_take_the_policy(kind, policy):
         assert set_process_scheduling({kind!r}) == []
         late = threading.Thread(target=gate.wait)
         late.start()
-        policies = {{os.sched_getscheduler(int(t)) for t in os.listdir('/proc/self/task')}}
-        gate.set()
-        print(sorted(policies) == [os.{policy}], len(os.listdir('/proc/self/task')))
+        tasks = os.listdir('/proc/self/task')
+        policies = {{os.sched_getscheduler(int(t)) for t in tasks}}
+        gate.set()      # counted before: the threads may end as soon as the gate opens
+        print(sorted(policies) == [os.{policy}], len(tasks))
     ''')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True).stdout.split()
