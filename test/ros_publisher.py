@@ -91,6 +91,11 @@ def main(argv=None) -> int:
     parser.add_argument('--rate', type=float, default=0.0, help='steps/s, 0: as fast as possible')
     parser.add_argument('--linger', type=float, default=60.0)
     parser.add_argument('--topics', default=','.join(TOPICS))
+    parser.add_argument('--wait-ready', action='store_true',
+                        help="also wait for the recorder's ready status (start it with "
+                             'status_subscribers:=1): a publisher can see a subscription '
+                             'before the subscription has matched it, and messages sent '
+                             'then are lost')
     parser.add_argument('--watch-status', default='',
                         help='also subscribe to this JointState status topic and log '
                              '"status step <step>" for each message')
@@ -115,9 +120,16 @@ def main(argv=None) -> int:
             print(f'status step {int(msg.position[0])}', flush=True)
 
         node.create_subscription(JointState, args.watch_status, on_status, qos)
+    ready = []
+    if args.wait_ready:
+        from sensor_msgs.msg import JointState
+
+        node.create_subscription(JointState, '/sim/recorder/status',
+                                 lambda msg: ready.append(msg.position[0] == -1.0), qos)
     try:
         deadline = time.monotonic() + 30
-        while any(p.get_subscription_count() < args.wait_subs for p in pubs.values()):
+        while any(p.get_subscription_count() < args.wait_subs for p in pubs.values()) or (
+                args.wait_ready and not any(ready)):
             rclpy.spin_once(node, timeout_sec=0.05)
             if time.monotonic() > deadline:
                 print('timed out waiting for subscribers', flush=True)

@@ -109,9 +109,10 @@ def test_ready_status_published(rosprocs, tmp_path):
 def test_kill_9_leaves_a_recoverable_bag(rosprocs, tmp_path):
     count = 6000
     out = tmp_path / 'bag'
-    rec = _start_recorder(rosprocs, out, extra=['-p', 'chunk_size:=65536'])
+    rec = _start_recorder(rosprocs, out, extra=['-p', 'chunk_size:=65536',
+                                                '-p', 'status_subscribers:=1'])
     pub = rosprocs.python('publisher', 'test/ros_publisher.py', '--count', str(count),
-                          '--rate', '2000')
+                          '--rate', '2000', '--wait-ready')
     rec.wait_for_log('recorder ready', 30)
     pub.wait_for_log(f'published {count} steps', 60)
     rec.send_signal(signal.SIGKILL)
