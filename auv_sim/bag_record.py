@@ -41,24 +41,13 @@ class BagRecordError(AuvEtcError):
 
 
 # -- CDR ------------------------------------------------------------------------------
-def _stamped_ns(decode):
-    """A decoder of :mod:`auv_sim.cdr` returning ``(sec, nsec, *fields)`` -> one returning
-    ``(stamp ns, *fields)``."""
-    def decode_ns(data):
+def _stamped_ns(factory):
+    """A cached-layout decoder of :mod:`auv_sim.cdr` (a new one per topic: it learns that
+    topic's layout) returning ``(sec, nsec, *fields)`` -> ``(stamp ns, *fields)``."""
+    def decode_ns(data, decode=factory()):
         sec, nsec, *fields = decode(data)
         return (sec * 1_000_000_000 + nsec, *fields)
-    decode_ns.__doc__ = f'{decode.__name__} with the stamp in ns.'
     return decode_ns
-
-
-#: -> (stamp ns, x, y, qz, qw, u, v, r)
-decode_odometry = _stamped_ns(cdr.decode_odometry)
-#: -> (stamp ns, position tuple)
-decode_joint_state_position = _stamped_ns(cdr.decode_joint_state_position)
-#: WrenchStamped -> (stamp ns, fx, fy, fz, tx, ty, tz)
-decode_wrench = _stamped_ns(cdr.decode_vector6_stamped)
-#: TwistStamped -> (stamp ns, lx, ly, lz, ax, ay, az)
-decode_twist_stamped = _stamped_ns(cdr.decode_vector6_stamped)
 
 
 # -- where the bag and its scenario are --------------------------------------------------
@@ -134,42 +123,60 @@ def bag_scenario(bag):
 # -- record ---------------------------------------------------------------------------
 
 
-def _rows(bag, topic, decode, n_rows, dt_ns, what):
+def read_topics(bag, topics) -> dict[str, list[tuple[int, bytes]]]:
+    """``{topic: [(log time ns, CDR bytes), ...]}`` of the ``topics`` the bag has, in one
+    pass over it: every chunk holds every topic, so each pass costs a decompression of the
+    whole bag (about half the time of reading a 400 s bag)."""
+    out = {t: [] for t in topics if t in bag.topics}
+    if out:
+        for topic, log_ns, data in bag.messages(list(out)):
+            out[topic].append((log_ns, data))
+    return out
+
+
+def record_topics(scenario) -> list[str]:
+    """The topics :func:`record_from_bag` reads for ``scenario``."""
+    plan = ros_params.topic_plan(scenario, recording=True)
+    return [t for t in plan if t.endswith('/odom') or '/thruster/' in t or '/sim/' in t
+            or t == ros_params.LEADER_VELOCITY_TOPIC]
+
+
+def _missing(topic, out, what, path):
+    missing = [k for k, row in enumerate(out) if row is None]
+    if missing:
+        raise BagRecordError(f'{path}: {topic}: {len(missing)} of {len(out)} steps missing '
+                             f'(first: step {missing[0]}) for {what}')
+
+
+def _rows(msgs, path, topic, factory, n_rows, dt_ns, what):
     """Decoded messages of ``topic`` indexed by step 0..n_rows-1 (status -1 skipped)."""
     out = [None] * n_rows
-    for _, _, data in bag.messages(topic):
+    decode = _stamped_ns(factory)
+    for _, data in msgs.get(topic, ()):
         t, *rest = decode(data)
         k = (t + dt_ns // 2) // dt_ns
         if 0 <= k < n_rows:
             out[k] = rest
-    missing = [k for k, row in enumerate(out) if row is None]
-    if missing:
-        raise BagRecordError(f'{bag.path}: {topic}: {len(missing)} of {n_rows} steps missing '
-                             f'(first: step {missing[0]}) for {what}')
+    _missing(topic, out, what, path)
     return out
 
 
-def _status_rows(bag, topic, n_rows, what):
+def _status_rows(msgs, path, topic, n_rows, what):
     out = [None] * n_rows
     last = None
-    for _, _, data in bag.messages(topic):
-        _, pos = decode_joint_state_position(data)
+    decode = cdr.joint_state_position_decoder()
+    for _, data in msgs.get(topic, ()):
+        pos = decode(data)[2:]
         k = int(pos[0])
         if 0 <= k < n_rows:
             out[k] = pos
             last = pos
-    missing = [k for k, row in enumerate(out) if row is None]
-    if missing:
-        raise BagRecordError(f'{bag.path}: {topic}: {len(missing)} of {n_rows} steps missing '
-                             f'(first: step {missing[0]}) for {what}')
+    _missing(topic, out, what, path)
     return out, last
 
 
-def _stamps(bag, topic, dt_ns) -> list[int]:
-    steps = []
-    for _, _, data in bag.messages(topic):
-        steps.append((cdr.stamp_ns(data) + dt_ns // 2) // dt_ns)
-    return steps
+def _stamps(msgs, topic, dt_ns) -> list[int]:
+    return [(cdr.stamp_ns(data) + dt_ns // 2) // dt_ns for _, data in msgs.get(topic, ())]
 
 
 def _check_topics(bag, topics) -> None:
@@ -178,7 +185,7 @@ def _check_topics(bag, topics) -> None:
         raise BagRecordError(f'{bag.path}: topics missing from the bag: {", ".join(missing)}')
 
 
-def record_from_bag(path, scenario=None) -> RunRecord:
+def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
     """Read a bag of ``auv-etc run`` into a RunRecord (same keys as the engine's).
 
     Parameters
@@ -187,6 +194,9 @@ def record_from_bag(path, scenario=None) -> RunRecord:
         The bag (directory or ``.mcap``) or the run folder holding it (:func:`locate_bag`).
     scenario : Scenario, optional
         The scenario of the run; default: the one stored in the bag (:func:`bag_scenario`).
+    messages : dict, optional
+        What :func:`read_topics` gave for (at least) :func:`record_topics`, when the caller
+        read the bag already; default: read here, in one pass.
     """
     from auv_control.trigger import (actuator_trigger_from_config,
                                      communication_trigger_from_config)
@@ -206,21 +216,24 @@ def record_from_bag(path, scenario=None) -> RunRecord:
         rows = n + 1
         plan = ros_params.topic_plan(scenario, recording=True)
         _check_topics(bag, [t for t in plan if t.endswith('/odom') or '/sim/' in t])
+        msgs = messages if messages is not None else read_topics(
+            bag, record_topics(scenario))
         actuator_triggered = actuator_trigger_from_config(scenario.actuator_trigger,
                                                           dt).is_event_triggered
         t = np.arange(rows, dtype=float) * dt
         vehicles = {}
         for v in scenario.vehicles:
-            odom = np.array(_rows(bag, f'/{v.name}/odom', decode_odometry, rows, dt_ns,
-                                  f'{v.name} state'), dtype=float)
-            psi = np.arctan2(2.0 * (odom[:, 3] * odom[:, 2]), 1.0 - 2.0 * (odom[:, 2] ** 2))
+            # x, y, z, qx, qy, qz, qw, u, v, w, p, q, r
+            odom = np.array(_rows(msgs, path, f'/{v.name}/odom', cdr.odometry_decoder, rows,
+                                  dt_ns, f'{v.name} state'), dtype=float)
+            psi = np.arctan2(2.0 * (odom[:, 6] * odom[:, 5]), 1.0 - 2.0 * (odom[:, 5] ** 2))
             psi = np.unwrap(psi)
             psi0 = float(v.initial_state[2])
             psi += 2.0 * math.pi * round((psi0 - psi[0]) / (2.0 * math.pi))
-            state = np.column_stack([odom[:, 0], odom[:, 1], psi, odom[:, 4], odom[:, 5],
-                                     odom[:, 6]])
+            state = np.column_stack([odom[:, 0], odom[:, 1], psi, odom[:, 7], odom[:, 8],
+                                     odom[:, 12]])
             ctrl = ros_params.plan_node_name('controller', v.name)
-            status, _ = _status_rows(bag, ros_params.status_topic(ctrl), rows,
+            status, _ = _status_rows(msgs, path, ros_params.status_topic(ctrl), rows,
                                      f'{v.name} controller')
             st = np.array(status, dtype=float)
             events = {}
@@ -228,7 +241,7 @@ def record_from_bag(path, scenario=None) -> RunRecord:
                 name = f'/{v.name}/thruster/{topic}'
                 # steps 0..n only: read with a scenario cut short (the recovered part of a
                 # damaged bag), later commands may already be in the bag
-                events[ch] = np.asarray([k for k in _stamps(bag, name, dt_ns) if k <= n]
+                events[ch] = np.asarray([k for k in _stamps(msgs, name, dt_ns) if k <= n]
                                         if name in bag.topics else [], dtype=int)
             vehicles[v.name] = VehicleRecord(
                 name=v.name, t=t, state=state, reference=st[:, 8:11], error=st[:, 5:8],
@@ -240,19 +253,20 @@ def record_from_bag(path, scenario=None) -> RunRecord:
             lv = ros_params.LEADER_VELOCITY_TOPIC
             steps, values = [], []
             if lv in bag.topics:
-                for _, _, data in bag.messages(lv):
-                    ts, lx, ly, _lz, _ax, _ay, az = decode_twist_stamped(data)
+                decode = _stamped_ns(cdr.vector6_stamped_decoder)
+                for _, data in msgs[lv]:
+                    ts, lx, ly, _lz, _ax, _ay, az = decode(data)
                     k = (ts + dt_ns // 2) // dt_ns
                     if k <= n:
                         steps.append(k)
                         values.append((lx, ly, az))
-            _, bstat = _status_rows(bag, ros_params.status_topic('leader_broadcaster'), rows,
+            _, bstat = _status_rows(msgs, path, ros_params.status_topic('leader_broadcaster'), rows,
                                     'broadcaster')
             followers = {}
             received = {}
             for f in scenario.followers:
                 g = ros_params.plan_node_name('guidance', f.name)
-                gst, last = _status_rows(bag, ros_params.status_topic(g), rows, g)
+                gst, last = _status_rows(msgs, path, ros_params.status_topic(g), rows, g)
                 gs = np.array(gst, dtype=float)
                 got = int(last[1])
                 received[f.name] = got

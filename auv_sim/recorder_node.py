@@ -28,10 +28,10 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
 ``drain_quiet`` (double, 0.5) / ``drain_max`` (double, 10.0)
     On SIGINT/SIGTERM: keep taking messages until none arrived for ``drain_quiet`` s
     (at most ``drain_max`` s), then close the bag.
-``chunk_size`` (int, 4 MiB) / ``compression_level`` (int, 6)
-    MCAP chunking and zstd level. On a 400 s formation_etc bag (211 MB of records), level
-    6 gives 20.8 MB of chunks for 1.2 s of CPU, level 3 23.1 MB for 0.4 s; 9 gains only
-    0.2 MB more. Message indexes stay on (see :class:`auv_sim.bag.BagWriter`).
+``chunk_size`` (int, 4 MiB)
+    MCAP chunking (zstd at mcap's level 3: on a 400 s formation_etc bag, 211 MB of
+    records, 23.1 MB of chunks for 0.4 s of CPU; level 6 saved 2.3 MB for 0.8 s more).
+    Message indexes stay on (see :class:`auv_sim.bag.BagWriter`).
 ``executor`` (string, ``poll``)
     ``poll`` (default): every ``poll_period`` s take everything queued on every
     subscription, then sleep; the recorder is not on the lockstep's critical path, and
@@ -143,7 +143,6 @@ class Recorder(Node):
         self.drain_quiet = self.declare_parameter('drain_quiet', 0.5).value
         self.drain_max = self.declare_parameter('drain_max', 10.0).value
         chunk_size = self.declare_parameter('chunk_size', 4 * 2**20).value
-        level = self.declare_parameter('compression_level', 6).value
         self.executor_kind = self.declare_parameter('executor', 'poll').value
         self.poll_period = float(self.declare_parameter('poll_period', 0.005).value)
         progress = [t for t in self.declare_parameter('progress_topics', ['']).value if t]
@@ -191,7 +190,7 @@ class Recorder(Node):
                 raise BagError(f'recorder: parameter scenario: not the JSON of a scenario '
                                f'({err})') from err
         output = output or f'bag_{int(time.time())}'
-        self.bag = BagWriter(output, chunk_size=chunk_size, compression_level=level)
+        self.bag = BagWriter(output, chunk_size=chunk_size)
         if scenario:
             name, key = SCENARIO_METADATA
             self.bag.add_metadata(name, {key: scenario})

@@ -129,29 +129,25 @@ def _status_field(bag, topic: str, data, name: str):
     return float(msg.position[i]) if i < len(msg.position) else None
 
 
-def _scan(bag) -> tuple[dict, dict]:
-    """One pass over the few topics the bag-level numbers need: thruster log times,
-    leader-velocity log times, last guidance/broadcaster status."""
-    wanted = [t for t in bag.topics if _THRUSTER_RE.match(t) or _GUIDANCE_RE.match(t)
-              or t in (LEADER_VELOCITY, BROADCASTER_STATUS)]
-    times: dict[str, list] = {t: [] for t in wanted}
-    last: dict[str, tuple] = {}
-    if not wanted:
-        return {}, {}
-    try:
-        for topic, log_ns, data in bag.messages(wanted):
-            times[topic].append(log_ns)
-            if topic.startswith('/sim/'):
-                prev = last.get(topic)
-                if prev is None or log_ns >= prev[0]:
-                    last[topic] = (log_ns, bytes(data))
-    except BagError as err:
-        raise ReportError(f'{bag.path}: {err}') from err
-    return {t: np.asarray(v, dtype=np.int64) for t, v in times.items()}, last
+def _scan_topics(bag) -> list[str]:
+    """The topics the bag-level numbers need: thruster and leader-velocity log times, the
+    last guidance/broadcaster status."""
+    return [t for t in bag.topics if _THRUSTER_RE.match(t) or _GUIDANCE_RE.match(t)
+            or t in (LEADER_VELOCITY, BROADCASTER_STATUS)]
 
 
-def bag_numbers(bag) -> dict:
-    """``bag``, ``communication_cost`` and ``actuator_events`` sections of a report."""
+def _scan(msgs) -> tuple[dict, dict]:
+    times = {t: np.asarray([log_ns for log_ns, _ in v], dtype=np.int64)
+             for t, v in msgs.items()}
+    last = {t: max(v, key=lambda m: m[0]) for t, v in msgs.items()
+            if t.startswith('/sim/') and v}
+    return times, {t: (log_ns, bytes(data)) for t, (log_ns, data) in last.items()}
+
+
+def bag_numbers(bag, messages=None) -> dict:
+    """``bag``, ``communication_cost`` and ``actuator_events`` sections of a report;
+    ``messages``: what :func:`auv_sim.bag_record.read_topics` gave for (at least)
+    :func:`_scan_topics` (default: read here)."""
     topics = bag.topic_bytes()
     facts = {
         'path': str(bag.path),
@@ -168,7 +164,9 @@ def bag_numbers(bag) -> dict:
     }
     if bag.start_ns is not None and bag.end_ns is not None:
         facts['duration'] = _f((bag.end_ns - bag.start_ns) / 1e9)
-    times, last = _scan(bag)
+    if messages is None:
+        messages = _read(bag, _scan_topics(bag))
+    times, last = _scan({t: messages[t] for t in _scan_topics(bag) if t in messages})
 
     actuators: dict = {}
     for topic in sorted(times):
@@ -212,27 +210,33 @@ def bag_numbers(bag) -> dict:
     return {'bag': facts, 'communication_cost': comm, 'actuator_events': actuators}
 
 
-def _recovered_steps(bag, scenario) -> int | None:
+def _read(bag, topics) -> dict:
+    from auv_sim.bag_record import read_topics
+
+    try:
+        return read_topics(bag, topics)
+    except BagError as err:
+        raise ReportError(f'{bag.path}: {err}') from err
+
+
+def _every_step_topics(bag, scenario) -> list[str]:
+    every_step = [f'/{v.name}/odom' for v in scenario.vehicles]
+    return every_step + [t for t in bag.topics if t.startswith('/sim/')
+                         and t.endswith('/status') and t != '/sim/recorder/status']
+
+
+def _recovered_steps(bag, scenario, messages) -> int | None:
     """Last step k for which every per-step topic of the run is in the (damaged) bag."""
     from auv_sim import ros_params
 
-    every_step = [f'/{v.name}/odom' for v in scenario.vehicles]
-    every_step += [t for t in bag.topics if t.startswith('/sim/') and t.endswith('/status')
-                   and t != '/sim/recorder/status']
-    missing = [t for t in every_step if t not in bag.topics]
-    if missing:
+    every_step = _every_step_topics(bag, scenario)
+    if any(t not in bag.topics or not messages.get(t) for t in every_step):
         return None
-    dt_ns = ros_params.dt_ns(scenario)
-    last = {t: None for t in every_step}
-    for topic, log_ns, _ in bag.messages(every_step):
-        if last[topic] is None or log_ns > last[topic]:
-            last[topic] = log_ns
-    if any(v is None for v in last.values()):
-        return None
-    return int(min(last.values()) // dt_ns)
+    last = [max(log_ns for log_ns, _ in messages[t]) for t in every_step]
+    return int(min(last) // ros_params.dt_ns(scenario))
 
 
-def _record(path: Path, scenario, bag_complete: bool, notes: list):
+def _record(path: Path, scenario, bag, notes: list, messages):
     """(RunRecord or None, reason when None). A damaged bag gives the record of the
     recovered steps (the scenario cut to them), with a note saying so."""
     from auv_sim.bag_record import record_from_bag
@@ -242,22 +246,21 @@ def _record(path: Path, scenario, bag_complete: bool, notes: list):
                       f'beside it (bags of auv-etc run and of the launch file have one); '
                       f'pass --scenario NAME|FILE for the run summary')
     try:
-        return record_from_bag(path, scenario=scenario), None
+        return record_from_bag(path, scenario=scenario, messages=messages), None
     except AuvEtcError as err:
         reason = str(err)
     except (KeyError, ValueError, IndexError, struct.error) as err:
         reason = f'bag does not hold a complete run record ({err.__class__.__name__}: {err})'
-    if bag_complete:
+    if bag.complete:
         return None, reason
     import dataclasses
 
     try:
-        with open_bag(path) as bag:
-            k_last = _recovered_steps(bag, scenario)
+        k_last = _recovered_steps(bag, scenario, messages)
         if k_last is None or k_last < 1:
             return None, reason
         cut = dataclasses.replace(scenario, duration=k_last * scenario.dt)
-        record = record_from_bag(path, scenario=cut)
+        record = record_from_bag(path, scenario=cut, messages=messages)
     except (AuvEtcError, KeyError, ValueError, IndexError, struct.error):
         return None, reason
     notes.append(f'run summary covers the recovered part of the run only: steps 0..{k_last} '
@@ -272,7 +275,7 @@ def build_report(path, scenario=None) -> BagReport:
     ``path``: the bag or the run folder of ``auv-etc run`` holding it. ``scenario``: the
     run's Scenario, for a bag that holds none (and has no ``scenario.json`` beside it).
     """
-    from auv_sim.bag_record import bag_scenario, locate_bag
+    from auv_sim.bag_record import bag_scenario, locate_bag, record_topics
 
     try:
         path = locate_bag(path)
@@ -290,13 +293,18 @@ def build_report(path, scenario=None) -> BagReport:
             extra = f' ({bag.damage})' if bag.damage else ''
             raise ReportError(f'{path}: no readable message in the bag{extra}')
         _check_known_types(bag)
-        numbers = bag_numbers(bag)
+        # one pass over the bag for everything below (each pass decompresses all of it)
+        topics = _scan_topics(bag)
+        if scenario is not None and not scenario_error:
+            topics += record_topics(scenario) + _every_step_topics(bag, scenario)
+        messages = _read(bag, topics)
+        numbers = bag_numbers(bag, messages)
         notes = []
         if not bag.complete:
             notes.append(f'INCOMPLETE bag: recovered {bag.message_count} messages up to the '
                          f'damage ({bag.damage})')
-    record, reason = ((None, scenario_error) if scenario_error else
-                      _record(path, scenario, numbers['bag']['complete'], notes))
+        record, reason = ((None, scenario_error) if scenario_error else
+                          _record(path, scenario, bag, notes, messages))
     data: dict = {}
     if record is not None:
         from auv_sim.summary import summarize

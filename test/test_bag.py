@@ -95,8 +95,6 @@ def test_without_message_indexes_reader_scans_the_chunks(tmp_path):
     assert indexed.stat().st_size - plain.stat().st_size >= 2 * 800 * 16
     with open_bag(tmp_path / 'plain') as bag:
         assert bag.complete
-        mcap = bag._mcaps[0]
-        assert len(mcap.chunks) > 5 and all(not mi for mi, _ in mcap._chunk_mi.values())
         assert bag.counts() == {'/clock': 800, '/leader/odom': 800,
                                 '/formation/leader_velocity': 0}
         got = [(t, bytes(d)) for _, t, d in bag.messages('/leader/odom')]
@@ -105,9 +103,15 @@ def test_without_message_indexes_reader_scans_the_chunks(tmp_path):
         assert got == written['/clock']
         assert sum(1 for _ in bag.messages()) == 1600
         assert list(bag.messages('/formation/leader_velocity')) == []
+    from mcap.opcode import Opcode
+    from mcap.reader import make_reader
+
     with open(plain, 'rb') as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+        assert len(chunks) > 5 and all(not c.message_index_offsets for c in chunks)
+        fh.seek(0)
         data = fh.read()
-    from auv_sim.bag import OP_MESSAGE_INDEX, _REC
+    OP_MESSAGE_INDEX, _REC = Opcode.MESSAGE_INDEX, struct.Struct('<BQ')
     pos = 8
     while pos + 9 <= len(data) - 8:
         op, n = _REC.unpack_from(data, pos)

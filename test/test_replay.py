@@ -326,7 +326,8 @@ def test_bad_input(tmp_path, bag):
     assert_clean_failure(cli(path, '--rate', '0'), '--rate')
     assert_clean_failure(cli(path, '--playback-duration', '-1'), '--playback-duration')
     assert_clean_failure(cli(path, '--start-offset', '100'), 'no message')
-    cut = bf.rewrite(path, tmp_path / 'cut', chunk_size=8192, fraction=0.02)
+    # cut inside the first chunk (it holds the schemas and channels, as mcap writes them)
+    cut = bf.rewrite(path, tmp_path / 'cut', chunk_size=8192, fraction=0.002)
     assert_clean_failure(cli(cut), 'no readable message')
 
 

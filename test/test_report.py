@@ -405,13 +405,14 @@ def test_recorder_killed_in_a_graph_run_still_gives_the_summary(graph_run, tmp_p
 
 
 def test_recorder_killed_before_any_chunk_was_written(rosprocs, tmp_path):
-    """Killed right at the start: the file is empty. Killed after 50 steps with a 4 MiB
-    chunk still open: channels on disk, no message. Both: one clear line, exit 2."""
+    """Killed right at the start: the file holds the MCAP header (mcap's Writer puts schemas
+    and channels into the open chunk). Killed after 50 steps with a 4 MiB chunk still open:
+    the same, nothing but the header on disk. Both: one clear line, exit 2."""
     out = tmp_path / 'bag'
     rec = _start_recorder(rosprocs, out)
     rec.send_signal(signal.SIGKILL)
     rec.wait(10)
-    assert_clean_failure(*report(out), 'not a bag')
+    assert_clean_failure(*report(out), 'no readable message')
 
     out2 = tmp_path / 'bag2'
     rec = _start_recorder(rosprocs, out2)
