@@ -373,7 +373,8 @@ def test_metadata_record_survives_a_killed_writer(tmp_path, steps):
     with open_bag(path) as b:
         assert not b.complete
         assert b.mcap_metadata('auv_etc') == {'scenario': SCENARIO_TEXT}
-        assert (b.counts()['/clock'] > 0) == (steps > 0)
+        # mcap's Writer puts channels into the open chunk: none on disk before a chunk is
+        assert (b.counts().get('/clock', 0) > 0) == (steps > 0)
 
 
 def test_metadata_items_must_be_strings(tmp_path):
