@@ -131,6 +131,39 @@ def test_bag_counts_are_the_message_counts(runs):
             assert bag.topics[topic].type_hash.startswith('RIHS01_'), topic
 
 
+def test_recorded_bag_passes_the_libraries_own_readers(runs):
+    """The recorder's bag through mcap's reader with CRC validation (every chunk and the
+    summary) and through rosbags' AnyReader with every message decoded."""
+    from mcap.reader import make_reader
+    from mcap.stream_reader import StreamReader
+    from rosbags.highlevel import AnyReader
+
+    from auv_sim.bag import typestore
+
+    _, out = runs('formation_etc', SHORT)
+    with open_bag(out / 'bag') as bag:
+        counts = bag.counts()
+    mcap_file = next((out / 'bag').glob('*.mcap'))
+    with open(mcap_file, 'rb') as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == sum(counts.values())
+        seen = {}
+        for _, channel, _ in reader.iter_messages(log_time_order=False):
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+    assert seen == {t: n for t, n in counts.items() if n}
+    with open(mcap_file, 'rb') as f:       # the whole file, record by record, CRCs checked
+        records = sum(1 for _ in StreamReader(f, validate_crcs=True).records)
+    assert records > sum(counts.values())
+    with AnyReader([out / 'bag'], default_typestore=typestore()) as reader:
+        decoded = {}
+        for conn, _, raw in reader.messages():
+            reader.deserialize(raw, conn.msgtype)
+            decoded[conn.topic] = decoded.get(conn.topic, 0) + 1
+        assert {c.topic: c.msgcount for c in reader.connections} == counts
+    assert decoded == {t: n for t, n in counts.items() if n}
+
+
 def test_composed_matches_engine(runs):
     _, out = runs('formation_etc', SHORT, composed=True)
     compare(load_scenario('formation_etc', [SHORT]), out / 'bag')
