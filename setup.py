@@ -24,12 +24,12 @@ install_requires = ros_wheels + [
 ]
 
 node_scripts = {
-    'plant': 'auv_sim.plant_node:main',
+    'plant': 'auv_sim.graph.plant_node:main',
     'controller': 'auv_control.controller_node:main',
     'leader_broadcaster': 'auv_formation.broadcaster_node:main',
     'follower_guidance': 'auv_formation.guidance_node:main',
-    'recorder': 'auv_sim.recorder_node:main',
-    'replay': 'auv_sim.replay_node:main',
+    'recorder': 'auv_sim.graph.recorder_node:main',
+    'replay': 'auv_sim.graph.replay_node:main',
 }
 
 setup(

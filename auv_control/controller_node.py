@@ -6,7 +6,7 @@ of step k; the leader's / single AUV's reference comes from the scenario, comput
 ``/<v>/thruster/surge_force`` (``wrench.force.x`` = tau1 held) and
 ``/<v>/thruster/yaw_moment`` (``wrench.torque.z`` = tau2 held), geometry_msgs/WrenchStamped
 in frame ``<v>/base_link``, only on that channel's trigger events, then its status
-``/sim/<v>_controller/status`` (layout :data:`auv_sim.ros_params.CONTROLLER_STATUS`).
+``/sim/<v>_controller/status`` (layout :data:`auv_sim.graph_plan.CONTROLLER_STATUS`).
 
 Parameters: ``scenario``, ``recording``, ``vehicle``.
 """
@@ -18,8 +18,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from auv_control.controller import VehicleController
 from auv_control.reference import Reference
-from auv_sim import cdr, ros_params
-from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of, step_of
+from auv_sim.bags import cdr
+from auv_sim import graph_plan
+from auv_sim.graph.lockstep_node import LockstepNode, run_node, stamp_of, step_of
 from auv_sim.measurement import yaw_from_quaternion
 
 
@@ -37,7 +38,7 @@ class ControllerNode(LockstepNode):
         self.wrench_enc = cdr.Vector6StampedEncoder(f'{v}/base_link')
         self._odom_decode = cdr.odometry_decoder()
         self._ref_decode = cdr.reference_decoder()
-        self.make_status(ros_params.CONTROLLER_STATUS)
+        self.make_status(graph_plan.CONTROLLER_STATUS)
         self.odom = {}
         self.refs = {}
         self.k = 0

@@ -6,7 +6,7 @@ when the trigger fires (every step without the trigger: the baseline cost), publ
 ``/formation/leader_velocity`` (geometry_msgs/TwistStamped, frame ``<leader>/base_link``,
 ``linear.x`` = u_l, ``linear.y`` = v_l, ``angular.z`` = r_l, stamp = sampling step). Then
 its status ``/sim/leader_broadcaster/status`` (layout
-:data:`auv_sim.ros_params.BROADCASTER_STATUS`); the guidance nodes use its cumulative
+:data:`auv_sim.graph_plan.BROADCASTER_STATUS`); the guidance nodes use its cumulative
 ``broadcasts`` count to tell a late broadcast from none.
 
 Parameters: ``scenario``, ``recording``.
@@ -17,8 +17,10 @@ from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 
 from auv_formation.broadcaster import LeaderBroadcaster
-from auv_sim import cdr, ros_params
-from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of, step_of
+from auv_sim.bags import cdr
+from auv_sim.graph import ros_params
+from auv_sim import graph_plan
+from auv_sim.graph.lockstep_node import LockstepNode, run_node, stamp_of, step_of
 
 
 class BroadcasterNode(LockstepNode):
@@ -32,10 +34,10 @@ class BroadcasterNode(LockstepNode):
                 f'scenario {sc.name!r} has no followers: nothing to broadcast')
         leader = sc.leader.name
         self.broadcaster = LeaderBroadcaster(sc)
-        self.pub = self.plan_pub(ros_params.LEADER_VELOCITY_TOPIC, TwistStamped)
+        self.pub = self.plan_pub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped)
         self.enc = cdr.Vector6StampedEncoder(f'{leader}/base_link')
         self._odom_decode = cdr.odometry_decoder()
-        self.make_status(ros_params.BROADCASTER_STATUS)
+        self.make_status(graph_plan.BROADCASTER_STATUS)
         self.odom = {}
         self.k = 0
         self.plan_sub(f'/{leader}/odom', Odometry, self._odom_cb)

@@ -14,7 +14,7 @@ many broadcasts it received in all (equal to the number published).
 Outputs: ``/<f>/reference`` (trajectory_msgs/MultiDOFJointTrajectory, one point:
 transform (x_fd, y_fd, yaw psi_fd), velocity (u_fd, v_fd, r_fd), acceleration
 (udot_fd, vdot_fd, rdot_fd), frame ``world``) and ``/sim/<f>_guidance/status`` (layout
-:data:`auv_sim.ros_params.GUIDANCE_STATUS`).
+:data:`auv_sim.graph_plan.GUIDANCE_STATUS`).
 
 Parameters: ``scenario``, ``recording``, ``vehicle`` (the follower).
 """
@@ -26,8 +26,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from auv_formation.guidance import FollowerGuidance
-from auv_sim import cdr, ros_params
-from auv_sim.lockstep_node import LockstepNode, run_node, stamp_of, step_of
+from auv_sim.bags import cdr
+from auv_sim import graph_plan
+from auv_sim.graph.lockstep_node import LockstepNode, run_node, stamp_of, step_of
 from auv_sim.measurement import quaternion_from_yaw, yaw_from_quaternion
 
 
@@ -45,7 +46,7 @@ class GuidanceNode(LockstepNode):
         self._sonar_decode = cdr.pose_stamped_decoder()
         self._twist_decode = cdr.vector6_stamped_decoder()
         self._status_decode = cdr.joint_state_position_decoder()
-        self.make_status(ros_params.GUIDANCE_STATUS)
+        self.make_status(graph_plan.GUIDANCE_STATUS)
         self.odom = {}
         self.sonar = {}
         self.bcounts = {}         # broadcaster step -> cumulative broadcasts
@@ -54,8 +55,8 @@ class GuidanceNode(LockstepNode):
         self.odom_sub = self.plan_sub(f'/{f}/odom', Odometry, self._odom_cb)
         self.sonar_sub = self.plan_sub(f'/{f}/sonar/leader_pose', PoseStamped,
                                        self._sonar_cb)
-        self.plan_sub(ros_params.LEADER_VELOCITY_TOPIC, TwistStamped, self._broadcast_cb)
-        self.plan_sub(ros_params.status_topic('leader_broadcaster'), JointState,
+        self.plan_sub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped, self._broadcast_cb)
+        self.plan_sub(graph_plan.status_topic('leader_broadcaster'), JointState,
                       self._bstatus_cb)
 
     def _odom_cb(self, data) -> None:

@@ -12,8 +12,8 @@ Subcommands
 ``show SCENARIO [--set k=v ...]``
     The validated, complete scenario as YAML (what a run would use).
 ``run``, ``replay``, ``report``
-    The ROS 2 graph, bag replay and bag report: dispatched to ``auv_sim.launcher``,
-    ``auv_sim.replay`` and ``auv_sim.report`` (``main(argv) -> int``).
+    The ROS 2 graph, bag replay and bag report: dispatched to ``auv_sim.graph.launcher``,
+    ``auv_sim.graph.replay_node`` and ``auv_sim.bags.report`` (``main(argv) -> int``).
 
 Exit codes: 0 success, 1 runtime failure, 2 invalid input (scenario, override, option).
 Progress and warnings go to stderr; with ``--json`` stdout carries the JSON object only.
@@ -33,9 +33,9 @@ from auv_sim.scenario import AuvEtcError, ScenarioError
 PROG = 'auv-etc'
 #: Subcommands implemented elsewhere: name -> module with ``main(argv) -> int``.
 DELEGATED = {
-    'run': ('auv_sim.launcher', 'run a scenario as a ROS 2 graph and record a bag'),
-    'replay': ('auv_sim.replay', 'replay a recorded bag'),
-    'report': ('auv_sim.report', 'summarize (and plot) a recorded bag'),
+    'run': ('auv_sim.graph.launcher', 'run a scenario as a ROS 2 graph and record a bag'),
+    'replay': ('auv_sim.graph.replay_node', 'replay a recorded bag'),
+    'report': ('auv_sim.bags.report', 'summarize (and plot) a recorded bag'),
 }
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 

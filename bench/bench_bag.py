@@ -36,7 +36,7 @@ def _best(fn, repeat: int) -> float:
 
 
 def _load(path):
-    from auv_sim.bag import open_bag
+    from auv_sim.bags.bag import open_bag
 
     with open_bag(path) as bag:
         topics = {name: (t.msgtype, t.msgdef) for name, t in bag.topics.items()}
@@ -45,7 +45,7 @@ def _load(path):
 
 
 def write_ours(dst, topics, msgs):
-    from auv_sim.bag import BagWriter
+    from auv_sim.bags.bag import BagWriter
 
     with BagWriter(dst) as w:
         ids = {name: w.add_topic(name, msgtype) for name, (msgtype, _) in topics.items()}
@@ -101,7 +101,7 @@ def write_mcap(dst, topics, msgs):
 def write_rosbags(dst, topics, msgs):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
-    from auv_sim.bag import typestore
+    from auv_sim.bags.bag import typestore
 
     store = typestore()
     w = Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -114,7 +114,7 @@ def write_rosbags(dst, topics, msgs):
 
 
 def read_ours(path, topics=None):
-    from auv_sim.bag import open_bag
+    from auv_sim.bags.bag import open_bag
 
     n = 0
     with open_bag(path) as bag:
@@ -146,8 +146,8 @@ def read_rosbags(path, topics=None):
 
 
 def cdr_figures(msgs, repeat):
-    from auv_sim import cdr
-    from auv_sim.bag import typestore
+    from auv_sim.bags import cdr
+    from auv_sim.bags.bag import typestore
 
     store = typestore()
     odom = [data for topic, _, data in msgs if topic.endswith('/odom')][:20000]

@@ -1,10 +1,10 @@
-"""What CDR costs per message: auv_sim.cdr's template codecs against rosbags' typestore.
+"""What CDR costs per message: auv_sim.bags.cdr's template codecs against rosbags' typestore.
 
 For each message the graph sends (the frame ids, names and sizes of formation_etc):
 encode (``Encoder.pack`` vs ``typestore.serialize_cdr`` of the message object) and decode
 (a topic's cached ``PrefixDecoder`` vs ``typestore.deserialize_cdr``), microseconds per
 message, best of ``--repeat`` runs taken in turn. ``--compare FILE`` adds the same figures
-for another version of the module (``git show REV:auv_sim/cdr.py > /tmp/old_cdr.py``) and
+for another version of the module (``git show REV:auv_sim/bags/cdr.py > /tmp/old_cdr.py``) and
 checks that both encode the same bytes.
 
 Usage: ``python bench/bench_cdr.py [--repeat 5] [--number 20000] [--compare FILE]``.
@@ -23,9 +23,9 @@ sys.path.insert(0, str(REPO))
 
 def _cases(cdr):
     """(name, typename, encoder, pack args, decoder factory) of the graph's messages."""
-    from auv_sim import ros_params
+    from auv_sim import graph_plan
 
-    status = ros_params.CONTROLLER_STATUS
+    status = graph_plan.CONTROLLER_STATUS
     return [
         ('Odometry', 'nav_msgs/msg/Odometry', cdr.OdometryEncoder('world', 'follower_1/base_link'),
          (12, 340_000_000, 1.5, -2.25, 0.29, 0.96, 0.7, -0.01, 0.002), cdr.odometry_decoder),
@@ -71,10 +71,10 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     p.add_argument('--repeat', type=int, default=5)
     p.add_argument('--number', type=int, default=20000)
-    p.add_argument('--compare', type=Path, help='another version of auv_sim/cdr.py')
+    p.add_argument('--compare', type=Path, help='another version of auv_sim/bags/cdr.py')
     args = p.parse_args()
-    from auv_sim import cdr
-    from auv_sim.bag import typestore
+    from auv_sim.bags import cdr
+    from auv_sim.bags.bag import typestore
 
     store = typestore()
     other = None

@@ -31,9 +31,11 @@ def _loop(role: str, round_trips: int, scheduling: str) -> None:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from sensor_msgs.msg import JointState
 
-    from auv_sim import cdr, ros_params
-    from auv_sim.lockstep_node import QOS
-    from auv_sim.ros_env import set_process_scheduling
+    from auv_sim.bags import cdr
+
+    from auv_sim import graph_plan
+    from auv_sim.graph.lockstep_node import QOS
+    from auv_sim.graph.ros_env import set_process_scheduling
 
     rclpy.init()
     node = rclpy.create_node(f'hop_{role}')
@@ -47,8 +49,8 @@ def _loop(role: str, round_trips: int, scheduling: str) -> None:
     while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
         time.sleep(0.01)
     time.sleep(0.2)
-    enc = cdr.JointStateEncoder(ros_params.CONTROLLER_STATUS)
-    values = [0.0] * len(ros_params.CONTROLLER_STATUS)
+    enc = cdr.JointStateEncoder(graph_plan.CONTROLLER_STATUS)
+    values = [0.0] * len(graph_plan.CONTROLLER_STATUS)
     t0 = c0 = None
     for k in range(round_trips + 100):
         if k == 100:     # warm-up done
@@ -97,7 +99,7 @@ def main() -> None:
     if args.role:
         _loop(args.role, args.round_trips, args.scheduling)
         return
-    from auv_sim.ros_env import lease_domain, ros_environment
+    from auv_sim.graph.ros_env import lease_domain, ros_environment
 
     with lease_domain() as lease:
         env = ros_environment(lease.domain_id)

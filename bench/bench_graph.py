@@ -38,7 +38,7 @@ def _node_cpu(run_dir: Path) -> dict[str, float]:
         if not any(str(run_dir) in a for a in args):
             continue
         names = [a[len('__node:='):] for a in args if a.startswith('__node:=')]
-        name = names[0] if names else ('composed' if 'auv_sim.composed' in args else '')
+        name = names[0] if names else ('composed' if 'auv_sim.graph.composed' in args else '')
         if name:
             out[name] = (int(stat[11]) + int(stat[12])) / tick
     return out

@@ -10,7 +10,7 @@
   2-core machine) overflowed it, and a sample dropped there was gone for good once the
   writer's KEEP_LAST 1000 history moved past it before the next (3 s) heartbeat. So a
   deeper port queue (16384 descriptors: more than the 500 steps the plant may run ahead
-  of the recorder, see auv_sim.launcher.RECORDER_MAX_LAG), a bigger segment, and a 100 ms
+  of the recorder, see auv_sim.graph.launcher.RECORDER_MAX_LAG), a bigger segment, and a 100 ms
   heartbeat (default writer profile) so that a lost sample is asked for again while the
   writer still holds it.
   nackSupressionDuration: Fast DDS's default (0) arms a timer for every sample sent to every

@@ -12,7 +12,7 @@ has done its last step (every node is stopped, the recorder closes the bag; exit
 node that fails ends it with exit 1. ``auv-etc report <run folder>`` summarises the run.
 
 What is started, with which parameters and environment, and what ends the launch is
-decided by :func:`auv_sim.launch_plan.make_plan`; this file only turns it into actions.
+decided by :func:`auv_sim.graph.launch_plan.make_plan`; this file only turns it into actions.
 """
 from launch import LaunchDescription
 from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction,
@@ -43,7 +43,7 @@ def _exit_handler(plan, name):
 
 
 def _graph(context):
-    from auv_sim.launch_plan import make_plan
+    from auv_sim.graph.launch_plan import make_plan
 
     def arg(name):
         return LaunchConfiguration(name).perform(context)

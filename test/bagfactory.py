@@ -117,7 +117,7 @@ class _ProjectWriter:
     """The project's BagWriter behind the two calls used here."""
 
     def __init__(self, path):
-        from auv_sim.bag import BagWriter
+        from auv_sim.bags.bag import BagWriter
 
         self.bag = BagWriter(path)
 
@@ -138,7 +138,7 @@ def write_bag(path: Path, spec: Spec | None = None, *, compress: bool = True,
               project_writer: bool = False) -> Spec:
     """Write a synthetic formation bag directory at ``path`` (must not exist).
 
-    Default: rosbags' Writer (a bag "from elsewhere"); ``project_writer``: auv_sim.bag.
+    Default: rosbags' Writer (a bag "from elsewhere"); ``project_writer``: auv_sim.bags.bag.
     """
     spec = spec or Spec()
     T = TS.types
@@ -257,7 +257,7 @@ def write_fast_run_bag(path: Path, scenario) -> dict:
     """
     import struct
 
-    from auv_sim.bag import BagWriter
+    from auv_sim.bags.bag import BagWriter
 
     T = TS.types
     n = scenario.steps
@@ -324,7 +324,7 @@ def rewrite(src: Path, dst: Path, *, chunk_size: int = 65536, fraction: float | 
     """Copy a bag through the project's BagWriter with small chunks (the recorder's layout);
     with ``fraction``, keep only that much of the .mcap and drop metadata.yaml, as a
     recorder killed mid-recording leaves it. Returns ``dst``."""
-    from auv_sim.bag import BagWriter, open_bag
+    from auv_sim.bags.bag import BagWriter, open_bag
 
     full = dst.with_name(dst.name + '_full') if fraction is not None else dst
     with open_bag(src) as bag, BagWriter(full, chunk_size=chunk_size) as w:

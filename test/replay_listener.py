@@ -33,7 +33,7 @@ def main() -> int:
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from auv_sim.bag import header_stamp_ns
+    from auv_sim.bags.bag import header_stamp_ns
 
     rclpy.init()
     node = rclpy.create_node('replay_listener')

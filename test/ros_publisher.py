@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    from auv_sim.recorder_node import _import_type
+    from auv_sim.graph.recorder_node import _import_type
 
     rclpy.init(args=ros_args)
     node = rclpy.create_node('test_publisher')

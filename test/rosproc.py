@@ -1,6 +1,6 @@
 """Real ROS processes for tests: project environment, own domain, logs, no orphans.
 
-Every process started here gets ``auv_sim.ros_env.ros_environment(domain_id)`` (the
+Every process started here gets ``auv_sim.graph.ros_env.ros_environment(domain_id)`` (the
 localhost-only Fast DDS profile and its own ROS_DOMAIN_ID), runs in its own session
 (process group) so that it and its children can be signalled together, and writes
 stdout+stderr to a log file. :class:`ProcessGroup` remembers what it started and kills
@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from auv_sim.ros_env import lease_domain, ros_environment
+from auv_sim.graph.ros_env import lease_domain, ros_environment
 
 PYTHON = sys.executable
 REPO = Path(__file__).resolve().parents[1]

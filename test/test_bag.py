@@ -7,7 +7,7 @@ import struct
 import pytest
 import yaml
 
-from auv_sim.bag import (BagError, BagWriter, QosProfile, header_stamp_ns, open_bag,
+from auv_sim.bags.bag import (BagError, BagWriter, QosProfile, header_stamp_ns, open_bag,
                          message_definition)
 from auv_sim.scenario import AuvEtcError
 

@@ -1,11 +1,11 @@
-"""auv_sim.cdr against rclpy's own serialization, and the decoders' fast path."""
+"""auv_sim.bags.cdr against rclpy's own serialization, and the decoders' fast path."""
 from __future__ import annotations
 
 import math
 
 import pytest
 
-from auv_sim import cdr
+from auv_sim.bags import cdr
 
 serialization = pytest.importorskip('rclpy.serialization')
 

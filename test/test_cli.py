@@ -133,9 +133,9 @@ def test_delegated_subcommands_pass_argv_and_exit_code(monkeypatch):
     from auv_sim import cli
 
     seen = {}
-    fake = types.ModuleType('auv_sim.report')
+    fake = types.ModuleType('auv_sim.bags.report')
     fake.main = lambda argv: seen.setdefault('argv', argv) and 3
-    monkeypatch.setitem(sys.modules, 'auv_sim.report', fake)
+    monkeypatch.setitem(sys.modules, 'auv_sim.bags.report', fake)
     assert cli.main(['report', 'bag_dir', '--json']) == 3
     assert seen['argv'] == ['bag_dir', '--json']
 

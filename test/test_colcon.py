@@ -48,7 +48,7 @@ def test_colcon_build_installs_executables_and_ament_index(workspace):
 
     # the launcher finds executables in <prefix>/lib/auv_etc through AMENT_PREFIX_PATH
     code = ('import os, sys; sys.executable = "/nonexistent/python";'
-            'from auv_sim.launcher import executable; print(executable("plant")[0])')
+            'from auv_sim.graph.launcher import executable; print(executable("plant")[0])')
     found = subprocess.run([sys.executable, '-c', code], env=run_env, capture_output=True,
                            text=True, timeout=60)
     assert found.returncode == 0, found.stderr
@@ -64,7 +64,7 @@ def test_ros2_run_starts_the_installed_node_and_exits_with_its_code(workspace):
     """The installed executable is the node: through ``ros2 run`` it starts, parses
     --ros-args and reports the missing scenario parameter (exit 2), which ros2run
     reports as ``[ros2run]: Process exited with failure 2`` and ros2 exits with."""
-    from auv_sim.ros_env import lease_domain, ros_environment
+    from auv_sim.graph.ros_env import lease_domain, ros_environment
 
     _, env = workspace
     with lease_domain() as lease:

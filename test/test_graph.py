@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import graphrun  # noqa: E402
 
-from auv_sim.bag import open_bag  # noqa: E402
-from auv_sim.bag_record import record_from_bag  # noqa: E402
+from auv_sim.bags.bag import open_bag  # noqa: E402
+from auv_sim.bags.bag_record import record_from_bag  # noqa: E402
 from auv_sim.engine import run_scenario  # noqa: E402
 from auv_sim.scenario import load_scenario  # noqa: E402
 
@@ -138,7 +138,7 @@ def test_recorded_bag_passes_the_libraries_own_readers(runs):
     from mcap.stream_reader import StreamReader
     from rosbags.highlevel import AnyReader
 
-    from auv_sim.bag import typestore
+    from auv_sim.bags.bag import typestore
 
     _, out = runs('formation_etc', SHORT)
     with open_bag(out / 'bag') as bag:

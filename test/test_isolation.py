@@ -11,7 +11,7 @@ import socket
 from pathlib import Path
 
 import ros_publisher as rp
-from auv_sim.bag import open_bag
+from auv_sim.bags.bag import open_bag
 from rosproc import ProcessGroup
 
 TOPICS = list(rp.TOPICS)
@@ -63,7 +63,7 @@ def test_proc_address_parser():
 
 
 def _pair(group: ProcessGroup, out: Path, count: int):
-    rec = group.python('recorder', 'auv_sim.recorder_node', '--ros-args',
+    rec = group.python('recorder', 'auv_sim.graph.recorder_node', '--ros-args',
                        '-p', f'topics:={json.dumps(TOPICS)}',
                        '-p', f'types:={json.dumps([rp.TOPICS[t] for t in TOPICS])}',
                        '-p', f'output:={out}')

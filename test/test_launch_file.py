@@ -1,5 +1,5 @@
 """``launch/formation_etc.launch.py`` without a ROS install (launch is not on PyPI), and
-the plan it translates (:mod:`auv_sim.launch_plan`).
+the plan it translates (:mod:`auv_sim.graph.launch_plan`).
 
 The file is loaded with stand-in ``launch`` / ``launch_ros`` modules that only record the
 actions it constructs. Their class names, import paths and constructor signatures are
@@ -191,7 +191,7 @@ def load_launch(monkeypatch, **arguments):
 
 
 def _lock_held(domain_id: int) -> bool:
-    from auv_sim import ros_env
+    from auv_sim.graph import ros_env
 
     with open(ros_env._LOCK_DIR / f'{domain_id}.lock', 'w') as handle:
         try:
@@ -225,9 +225,10 @@ def test_stand_ins_match_the_real_signatures():
 
 
 def test_every_node_the_env_and_the_exit_handlers(monkeypatch, tmp_path):
-    from auv_sim import ros_params
-    from auv_sim.launcher import RECORDER_MAX_LAG, RECORDER_STOP_TIMEOUT, STOP_TIMEOUT
-    from auv_sim.ros_env import AUTO_DOMAIN_RANGE, fastdds_profile
+    from auv_sim.graph import ros_params
+    from auv_sim import graph_plan
+    from auv_sim.graph.launcher import RECORDER_MAX_LAG, RECORDER_STOP_TIMEOUT, STOP_TIMEOUT
+    from auv_sim.graph.ros_env import AUTO_DOMAIN_RANGE, fastdds_profile
     from auv_sim.scenario import load_scenario
 
     monkeypatch.setenv('ROS_LOCALHOST_ONLY', '1')      # ros_environment drops it
@@ -236,7 +237,7 @@ def test_every_node_the_env_and_the_exit_handlers(monkeypatch, tmp_path):
                                                 set='duration=2')
     nodes, handlers, env, unset = _split(actions)
     scenario = load_scenario('formation_etc', ['duration=2'])
-    expected = ros_params.graph_nodes(scenario, recording=True)
+    expected = graph_plan.graph_nodes(scenario, recording=True)
     assert [(n.name, n.executable) for n in nodes] == [(g.name, g.executable)
                                                        for g in expected]
     for n in nodes:
@@ -272,7 +273,7 @@ def test_every_node_the_env_and_the_exit_handlers(monkeypatch, tmp_path):
 
     # the plant's handler: exit 0 -> Shutdown; the others' exits during that shutdown
     # are ignored, before it they are faults (ros2 launch exits 1 on the exception)
-    from auv_sim.launch_plan import LaunchFault
+    from auv_sim.graph.launch_plan import LaunchFault
 
     by_name = {h.event_handler.target_action.name: h.event_handler.on_exit for h in handlers}
     emitted = by_name['plant'](types.SimpleNamespace(returncode=0), context)
@@ -317,8 +318,8 @@ def test_bad_arguments_fail_before_any_node(monkeypatch, tmp_path, argument, val
 
 
 def test_environment_changes_turn_the_environment_into_ros_environment():
-    from auv_sim.launch_plan import environment_changes
-    from auv_sim.ros_env import ros_environment
+    from auv_sim.graph.launch_plan import environment_changes
+    from auv_sim.graph.ros_env import ros_environment
 
     base = {'PATH': '/bin', 'ROS_LOCALHOST_ONLY': '1', 'ROS_STATIC_PEERS': 'h',
             'ROS_DOMAIN_ID': '0', 'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}
@@ -388,7 +389,7 @@ def _run_as_launch_does(nodes, handlers, env, unset, context, log_dir, timeout=1
 
 
 def test_the_launch_ends_when_the_plant_exits_and_the_bag_is_complete(monkeypatch, tmp_path):
-    from auv_sim.bag import open_bag
+    from auv_sim.bags.bag import open_bag
 
     run = tmp_path / 'run'
     _, actions, context = load_launch(monkeypatch, out=str(run), set='duration=3')

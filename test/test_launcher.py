@@ -1,4 +1,4 @@
-"""auv_sim.launcher: CPU placement by lane; --exclude-topics (checks, and a real graph run)."""
+"""auv_sim.graph.launcher: CPU placement by lane; --exclude-topics (checks, and a real graph run)."""
 from __future__ import annotations
 
 import re
@@ -8,15 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auv_sim import ros_params
-from auv_sim.launcher import cpu_placement
+from auv_sim import graph_plan
+from auv_sim.graph.launcher import cpu_placement
 from auv_sim.scenario import load_scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def _nodes(preset):
-    return ros_params.graph_nodes(load_scenario(preset), recording=True)
+    return graph_plan.graph_nodes(load_scenario(preset), recording=True)
 
 
 def test_two_cpus_formation_plant_lane_and_follower_lanes():
@@ -56,11 +56,11 @@ def test_every_node_is_placed():
 # -- --exclude-topics (issue 8, point 4) ---------------------------------------------------
 
 def test_summary_topics_are_what_record_from_bag_reads():
-    from auv_sim.launcher import summary_topics
+    from auv_sim.graph.launcher import summary_topics
 
     sc = load_scenario('formation_etc')
     need = set(summary_topics(sc))
-    plan = set(ros_params.topic_plan(sc, recording=True))
+    plan = set(graph_plan.topic_plan(sc, recording=True))
     assert plan - need == {'/clock', '/follower_1/sonar/leader_pose',
                            '/follower_2/sonar/leader_pose', '/follower_1/reference',
                            '/follower_2/reference'}
@@ -77,7 +77,7 @@ def test_summary_topics_are_what_record_from_bag_reads():
     ('.', '/leader/odom'),
 ])
 def test_check_exclude(regex, refused):
-    from auv_sim.launcher import LaunchError, check_exclude
+    from auv_sim.graph.launcher import LaunchError, check_exclude
 
     sc = load_scenario('formation_etc')
     if refused is None:
@@ -92,7 +92,7 @@ def test_excluded_topics_are_absent_and_the_summary_is_the_same(tmp_path):
     the bag, the summary still that of the engine (which the full graph reproduces)."""
     import graphrun
 
-    from auv_sim.bag import open_bag
+    from auv_sim.bags.bag import open_bag
     from auv_sim.engine import run_scenario
     from auv_sim.summary import summarize
 

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import graphrun  # noqa: E402
 import ros2run_standin  # noqa: E402
 
-from auv_sim.bag import open_bag  # noqa: E402
+from auv_sim.bags.bag import open_bag  # noqa: E402
 
 AUV_ETC = str(Path(sys.executable).with_name('auv-etc'))
 
@@ -106,7 +106,7 @@ def check_bag_and_no_orphans(out: Path, proc) -> None:
 
 
 def test_clean_run_complete_bag_no_orphans(tmp_path, launch):
-    from auv_sim import ros_params
+    from auv_sim import graph_plan
     from auv_sim.scenario import load_scenario
 
     out = tmp_path / 'run'
@@ -121,7 +121,7 @@ def test_clean_run_complete_bag_no_orphans(tmp_path, launch):
     check_bag_and_no_orphans(out, proc)
     if launch.via:
         # every node went through ros2 run, to the colcon-installed executable
-        nodes = ros_params.graph_nodes(load_scenario('formation_etc'), recording=True)
+        nodes = graph_plan.graph_nodes(load_scenario('formation_etc'), recording=True)
         assert sorted(launch.calls.read_text().split()) == sorted(
             str(launch.lib / n.executable) for n in nodes)
 
@@ -224,9 +224,9 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
     """The recorder frozen (SIGSTOP) for 6 s mid-run: the plant stops within
     RECORDER_MAX_LAG steps of what the recorder has, says why in its log, and goes on
     when the recorder does; the bag has every message and the run equals the engine."""
-    from auv_sim.bag_record import record_from_bag
+    from auv_sim.bags.bag_record import record_from_bag
     from auv_sim.engine import run_scenario
-    from auv_sim.launcher import RECORDER_MAX_LAG
+    from auv_sim.graph.launcher import RECORDER_MAX_LAG
     from auv_sim.scenario import load_scenario
 
     out = tmp_path / 'run'
@@ -280,14 +280,14 @@ def test_cpu_placement_of_every_thread_of_every_node(request, tmp_path, mode, ho
     ones, started after the pinning; under ros2 run the node's, not the wrapper's) as
     cpu_placement says; none leaves them alone. The node's threads run under the
     scheduling policy it was given (batch; idle for the recorder)."""
-    from auv_sim import ros_params
-    from auv_sim.launcher import cpu_placement
+    from auv_sim import graph_plan
+    from auv_sim.graph.launcher import cpu_placement
     from auv_sim.scenario import load_scenario
 
     launch = make_launch(request, how, tmp_path)
     out = tmp_path / 'run'
     proc = launch.start(out, 'duration=20', extra=['--cpu-placement', mode])
-    nodes = ros_params.graph_nodes(load_scenario('formation_etc'), recording=True)
+    nodes = graph_plan.graph_nodes(load_scenario('formation_etc'), recording=True)
     allowed = os.sched_getaffinity(0)
     want = cpu_placement(nodes, allowed) if mode == 'auto' else {}
     try:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from auv_sim import ros_params
+from auv_sim.graph import ros_params
 from auv_sim.scenario import load_scenario
 
 
@@ -15,9 +15,9 @@ def params_dir(tmp_path):
 
 
 @pytest.mark.parametrize('node,module,override,needle', [
-    ('plant', 'auv_sim.plant_node', 'recorder_max_lag:=1000', 'recorder_max_lag=1000'),
-    ('plant', 'auv_sim.plant_node', 'recorder_max_lag:=-1', 'recorder_max_lag=-1'),
-    ('plant', 'auv_sim.plant_node', 'scheduling:=fifo', "scheduling='fifo'"),
+    ('plant', 'auv_sim.graph.plant_node', 'recorder_max_lag:=1000', 'recorder_max_lag=1000'),
+    ('plant', 'auv_sim.graph.plant_node', 'recorder_max_lag:=-1', 'recorder_max_lag=-1'),
+    ('plant', 'auv_sim.graph.plant_node', 'scheduling:=fifo', "scheduling='fifo'"),
     ('leader_controller', 'auv_control.controller_node', 'scheduling:=realtime',
      "scheduling='realtime'"),
 ])
@@ -30,7 +30,7 @@ def test_bad_parameter_exits_2_naming_it(rosprocs, params_dir, node, module, ove
 
 
 def test_recorder_refuses_an_unknown_scheduling(rosprocs, tmp_path):
-    proc = rosprocs.python('recorder', 'auv_sim.recorder_node', '--ros-args',
+    proc = rosprocs.python('recorder', 'auv_sim.graph.recorder_node', '--ros-args',
                            '-p', 'topics:=["/a"]', '-p', f'output:={tmp_path / "bag"}',
                            '-p', 'scheduling:=fifo')
     assert proc.wait(60) == 2, proc.tail()

@@ -7,7 +7,7 @@ import signal
 import pytest
 
 import ros_publisher as rp
-from auv_sim.bag import open_bag
+from auv_sim.bags.bag import open_bag
 
 TOPICS = list(rp.TOPICS)
 
@@ -20,7 +20,7 @@ def _start_recorder(rosprocs, out, *, with_types=True, extra=()):
     args = ['--ros-args', '-p', f'topics:={_list_param(TOPICS)}', '-p', f'output:={out}']
     if with_types:
         args += ['-p', f'types:={_list_param([rp.TOPICS[t] for t in TOPICS])}']
-    rec = rosprocs.python('recorder', 'auv_sim.recorder_node', *args, *extra)
+    rec = rosprocs.python('recorder', 'auv_sim.graph.recorder_node', *args, *extra)
     rec.wait_for_log('recording', 30)
     return rec
 
@@ -39,7 +39,7 @@ def _recorded(bag, topic):
     (CDR padding bytes may differ between serializers; the values must not)."""
     from rclpy.serialization import deserialize_message
 
-    from auv_sim.recorder_node import _import_type
+    from auv_sim.graph.recorder_node import _import_type
 
     cls = _import_type(rp.TOPICS[topic])
     return [(t, deserialize_message(bytes(d), cls)) for _, t, d in bag.messages(topic)]
@@ -74,7 +74,7 @@ def test_signal_gives_complete_bag_with_equal_counts_and_contents(rosprocs, tmp_
             assert qos[0].durability == 'volatile'
             assert (qos[0].history, qos[0].depth) == ('unknown', 0)
     # the type hash the publisher offered is the standard one
-    from auv_sim.bag import message_definition
+    from auv_sim.bags.bag import message_definition
 
     with open_bag(out) as bag:
         assert bag.topics['/leader/odom'].type_hash == \

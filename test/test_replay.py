@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import bagfactory as bf
-from auv_sim.bag import open_bag
-from auv_sim.ros_env import lease_domain
+from auv_sim.bags.bag import open_bag
+from auv_sim.graph.ros_env import lease_domain
 from rosproc import REPO, wait_for
 
 AUV_ETC = str(Path(sys.executable).with_name('auv-etc'))
@@ -233,7 +233,7 @@ def test_round_trip_through_the_recorder(rosprocs, tmp_path, bag):
     names = sorted(types)
     out = tmp_path / 'again'
     recorder = rosprocs.python(
-        'recorder', 'auv_sim.recorder_node', '--ros-args',
+        'recorder', 'auv_sim.graph.recorder_node', '--ros-args',
         '-p', f'topics:={json.dumps(names)}',
         '-p', f'types:={json.dumps([types[t] for t in names])}', '-p', f'output:={out}',
         '-p', 'min_publishers:=0')
@@ -363,7 +363,7 @@ def test_subscribers_that_never_come(rosprocs, bag):
 def test_recorded_qos_is_offered(rosprocs, tmp_path, bag):
     """A topic recorded with TRANSIENT_LOCAL, KEEP_LAST 50 is offered again with that QoS:
     the recorder of the round trip sees (and writes down) the replay's offer."""
-    from auv_sim.bag import BagWriter, QosProfile
+    from auv_sim.bags.bag import BagWriter, QosProfile
 
     path, _ = bag
     special = QosProfile(depth=50, durability='transient_local')
@@ -376,7 +376,7 @@ def test_recorded_qos_is_offered(rosprocs, tmp_path, bag):
     names = ['/follower_1/odom', '/leader/odom']
     out = tmp_path / 'again'
     recorder = rosprocs.python(
-        'recorder', 'auv_sim.recorder_node', '--ros-args',
+        'recorder', 'auv_sim.graph.recorder_node', '--ros-args',
         '-p', f'topics:={json.dumps(names)}',
         '-p', f'types:={json.dumps(["nav_msgs/msg/Odometry"] * 2)}', '-p', f'output:={out}',
         '-p', 'min_publishers:=0')
@@ -394,8 +394,8 @@ def test_recorded_qos_is_offered(rosprocs, tmp_path, bag):
 
 
 def test_offered_qos_rule():
-    from auv_sim.bag import QosProfile
-    from auv_sim.replay import offered_qos
+    from auv_sim.bags.bag import QosProfile
+    from auv_sim.graph.replay import offered_qos
 
     default = QosProfile()
     assert offered_qos([]) == default

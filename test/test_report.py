@@ -265,7 +265,7 @@ def test_the_bag_alone_carries_its_scenario(graph_run, tmp_path):
     own scenario wins over a scenario.json that says something else."""
     import shutil
 
-    from auv_sim.bag import open_bag
+    from auv_sim.bags.bag import open_bag
     from auv_sim.scenario import load_scenario, scenario_to_dict
 
     run_dir, _ = graph_run
@@ -325,7 +325,7 @@ def _start_recorder(rosprocs, out, extra=()):
     args = ['--ros-args', '-p', f'topics:={json.dumps(topics)}',
             '-p', f'types:={json.dumps([rp.TOPICS[t] for t in topics])}',
             '-p', f'output:={out}', *extra]
-    rec = rosprocs.python('recorder', 'auv_sim.recorder_node', *args)
+    rec = rosprocs.python('recorder', 'auv_sim.graph.recorder_node', *args)
     rec.wait_for_log('recording', 30)
     return rec
 
@@ -348,7 +348,7 @@ def test_recorder_killed_mid_recording(rosprocs, tmp_path):
     rec.wait(10)
     pub.stop()
     assert not (out / 'metadata.yaml').exists()
-    from auv_sim.bag import open_bag
+    from auv_sim.bags.bag import open_bag
 
     with open_bag(out) as bag:
         recovered = bag.message_count
@@ -380,7 +380,7 @@ def test_recorder_killed_in_a_graph_run_still_gives_the_summary(graph_run, tmp_p
     run_dir, _ = graph_run
     # what a SIGKILL leaves of the same run: its messages, in the recorder's order, in
     # small chunks, the file cut in its data section (no summary, footer, metadata.yaml)
-    from auv_sim.bag import BagWriter, open_bag
+    from auv_sim.bags.bag import BagWriter, open_bag
 
     cut = tmp_path / 'run'
     cut.mkdir()
@@ -490,7 +490,7 @@ def test_report_does_not_start_ros(known_bag):
 
 
 def test_numbers_match_interval_stats():
-    from auv_sim.report import interval_stats
+    from auv_sim.bags.report import interval_stats
 
     s = interval_stats(np.array([0, 10, 30, 60], dtype=np.int64) * 10**7)
     assert s['count'] == 4 and s['min_interval'] == 0.1 and s['max_interval'] == 0.3

@@ -1,4 +1,4 @@
-"""auv_sim.ros_env: the scheduling policies a node's process can take (real threads)."""
+"""auv_sim.graph.ros_env: the scheduling policies a node's process can take (real threads)."""
 from __future__ import annotations
 
 import os
@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-from auv_sim.ros_env import SCHEDULING_POLICIES, set_process_scheduling
+from auv_sim.graph.ros_env import SCHEDULING_POLICIES, set_process_scheduling
 
 pytestmark = pytest.mark.skipif(not hasattr(os, 'SCHED_BATCH'), reason='Linux policies')
 
@@ -19,7 +19,7 @@ def test_every_thread_and_later_ones_take_the_policy(kind, policy):
     # in a child: the policy of this process cannot be undone without privileges
     code = textwrap.dedent(f'''
         import os, threading
-        from auv_sim.ros_env import set_process_scheduling
+        from auv_sim.graph.ros_env import set_process_scheduling
         gate = threading.Event()
         early = threading.Thread(target=gate.wait)
         early.start()

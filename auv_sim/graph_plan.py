@@ -1,25 +1,21 @@
-"""The ROS 2 graph of a scenario, as plain data: nodes, topics, expected matches, parameters.
+"""The ROS 2 graph of a scenario, as plain data: nodes, topics, types, expected matches,
+status layouts (docs/design.md in code).
 
-Pure Python (no rclpy): the launcher, the tests and the nodes all derive the graph from
-the scenario through this module, so one scenario file drives the engine and the graph.
+Pure Python (no rclpy, no ROS runtime): the runtime (:mod:`auv_sim.graph`) starts the graph
+by it and the bag tools (:mod:`auv_sim.bags`) read bags by it, so one scenario file drives
+the engine, the graph and the analysis.
 
 - :func:`graph_nodes`: every node of the run (name, executable, role, vehicle);
 - :func:`topic_plan`: every topic with its type, its publisher and its subscribers (the
   recorder included when recording), which gives each node the number of peers to wait
   for before step 0;
-- :func:`node_parameters` / :func:`write_params_files`: ``<node>: ros__parameters:`` YAML
-  per node. The scenario travels as one JSON string parameter (``scenario``) that the node
-  turns back into a :class:`~auv_sim.scenario.Scenario` with ``scenario_from_dict``.
+- the parameters files of the nodes are :mod:`auv_sim.graph.ros_params`.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
-import yaml
-
-from auv_sim.scenario import AuvEtcError, Scenario
+from auv_sim.scenario import Scenario
 
 QOS_DEPTH = 1000
 
@@ -39,10 +35,6 @@ CONTROLLER_STATUS = ('step', 'tau_u_continuous', 'tau_r_continuous', 'tau_u_held
 BROADCASTER_STATUS = ('step', 'event', 'broadcasts', 'u_hat', 'v_hat', 'r_hat')
 GUIDANCE_STATUS = ('step', 'broadcasts_received', 'u_l_hat', 'v_l_hat', 'r_l_hat', 'x_slot',
                    'y_slot', 'x_fd', 'y_fd', 'psi_fd', 'u_fd', 'v_fd', 'r_fd')
-
-
-class GraphConfigError(AuvEtcError):
-    """A node was started with parameters that do not describe a graph of this package."""
 
 
 @dataclass(frozen=True)
@@ -139,41 +131,3 @@ def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpe
         for g in guidances:
             add(status_topic(g), STATUS, g, [])
     return plan
-
-
-def scenario_json(scenario: Scenario) -> str:
-    from auv_sim.scenario import scenario_to_dict
-
-    return json.dumps(scenario_to_dict(scenario), sort_keys=True)
-
-
-def node_parameters(scenario: Scenario, node: GraphNode, recording: bool = True,
-                    extra: dict | None = None) -> dict:
-    """``{node.name: {'ros__parameters': {...}}}`` for one node."""
-    params: dict = {}
-    if node.role == 'recorder':
-        plan = topic_plan(scenario, recording=True)
-        params['topics'] = [t.name for t in plan.values()]
-        params['types'] = [t.type for t in plan.values()]
-    else:
-        params['scenario'] = scenario_json(scenario)
-        params['recording'] = bool(recording)
-        if node.vehicle:
-            params['vehicle'] = node.vehicle
-    if extra:
-        params.update(extra)
-    return {node.name: {'ros__parameters': params}}
-
-
-def write_params_files(scenario: Scenario, directory: Path, recording: bool = True,
-                       extra: dict[str, dict] | None = None) -> dict[str, Path]:
-    """One ``<node>.params.yaml`` per node in ``directory``; returns node name -> path."""
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    out = {}
-    for node in graph_nodes(scenario, recording):
-        data = node_parameters(scenario, node, recording, (extra or {}).get(node.name))
-        path = directory / f'{node.name}.params.yaml'
-        path.write_text(yaml.safe_dump(data, sort_keys=False, width=1 << 20))
-        out[node.name] = path
-    return out

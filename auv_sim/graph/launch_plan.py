@@ -4,13 +4,13 @@ No ``launch``/``rclpy`` import: ``launch/formation_etc.launch.py`` turns a
 :class:`LaunchPlan` into launch actions one for one, and this module is tested without a
 ROS install.
 
-- **Nodes**: the graph of :func:`auv_sim.ros_params.graph_nodes`, each with its params
+- **Nodes**: the graph of :func:`auv_sim.graph_plan.graph_nodes`, each with its params
   file, with the parameters :func:`graph_parameters` adds (the same as ``auv-etc run``):
   the recorder's progress status and the plant's ``recorder_max_lag`` (so no writer's
   history moves past a sample the recorder has not taken), the recorder's deep reader
   queue, the scenario for the bag's metadata record, SCHED_BATCH nodes and a SCHED_IDLE
   recorder.
-- **Environment**: :func:`auv_sim.ros_env.ros_environment` of a leased free domain
+- **Environment**: :func:`auv_sim.graph.ros_env.ros_environment` of a leased free domain
   (localhost-only Fast DDS profile), expressed as variables to set and to unset;
   ``localhost_only:=false`` keeps the user's DDS settings, ``domain_id:=N`` pins the
   domain. The lease (an flock) lives in the plan, which the launch file's exit handlers
@@ -25,8 +25,8 @@ ROS install.
   ``launch/launch_service.py`` ``run_async``).
 - **Stop timeouts**: launch escalates SIGINT to SIGTERM after ``sigterm_timeout`` s
   (default 5) and the recorder treats a second signal as "skip the drain"; so the
-  recorder gets the launcher's :data:`~auv_sim.launcher.RECORDER_STOP_TIMEOUT`, the other
-  nodes :data:`~auv_sim.launcher.STOP_TIMEOUT` (more than their acknowledgement wait).
+  recorder gets the launcher's :data:`~auv_sim.graph.launcher.RECORDER_STOP_TIMEOUT`, the other
+  nodes :data:`~auv_sim.graph.launcher.STOP_TIMEOUT` (more than their acknowledgement wait).
 """
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ class LaunchFault(AuvEtcError):
 
 def graph_parameters(scenario, *, bag_dir: Path, progress_file: Path | None = None,
                      composed: bool = False) -> dict[str, dict]:
-    """Per-node parameters on top of :func:`auv_sim.ros_params.node_parameters` (its
+    """Per-node parameters on top of :func:`auv_sim.graph.ros_params.node_parameters` (its
     ``extra``), for the launcher and the launch file alike.
 
     Parameters
@@ -65,11 +65,12 @@ def graph_parameters(scenario, *, bag_dir: Path, progress_file: Path | None = No
     composed : bool
         All nodes in one process (no scheduling, no recorder lag bound).
     """
-    from auv_sim import ros_params
-    from auv_sim.launcher import RECORDER_MAX_LAG, RECORDER_QUEUE_DEPTH
+    from auv_sim.graph import ros_params
+    from auv_sim import graph_plan
+    from auv_sim.graph.launcher import RECORDER_MAX_LAG, RECORDER_QUEUE_DEPTH
 
-    nodes = ros_params.graph_nodes(scenario, recording=True)
-    plan = ros_params.topic_plan(scenario, recording=True)
+    nodes = graph_plan.graph_nodes(scenario, recording=True)
+    plan = graph_plan.topic_plan(scenario, recording=True)
     multi = not composed
     # Scheduling (multi-process): every lockstep node SCHED_BATCH, so that a woken node
     # does not preempt the one that is still publishing its step; the recorder on idle
@@ -178,9 +179,9 @@ def _domain(value: str) -> int | None:
 def environment_changes(domain_id: int, *, localhost_only: bool,
                         base: dict | None = None) -> tuple[dict[str, str], list[str]]:
     """(variables to set, variables to unset) that turn ``base`` (default: this process's
-    environment) into the node environment: :func:`auv_sim.ros_env.ros_environment`, or
+    environment) into the node environment: :func:`auv_sim.graph.ros_env.ros_environment`, or
     with ``localhost_only=False`` only ``ROS_DOMAIN_ID``."""
-    from auv_sim.ros_env import ros_environment
+    from auv_sim.graph.ros_env import ros_environment
 
     base = dict(os.environ if base is None else base)
     if localhost_only:
@@ -220,10 +221,12 @@ def make_plan(scenario: str, *, overrides: str = '', out: str = '',
     """
     import json
 
-    from auv_sim import ros_params
-    from auv_sim.bag_record import RUN_BAG, SCENARIO_FILE
-    from auv_sim.launcher import RECORDER_STOP_TIMEOUT, STOP_TIMEOUT
-    from auv_sim.ros_env import lease_domain
+    from auv_sim.graph import ros_params
+
+    from auv_sim import graph_plan
+    from auv_sim.bags.bag_record import RUN_BAG, SCENARIO_FILE
+    from auv_sim.graph.launcher import RECORDER_STOP_TIMEOUT, STOP_TIMEOUT
+    from auv_sim.graph.ros_env import lease_domain
     from auv_sim.scenario import load_scenario, scenario_to_dict
 
     local = _flag('localhost_only', localhost_only)
@@ -241,7 +244,7 @@ def make_plan(scenario: str, *, overrides: str = '', out: str = '',
         json.dumps(scenario_to_dict(sc), indent=1, sort_keys=True))
     nodes = [NodeLaunch(n.name, n.executable, params[n.name],
                         RECORDER_STOP_TIMEOUT if n.role == 'recorder' else STOP_TIMEOUT)
-             for n in ros_params.graph_nodes(sc, recording=True)]
+             for n in graph_plan.graph_nodes(sc, recording=True)]
     lease = lease_domain(pinned)
     set_env, unset = environment_changes(lease.domain_id, localhost_only=local,
                                          base=base_env)

@@ -5,7 +5,7 @@ The lockstep protocol (docs/design.md) lives in the nodes; this module gives the
 - :data:`QOS`: RELIABLE, VOLATILE, KEEP_LAST 1000 for every topic of the run;
 - :func:`stamp_of` / :func:`step_of`: step k <-> header stamp ``k * dt_ns`` ns;
 - :class:`LockstepNode`: a ``Node`` that reads the scenario parameters, creates its
-  publishers and subscriptions from the topic plan (:mod:`auv_sim.ros_params`), and
+  publishers and subscriptions from the topic plan (:mod:`auv_sim.graph.ros_params`), and
   announces itself (status ``step = -1``) once every one of them has matched the planned
   number of peers;
 - :class:`FastSpinner`: an executor loop over one reusable rcl wait set. It takes every
@@ -33,15 +33,19 @@ from rclpy.signals import SignalHandlerGuardCondition
 
 from sensor_msgs.msg import JointState
 
-from auv_sim import cdr, ros_params
-from auv_sim.ros_env import SCHEDULING_POLICIES, set_process_scheduling
+from auv_sim.bags import cdr
+
+from auv_sim.graph import ros_params
+
+from auv_sim import graph_plan
+from auv_sim.graph.ros_env import SCHEDULING_POLICIES, set_process_scheduling
 from auv_sim.scenario import AuvEtcError, scenario_from_dict
 
 QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
-    depth=ros_params.QOS_DEPTH,
+    depth=graph_plan.QOS_DEPTH,
 )
 
 #: How long a finished node waits for its last messages to be acknowledged, s.
@@ -61,12 +65,12 @@ def step_of(sec: int, nsec: int, dt_ns: int) -> int:
 class LockstepNode(Node):
     """Base of the plant, controller, broadcaster and guidance nodes.
 
-    Parameters (``ros__parameters``, from :func:`auv_sim.ros_params.node_parameters`):
+    Parameters (``ros__parameters``, from :func:`auv_sim.graph.ros_params.node_parameters`):
     ``scenario`` (JSON of the scenario dict), ``recording`` (bool: a recorder is part of
     the graph, so every publisher also waits for it), ``vehicle`` (controller, guidance),
     ``scheduling`` (``normal`` | ``batch`` | ``idle``: Linux policy of the node's process,
     applied by :func:`run_node`; the launcher gives ``batch``, see
-    :func:`auv_sim.ros_env.set_process_scheduling`), ``recorder_exclude_regex`` (the
+    :func:`auv_sim.graph.ros_env.set_process_scheduling`), ``recorder_exclude_regex`` (the
     recorder's ``exclude_regex``: its publishers do not wait for the recorder there).
     """
 
@@ -83,7 +87,7 @@ class LockstepNode(Node):
         if not text:
             raise ros_params.GraphConfigError(
                 f'node {self.get_name()}: parameter "scenario" is empty '
-                '(start it with --params-file from auv_sim.ros_params)')
+                '(start it with --params-file from auv_sim.graph.ros_params)')
         self.scenario = scenario_from_dict(json.loads(text))
         self.recording = bool(self.get_parameter('recording').value)
         self.vehicle = self.get_parameter('vehicle').value
@@ -92,10 +96,10 @@ class LockstepNode(Node):
             raise ros_params.GraphConfigError(
                 f'node {self.get_name()}: parameter scheduling={self.scheduling!r}: one of '
                 f'{", ".join(SCHEDULING_POLICIES)}')
-        self.dt_ns = ros_params.dt_ns(self.scenario)
+        self.dt_ns = graph_plan.dt_ns(self.scenario)
         self.n_steps = self.scenario.steps
-        self.plan_name = ros_params.plan_node_name(self.role, self.vehicle)
-        self._plan = ros_params.topic_plan(self.scenario, self.recording)
+        self.plan_name = graph_plan.plan_node_name(self.role, self.vehicle)
+        self._plan = graph_plan.topic_plan(self.scenario, self.recording)
         # the recorder does not subscribe to topics it excludes: expect one peer less there
         excluded = self.declare_parameter('recorder_exclude_regex', '').value
         if excluded:
@@ -116,7 +120,7 @@ class LockstepNode(Node):
         ``vehicle`` parameter; it must be one of ``allowed`` (names)."""
         if vehicle is not None:
             self.vehicle = vehicle
-            self.plan_name = ros_params.plan_node_name(self.role, vehicle)
+            self.plan_name = graph_plan.plan_node_name(self.role, vehicle)
         allowed = list(allowed)
         if self.vehicle not in allowed:
             raise ros_params.GraphConfigError(
@@ -140,7 +144,7 @@ class LockstepNode(Node):
         return pub
 
     def plan_sub(self, topic: str, msg_type, callback):
-        """Raw subscription: ``callback(serialized bytes)`` (decode with auv_sim.cdr)."""
+        """Raw subscription: ``callback(serialized bytes)`` (decode with auv_sim.bags.cdr)."""
         spec = self._plan[topic]
         if self.plan_name not in spec.subscribers:
             raise ros_params.GraphConfigError(f'{self.plan_name} does not subscribe {topic}')
@@ -150,7 +154,7 @@ class LockstepNode(Node):
 
     def make_status(self, names) -> None:
         """Status publisher ``/sim/<node>/status`` with the layout ``names``."""
-        self.status_pub = self.plan_pub(ros_params.status_topic(self.plan_name), JointState)
+        self.status_pub = self.plan_pub(graph_plan.status_topic(self.plan_name), JointState)
         self._status_enc = cdr.JointStateEncoder(names)
         self._status_len = len(names)
 
@@ -312,7 +316,7 @@ class FastSpinner:
 
 
 def log_scheduling(node, warnings) -> None:
-    """Log what :func:`auv_sim.ros_env.set_process_scheduling` did for ``node``."""
+    """Log what :func:`auv_sim.graph.ros_env.set_process_scheduling` did for ``node``."""
     for warning in warnings:
         node.get_logger().warning(warning)
     if node.scheduling != 'normal' and not warnings:

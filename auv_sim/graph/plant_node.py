@@ -10,7 +10,7 @@ per channel (saturated, zero-order hold) and integrates one RK4 step (the core's
 :class:`~auv_sim.model.Plant`). After the statuses of step N it waits until every
 subscriber (the recorder) has acknowledged what it sent, writes its timing, and exits.
 
-Parameters: ``scenario``, ``recording`` (see :class:`~auv_sim.lockstep_node.LockstepNode`),
+Parameters: ``scenario``, ``recording`` (see :class:`~auv_sim.graph.lockstep_node.LockstepNode`),
 ``progress_file`` (path; the launcher reads simulated step and wall time from it),
 ``recorder_max_lag`` (int, steps, 0 = off): publish step k + 1 only once the recorder's
 progress status (``/sim/recorder/status``) says it has step k + 1 - ``recorder_max_lag``,
@@ -28,11 +28,15 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from auv_sim import cdr, ros_params
-from auv_sim.lockstep_node import QOS, LockstepNode, run_node, stamp_of
+from auv_sim.bags import cdr
+
+from auv_sim.graph import ros_params
+
+from auv_sim import graph_plan
+from auv_sim.graph.lockstep_node import QOS, LockstepNode, run_node, stamp_of
 from auv_sim.measurement import quaternion_from_yaw
 from auv_sim.model import Plant
-from auv_sim.recorder_node import STATUS_TOPIC as RECORDER_STATUS_TOPIC
+from auv_sim.graph.recorder_node import STATUS_TOPIC as RECORDER_STATUS_TOPIC
 
 STALL_REPORT = 5.0   # s without progress before the plant logs what it is waiting for
 
@@ -46,10 +50,10 @@ class PlantNode(LockstepNode):
         self.progress_file = self.get_parameter('progress_file').value
         self.declare_parameter('recorder_max_lag', 0)
         self.recorder_max_lag = int(self.get_parameter('recorder_max_lag').value)
-        if not 0 <= self.recorder_max_lag < ros_params.QOS_DEPTH:
+        if not 0 <= self.recorder_max_lag < graph_plan.QOS_DEPTH:
             raise ros_params.GraphConfigError(
                 f'node {self.get_name()}: parameter recorder_max_lag='
-                f'{self.recorder_max_lag} must be in 0..{ros_params.QOS_DEPTH - 1}')
+                f'{self.recorder_max_lag} must be in 0..{graph_plan.QOS_DEPTH - 1}')
         sc = self.scenario
         self.plant = Plant.from_scenario(sc)
         self.names = [v.name for v in sc.vehicles]
@@ -87,10 +91,10 @@ class PlantNode(LockstepNode):
         # the followers' controllers (after their guidance), then the others.
         self._status_waits = []
         for v in sorted(sc.vehicles, key=lambda v: not v.is_follower):
-            node = ros_params.plan_node_name('controller', v.name)
+            node = graph_plan.plan_node_name('controller', v.name)
             self.last_step[node] = -2
             self.counts[v.name] = [0, 0]
-            sub = self.plan_sub(ros_params.status_topic(node), JointState,
+            sub = self.plan_sub(graph_plan.status_topic(node), JointState,
                                 self._controller_status_cb(node, v.name))
             self._status_waits.append((node, sub, v.is_follower))
         # The guidance nodes' statuses are not awaited: a follower controller's status of
@@ -98,7 +102,7 @@ class PlantNode(LockstepNode):
         if sc.is_formation:
             node = 'leader_broadcaster'
             self.last_step[node] = -2
-            sub = self.plan_sub(ros_params.status_topic(node), JointState,
+            sub = self.plan_sub(graph_plan.status_topic(node), JointState,
                                 self._status_cb(node))
             self._status_waits.append((node, sub, False))
         self.recorder_step = -1         # last step the recorder has in the bag

@@ -33,7 +33,7 @@ from operator import itemgetter
 import numpy as np
 from rosbags.interfaces import Nodetype
 
-from auv_sim import bag
+from auv_sim.bags import bag
 
 ODOM, POSE, WRENCH = ('nav_msgs/msg/Odometry', 'geometry_msgs/msg/PoseStamped',
                       'geometry_msgs/msg/WrenchStamped')   # TwistStamped: the same layout

@@ -1,4 +1,4 @@
-"""Recorder node: every configured topic, raw, into a rosbag2/MCAP bag (:mod:`auv_sim.bag`).
+"""Recorder node: every configured topic, raw, into a rosbag2/MCAP bag (:mod:`auv_sim.bags.bag`).
 
 Parameters (``--ros-args -p name:=value`` or ``--params-file``):
 
@@ -31,7 +31,7 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
 ``chunk_size`` (int, 4 MiB)
     MCAP chunking (zstd at mcap's level 3: on a 400 s formation_etc bag, 211 MB of
     records, 23.1 MB of chunks for 0.4 s of CPU; level 6 saved 2.3 MB for 0.8 s more).
-    Message indexes stay on (see :class:`auv_sim.bag.BagWriter`).
+    Message indexes stay on (see :class:`auv_sim.bags.bag.BagWriter`).
 ``executor`` (string, ``poll``)
     ``poll`` (default): every ``poll_period`` s take everything queued on every
     subscription, then sleep; the recorder is not on the lockstep's critical path, and
@@ -53,7 +53,7 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
     ``idle``: the whole process (every DDS thread) runs under SCHED_IDLE, i.e. on the CPU
     time the lockstep leaves; its reception threads then wake once for several messages
     instead of once each. Safe only with the progress status above (the launcher sets
-    both). ``batch``: SCHED_BATCH (:func:`auv_sim.ros_env.set_process_scheduling`).
+    both). ``batch``: SCHED_BATCH (:func:`auv_sim.graph.ros_env.set_process_scheduling`).
 
 Readiness (design.md start rule): once every subscription exists and has matched
 ``min_publishers`` publishers (and the status publisher ``status_subscribers``
@@ -70,7 +70,7 @@ topic is written (or at close for topics that got none).
 SIGINT/SIGTERM: rclpy's own signal handlers are off (they would shut the context down
 before the drain); ours set a flag, the spin loop drains and the bag is closed with its
 summary and metadata.yaml. A second signal skips the drain. ``kill -9`` leaves a bag
-without summary or metadata; every closed chunk is on disk and :func:`auv_sim.bag.open_bag`
+without summary or metadata; every closed chunk is on disk and :func:`auv_sim.bags.bag.open_bag`
 recovers it.
 """
 from __future__ import annotations
@@ -88,9 +88,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from auv_sim.bag import SCENARIO_METADATA, BagError, BagWriter, QosProfile, normalize_type
-from auv_sim.lockstep_node import log_scheduling
-from auv_sim.ros_env import SCHEDULING_POLICIES, set_process_scheduling
+from auv_sim.bags.bag import SCENARIO_METADATA, BagError, BagWriter, QosProfile, normalize_type
+from auv_sim.graph.lockstep_node import log_scheduling
+from auv_sim.graph.ros_env import SCHEDULING_POLICIES, set_process_scheduling
 
 STATUS_TOPIC = '/sim/recorder/status'
 _STAMP = struct.Struct('<iI')

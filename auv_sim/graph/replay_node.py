@@ -2,7 +2,7 @@
 publishing loop, ``/clock``, the progress line.
 
 The plan (which bytes, on which topic, at which bag time) comes from
-:func:`auv_sim.replay.load_playlist`; this module only publishes it. Messages are sent as
+:func:`auv_sim.graph.replay.load_playlist`; this module only publishes it. Messages are sent as
 the recorded CDR bytes (``Publisher.publish(bytes)``), so what arrives is byte-for-byte
 what was recorded. Console script ``replay`` (setup.py) is :func:`main`, which takes the
 same options as ``auv-etc replay`` plus the standard ``--ros-args``.
@@ -20,9 +20,10 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
 
-from auv_sim.bag import INFINITE, QosProfile as BagQos
-from auv_sim.replay import (CLOCK_TOPIC, CLOCK_TYPE, EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK,
-                            Playlist, ReplayError, ReplayOptions)
+from auv_sim.bags.bag import INFINITE, QosProfile as BagQos
+from auv_sim.graph.replay import (CLOCK_TOPIC, CLOCK_TYPE, EXIT_FAIL, EXIT_INTERRUPTED,
+                                  EXIT_OK, EXIT_USAGE, Playlist, ReplayError, ReplayOptions,
+                                  configure_environment, load_playlist, parse_options)
 
 _HISTORY = {'keep_last': HistoryPolicy.KEEP_LAST, 'keep_all': HistoryPolicy.KEEP_ALL}
 _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
@@ -233,11 +234,23 @@ def run(playlist: Playlist, opts: ReplayOptions, domain_id: int) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``replay``: ``replay BAG [options] [--ros-args ...]``."""
-    from auv_sim.replay import main as replay_main
-
+    """``auv-etc replay`` and the console script ``replay``: ``replay BAG [options]
+    [--ros-args ...]``. Options, bag and environment first (exit 2 on bad input, before
+    any ROS context), then the playback."""
     argv = sys.argv[1:] if args is None else list(args)
-    return replay_main(argv)
+    try:
+        opts = parse_options(argv)
+    except SystemExit as exc:  # argparse: --help (0) or usage error (2)
+        return int(exc.code or 0)
+    try:
+        playlist = load_playlist(opts)
+        domain = configure_environment(opts)
+        if playlist.note:
+            print(f'auv-etc replay: {playlist.note}', file=sys.stderr)
+        return run(playlist, opts, domain)
+    except ReplayError as err:
+        print(f'auv-etc replay: {err}', file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == '__main__':

@@ -1,8 +1,9 @@
 """``auv-etc replay BAG [options]``: republish a recorded bag on its original topics.
 
-Argument parsing, bag loading and the playback plan live here (no rclpy import); the
-publishing itself is :mod:`auv_sim.replay_node`, imported only once the bag has been read
-and the ROS environment set, so bad input fails fast with exit code 2 and no ROS start.
+Argument parsing, bag loading and the playback plan live here (no rclpy import); the node
+that publishes, and the entry point (``main``), is :mod:`auv_sim.graph.replay_node`, which
+reads the bag and sets the ROS environment through this module before any ROS context
+starts, so bad input fails with exit code 2 and no ROS start.
 
 Behaviour follows ``ros2 bag play``:
 
@@ -32,7 +33,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from auv_sim.bag import BagError, QosProfile, open_bag
+from auv_sim.bags.bag import BagError, QosProfile, open_bag
 from auv_sim.scenario import AuvEtcError
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -193,7 +194,7 @@ def load_playlist(opts: ReplayOptions) -> Playlist:
     ReplayError
         Not a bag, nothing readable, unknown topics in ``--topics``, nothing left to play.
     """
-    from auv_sim.bag_record import locate_bag
+    from auv_sim.bags.bag_record import locate_bag
 
     try:
         bag = open_bag(locate_bag(opts.bag))
@@ -268,7 +269,7 @@ def configure_environment(opts: ReplayOptions) -> int:
         except ValueError as err:
             raise ReplayError(f'ROS_DOMAIN_ID={raw!r} is not an integer') from err
     if opts.localhost_only:
-        from auv_sim.ros_env import ros_environment
+        from auv_sim.graph.ros_env import ros_environment
 
         env = ros_environment(domain)
         for key in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
@@ -278,33 +279,3 @@ def configure_environment(opts: ReplayOptions) -> int:
             os.environ.pop(key, None)
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     return domain
-
-
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    try:
-        opts = parse_options(argv)
-    except SystemExit as exc:  # argparse: --help (0) or usage error (2)
-        return int(exc.code or 0)
-    except ReplayError as err:
-        print(f'auv-etc replay: {err}', file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        playlist = load_playlist(opts)
-        domain = configure_environment(opts)
-    except ReplayError as err:
-        print(f'auv-etc replay: {err}', file=sys.stderr)
-        return EXIT_USAGE
-    if playlist.note:
-        print(f'auv-etc replay: {playlist.note}', file=sys.stderr)
-    from auv_sim import replay_node
-
-    try:
-        return replay_node.run(playlist, opts, domain)
-    except ReplayError as err:
-        print(f'auv-etc replay: {err}', file=sys.stderr)
-        return EXIT_USAGE
-
-
-if __name__ == '__main__':
-    sys.exit(main())

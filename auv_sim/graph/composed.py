@@ -1,10 +1,10 @@
 """Every node of a run in one process, on one executor (``auv-etc run --composed``).
 
-    python -m auv_sim.composed --ros-args --params-file plant.params.yaml ...
+    python -m auv_sim.graph.composed --ros-args --params-file plant.params.yaml ...
 
 The params files are the ones the launcher writes for the separate processes (one
 ``<node>: ros__parameters:`` section each); every node is created with its own name, so
-each picks its own section. One :class:`~auv_sim.lockstep_node.FastSpinner` serves all
+each picks its own section. One :class:`~auv_sim.graph.lockstep_node.FastSpinner` serves all
 subscriptions of all nodes. When the plant has done step N, every node flushes (waits for
 the recorder's acknowledgements), the recorder drains what is still queued and closes the
 bag. The DDS traffic is the same as between processes (rclpy has no intra-process path);
@@ -25,15 +25,15 @@ def build_nodes(node_args):
     from auv_control.controller_node import ControllerNode
     from auv_formation.broadcaster_node import BroadcasterNode
     from auv_formation.guidance_node import GuidanceNode
-    from auv_sim import ros_params
-    from auv_sim.plant_node import PlantNode
-    from auv_sim.recorder_node import Recorder
+    from auv_sim import graph_plan
+    from auv_sim.graph.plant_node import PlantNode
+    from auv_sim.graph.recorder_node import Recorder
 
     # The plant knows the scenario once it is built; build it first to learn the graph.
     plant = PlantNode('plant')
     nodes = []
     recorder = None
-    for node in ros_params.graph_nodes(plant.scenario, recording=plant.recording):
+    for node in graph_plan.graph_nodes(plant.scenario, recording=plant.recording):
         if node.role == 'recorder':
             recorder = Recorder()
             nodes.append(recorder)
@@ -48,7 +48,7 @@ def build_nodes(node_args):
 
 
 def main(args=None) -> int:
-    from auv_sim.lockstep_node import FastSpinner, StopRequested
+    from auv_sim.graph.lockstep_node import FastSpinner, StopRequested
 
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     StopRequested.install()

@@ -6,14 +6,14 @@
 1. The scenario is loaded and validated first: bad input is reported (exit 2) before any
    process starts.
 2. A ROS_DOMAIN_ID is leased (``--domain-id`` pins one so that other tools can watch), and
-   every child gets :func:`auv_sim.ros_env.ros_environment` (localhost-only Fast DDS).
+   every child gets :func:`auv_sim.graph.ros_env.ros_environment` (localhost-only Fast DDS).
 3. One ``<node>.params.yaml`` per node is written into ``DIR/params``
-   (:mod:`auv_sim.ros_params`); every node is started as its own process, the very
+   (:mod:`auv_sim.graph.ros_params`); every node is started as its own process, the very
    executable ``ros2 run auv_etc <name>`` starts, with
    ``--ros-args -r __node:=<name> --params-file <file>``: console scripts next to
    ``sys.executable`` (venv), else ``<prefix>/lib/auv_etc`` of a colcon install, or
    through ``ros2 run`` (``--via-ros2-run``). ``--composed`` runs every node in one process
-   on one executor instead (:mod:`auv_sim.composed`). Each process writes its log to
+   on one executor instead (:mod:`auv_sim.graph.composed`). Each process writes its log to
    ``DIR/logs/<node>.log`` and runs in its own process group, which every signal goes to
    (so that it reaches the node behind ``ros2 run``, a child of the ``ros2`` process).
    With ``--cpu-placement auto`` (default) each node process is pinned to a CPU by lane
@@ -23,7 +23,7 @@
 5. End: the plant exits after step N. The launcher then stops the computing nodes (each
    first waits until the recorder has acknowledged every message it sent), then the
    recorder (it drains and closes the bag).
-6. The summary is computed from the bag (:func:`auv_sim.bag_record.record_from_bag`), the
+6. The summary is computed from the bag (:func:`auv_sim.bags.bag_record.record_from_bag`), the
    same keys as ``auv-etc sim``, plus the bag's path and size and the leader-velocity
    message counts as published, as received by each follower and as found in the bag.
 
@@ -101,14 +101,15 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def summary_topics(scenario) -> list[str]:
-    """Topics :func:`auv_sim.bag_record.record_from_bag` reads (odometry, thruster commands
+    """Topics :func:`auv_sim.bags.bag_record.record_from_bag` reads (odometry, thruster commands
     as events, the leader velocity, every ``/sim/*/status``, which are also the recorder's
     progress topics)."""
-    from auv_sim import ros_params
+    from auv_sim.graph import ros_params
+    from auv_sim import graph_plan
 
-    return [t for t in ros_params.topic_plan(scenario, recording=True)
+    return [t for t in graph_plan.topic_plan(scenario, recording=True)
             if t.endswith('/odom') or '/thruster/' in t or t.startswith('/sim/')
-            or t == ros_params.LEADER_VELOCITY_TOPIC]
+            or t == graph_plan.LEADER_VELOCITY_TOPIC]
 
 
 def check_exclude(scenario, regex: str) -> str:
@@ -150,7 +151,7 @@ def cpu_placement(nodes, cpus) -> dict[str, tuple[int, ...]]:
 
     Parameters
     ----------
-    nodes : list of auv_sim.ros_params.GraphNode
+    nodes : list of auv_sim.graph_plan.GraphNode
     cpus : iterable of int
         The CPUs this process may use (``os.sched_getaffinity(0)``).
     """
@@ -362,7 +363,8 @@ class GraphRun:
     def __init__(self, scenario, run_dir: Path, domain_id: int, composed: bool = False,
                  via_ros2_run: bool = False, progress: bool = True,
                  cpu_placement_mode: str = 'auto', exclude_topics: str = '') -> None:
-        from auv_sim import ros_params
+        from auv_sim.graph import ros_params
+        from auv_sim import graph_plan
 
         self.scenario = scenario
         self.run_dir = Path(run_dir).resolve()  # nodes run with cwd = run_dir
@@ -373,13 +375,13 @@ class GraphRun:
         self.bag_dir = self.run_dir / 'bag'
         self.log_dir = self.run_dir / 'logs'
         self.progress_file = self.run_dir / 'progress.json'
-        self.nodes = ros_params.graph_nodes(scenario, recording=True)
+        self.nodes = graph_plan.graph_nodes(scenario, recording=True)
         self.placement = {}
         if cpu_placement_mode == 'auto' and not composed and hasattr(os, 'sched_getaffinity'):
             self.placement = cpu_placement(self.nodes, os.sched_getaffinity(0))
-        # the same parameters as the launch file's (auv_sim.launch_plan): recorder lag
+        # the same parameters as the launch file's (auv_sim.graph.launch_plan): recorder lag
         # bound, deep recorder queue, scheduling, the scenario for the bag's metadata
-        from auv_sim.launch_plan import graph_parameters
+        from auv_sim.graph.launch_plan import graph_parameters
 
         extra = graph_parameters(scenario, bag_dir=self.bag_dir,
                                  progress_file=self.progress_file, composed=composed)
@@ -390,7 +392,7 @@ class GraphRun:
                 extra.setdefault(node.name, {})[key] = exclude_topics
         self.params = ros_params.write_params_files(scenario, self.run_dir / 'params',
                                                     recording=True, extra=extra)
-        from auv_sim.bag_record import SCENARIO_FILE
+        from auv_sim.bags.bag_record import SCENARIO_FILE
         from auv_sim.scenario import scenario_to_dict
 
         (self.run_dir / SCENARIO_FILE).write_text(
@@ -400,7 +402,7 @@ class GraphRun:
         self.timing: dict = {}
 
     def _env(self) -> dict:
-        from auv_sim.ros_env import ros_environment
+        from auv_sim.graph.ros_env import ros_environment
 
         env = ros_environment(self.domain_id)
         env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
@@ -410,7 +412,7 @@ class GraphRun:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         env = self._env()
         if self.composed:
-            argv = [sys.executable, '-m', 'auv_sim.composed', '--ros-args']
+            argv = [sys.executable, '-m', 'auv_sim.graph.composed', '--ros-args']
             for node in self.nodes:
                 argv += ['--params-file', str(self.params[node.name])]
             self.children.append(Child('composed', argv, env, self.log_dir / 'composed.log',
@@ -559,7 +561,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _launch(args, scenario, run_dir: Path) -> int:
-    from auv_sim.ros_env import lease_domain
+    from auv_sim.graph.ros_env import lease_domain
 
     run_dir.mkdir(parents=True, exist_ok=True)
     lease = lease_domain(args.domain_id)
@@ -592,7 +594,7 @@ def _launch(args, scenario, run_dir: Path) -> int:
 
 
 def _report(args, scenario, run: GraphRun, wall: float) -> int:
-    from auv_sim.bag_record import record_from_bag
+    from auv_sim.bags.bag_record import record_from_bag
     from auv_sim.summary import format_table, summarize
 
     record = record_from_bag(run.bag_dir, scenario=scenario)

@@ -1,6 +1,6 @@
 """A bag of ``auv-etc run`` read back into a :class:`~auv_sim.record.RunRecord`.
 
-No rclpy: reads with :func:`auv_sim.bag.open_bag` and decodes the few fixed-layout
+No rclpy: reads with :func:`auv_sim.bags.bag.open_bag` and decodes the few fixed-layout
 messages it needs with ``struct`` (CDR, little or big endian), about ten times faster than
 a generic deserializer on the ~10^5 messages of a formation run.
 
@@ -26,7 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from auv_sim import cdr, ros_params
+from auv_sim.bags import cdr
+
+from auv_sim import graph_plan
 from auv_sim.record import CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord
 from auv_sim.scenario import AuvEtcError
 
@@ -42,7 +44,7 @@ class BagRecordError(AuvEtcError):
 
 # -- CDR ------------------------------------------------------------------------------
 def _stamped_ns(factory):
-    """A cached-layout decoder of :mod:`auv_sim.cdr` (a new one per topic: it learns that
+    """A cached-layout decoder of :mod:`auv_sim.bags.cdr` (a new one per topic: it learns that
     topic's layout) returning ``(sec, nsec, *fields)`` -> ``(stamp ns, *fields)``."""
     def decode_ns(data, decode=factory()):
         sec, nsec, *fields = decode(data)
@@ -56,14 +58,14 @@ def locate_bag(path) -> Path:
     ``.mcap`` file) or the run folder ``auv-etc run`` printed (its ``bag/``).
 
     A missing path, a file or an empty directory is returned as it is (
-    :func:`auv_sim.bag.open_bag` says what is wrong with it).
+    :func:`auv_sim.bags.bag.open_bag` says what is wrong with it).
 
     Raises
     ------
     BagError
         A directory that is neither a bag nor a run folder.
     """
-    from auv_sim.bag import BagError
+    from auv_sim.bags.bag import BagError
 
     path = Path(path)
     if not path.is_dir():
@@ -80,12 +82,12 @@ def locate_bag(path) -> Path:
 
 def bag_scenario(bag):
     """The run's scenario as the bag itself holds it (MCAP metadata record
-    :data:`auv_sim.bag.SCENARIO_METADATA`), else ``scenario.json`` in the bag's folder or its run
+    :data:`auv_sim.bags.bag.SCENARIO_METADATA`), else ``scenario.json`` in the bag's folder or its run
     folder (bags recorded before the record existed); ``None`` when neither is there.
 
     Parameters
     ----------
-    bag : auv_sim.bag.Bag
+    bag : auv_sim.bags.bag.Bag
         An open bag (a recovered one has the record too: it is written before the first
         chunk).
 
@@ -94,7 +96,7 @@ def bag_scenario(bag):
     BagRecordError
         The stored scenario does not parse (names the bag or file).
     """
-    from auv_sim.bag import SCENARIO_METADATA
+    from auv_sim.bags.bag import SCENARIO_METADATA
     from auv_sim.scenario import scenario_from_dict
 
     name, key = SCENARIO_METADATA
@@ -136,9 +138,9 @@ def read_topics(bag, topics) -> dict[str, list[tuple[int, bytes]]]:
 
 def record_topics(scenario) -> list[str]:
     """The topics :func:`record_from_bag` reads for ``scenario``."""
-    plan = ros_params.topic_plan(scenario, recording=True)
+    plan = graph_plan.topic_plan(scenario, recording=True)
     return [t for t in plan if t.endswith('/odom') or '/thruster/' in t or '/sim/' in t
-            or t == ros_params.LEADER_VELOCITY_TOPIC]
+            or t == graph_plan.LEADER_VELOCITY_TOPIC]
 
 
 def _missing(topic, out, what, path):
@@ -200,7 +202,7 @@ def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
     """
     from auv_control.trigger import (actuator_trigger_from_config,
                                      communication_trigger_from_config)
-    from auv_sim.bag import open_bag
+    from auv_sim.bags.bag import open_bag
     from auv_sim.scenario import scenario_to_dict
 
     path = locate_bag(path)
@@ -211,10 +213,10 @@ def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
             raise BagRecordError(f'{path}: the bag holds no scenario and there is no '
                                  f'{SCENARIO_FILE} beside it; pass the scenario')
         dt = scenario.dt
-        dt_ns = ros_params.dt_ns(scenario)
+        dt_ns = graph_plan.dt_ns(scenario)
         n = scenario.steps
         rows = n + 1
-        plan = ros_params.topic_plan(scenario, recording=True)
+        plan = graph_plan.topic_plan(scenario, recording=True)
         _check_topics(bag, [t for t in plan if t.endswith('/odom') or '/sim/' in t])
         msgs = messages if messages is not None else read_topics(
             bag, record_topics(scenario))
@@ -232,8 +234,8 @@ def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
             psi += 2.0 * math.pi * round((psi0 - psi[0]) / (2.0 * math.pi))
             state = np.column_stack([odom[:, 0], odom[:, 1], psi, odom[:, 7], odom[:, 8],
                                      odom[:, 12]])
-            ctrl = ros_params.plan_node_name('controller', v.name)
-            status, _ = _status_rows(msgs, path, ros_params.status_topic(ctrl), rows,
+            ctrl = graph_plan.plan_node_name('controller', v.name)
+            status, _ = _status_rows(msgs, path, graph_plan.status_topic(ctrl), rows,
                                      f'{v.name} controller')
             st = np.array(status, dtype=float)
             events = {}
@@ -250,7 +252,7 @@ def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
         formation = None
         counts_meta = None
         if scenario.is_formation:
-            lv = ros_params.LEADER_VELOCITY_TOPIC
+            lv = graph_plan.LEADER_VELOCITY_TOPIC
             steps, values = [], []
             if lv in bag.topics:
                 decode = _stamped_ns(cdr.vector6_stamped_decoder)
@@ -260,13 +262,13 @@ def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
                     if k <= n:
                         steps.append(k)
                         values.append((lx, ly, az))
-            _, bstat = _status_rows(msgs, path, ros_params.status_topic('leader_broadcaster'), rows,
+            _, bstat = _status_rows(msgs, path, graph_plan.status_topic('leader_broadcaster'), rows,
                                     'broadcaster')
             followers = {}
             received = {}
             for f in scenario.followers:
-                g = ros_params.plan_node_name('guidance', f.name)
-                gst, last = _status_rows(msgs, path, ros_params.status_topic(g), rows, g)
+                g = graph_plan.plan_node_name('guidance', f.name)
+                gst, last = _status_rows(msgs, path, graph_plan.status_topic(g), rows, g)
                 gs = np.array(gst, dtype=float)
                 got = int(last[1])
                 received[f.name] = got

@@ -12,7 +12,7 @@ No ROS is started (no rclpy import). What is reported:
   ``/<v>/thruster/yaw_moment`` = tau_r) with inter-event statistics from the log times
   (simulated stamps);
 - the summary ``auv-etc sim`` prints (same JSON keys: tracking and formation errors, ...),
-  from :func:`auv_sim.bag_record.record_from_bag` + :func:`auv_sim.summary.summarize`,
+  from :func:`auv_sim.bags.bag_record.record_from_bag` + :func:`auv_sim.summary.summarize`,
   when the bag holds the topics a run record needs.
 
 ``--plots DIR`` draws the figures of :func:`auv_sim.plots.plot_all` from the bag alone;
@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from auv_sim.bag import BagError, open_bag
+from auv_sim.bags.bag import BagError, open_bag
 from auv_sim.scenario import AuvEtcError
 # one cell format and one grid for every table of ours (compact at any magnitude)
 from auv_sim.summary import format_grid as _grid, format_number as _num
@@ -146,7 +146,7 @@ def _scan(msgs) -> tuple[dict, dict]:
 
 def bag_numbers(bag, messages=None) -> dict:
     """``bag``, ``communication_cost`` and ``actuator_events`` sections of a report;
-    ``messages``: what :func:`auv_sim.bag_record.read_topics` gave for (at least)
+    ``messages``: what :func:`auv_sim.bags.bag_record.read_topics` gave for (at least)
     :func:`_scan_topics` (default: read here)."""
     topics = bag.topic_bytes()
     facts = {
@@ -211,7 +211,7 @@ def bag_numbers(bag, messages=None) -> dict:
 
 
 def _read(bag, topics) -> dict:
-    from auv_sim.bag_record import read_topics
+    from auv_sim.bags.bag_record import read_topics
 
     try:
         return read_topics(bag, topics)
@@ -227,19 +227,19 @@ def _every_step_topics(bag, scenario) -> list[str]:
 
 def _recovered_steps(bag, scenario, messages) -> int | None:
     """Last step k for which every per-step topic of the run is in the (damaged) bag."""
-    from auv_sim import ros_params
+    from auv_sim import graph_plan
 
     every_step = _every_step_topics(bag, scenario)
     if any(t not in bag.topics or not messages.get(t) for t in every_step):
         return None
     last = [max(log_ns for log_ns, _ in messages[t]) for t in every_step]
-    return int(min(last) // ros_params.dt_ns(scenario))
+    return int(min(last) // graph_plan.dt_ns(scenario))
 
 
 def _record(path: Path, scenario, bag, notes: list, messages):
     """(RunRecord or None, reason when None). A damaged bag gives the record of the
     recovered steps (the scenario cut to them), with a note saying so."""
-    from auv_sim.bag_record import record_from_bag
+    from auv_sim.bags.bag_record import record_from_bag
 
     if scenario is None:
         return None, (f'{path}: the bag holds no scenario and there is no scenario.json '
@@ -275,7 +275,7 @@ def build_report(path, scenario=None) -> BagReport:
     ``path``: the bag or the run folder of ``auv-etc run`` holding it. ``scenario``: the
     run's Scenario, for a bag that holds none (and has no ``scenario.json`` beside it).
     """
-    from auv_sim.bag_record import bag_scenario, locate_bag, record_topics
+    from auv_sim.bags.bag_record import bag_scenario, locate_bag, record_topics
 
     try:
         path = locate_bag(path)

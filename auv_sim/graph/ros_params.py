@@ -1,0 +1,56 @@
+"""``<node>: ros__parameters:`` files of a scenario's graph (:mod:`auv_sim.graph_plan`).
+
+The scenario travels as one JSON string parameter (``scenario``) that the node turns back
+into a :class:`~auv_sim.scenario.Scenario` with ``scenario_from_dict``.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import yaml
+
+from auv_sim.graph_plan import GraphNode, graph_nodes, topic_plan
+from auv_sim.scenario import AuvEtcError, Scenario
+
+
+class GraphConfigError(AuvEtcError):
+    """A node was started with parameters that do not describe a graph of this package."""
+
+
+def scenario_json(scenario: Scenario) -> str:
+    from auv_sim.scenario import scenario_to_dict
+
+    return json.dumps(scenario_to_dict(scenario), sort_keys=True)
+
+
+def node_parameters(scenario: Scenario, node: GraphNode, recording: bool = True,
+                    extra: dict | None = None) -> dict:
+    """``{node.name: {'ros__parameters': {...}}}`` for one node."""
+    params: dict = {}
+    if node.role == 'recorder':
+        plan = topic_plan(scenario, recording=True)
+        params['topics'] = [t.name for t in plan.values()]
+        params['types'] = [t.type for t in plan.values()]
+    else:
+        params['scenario'] = scenario_json(scenario)
+        params['recording'] = bool(recording)
+        if node.vehicle:
+            params['vehicle'] = node.vehicle
+    if extra:
+        params.update(extra)
+    return {node.name: {'ros__parameters': params}}
+
+
+def write_params_files(scenario: Scenario, directory: Path, recording: bool = True,
+                       extra: dict[str, dict] | None = None) -> dict[str, Path]:
+    """One ``<node>.params.yaml`` per node in ``directory``; returns node name -> path."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for node in graph_nodes(scenario, recording):
+        data = node_parameters(scenario, node, recording, (extra or {}).get(node.name))
+        path = directory / f'{node.name}.params.yaml'
+        path.write_text(yaml.safe_dump(data, sort_keys=False, width=1 << 20))
+        out[node.name] = path
+    return out
