@@ -242,6 +242,9 @@ def main(args: list[str] | None = None) -> int:
         opts = parse_options(argv)
     except SystemExit as exc:  # argparse: --help (0) or usage error (2)
         return int(exc.code or 0)
+    except ReplayError as err:
+        print(f'auv-etc replay: {err}', file=sys.stderr)
+        return EXIT_USAGE
     try:
         playlist = load_playlist(opts)
         domain = configure_environment(opts)
