@@ -1,0 +1,433 @@
+"""Ocean current in the plant: configuration, a seeded generator and the model with current.
+
+Not wired yet: nothing in the engine, the scenario or the nodes uses this module (issue 10,
+point 2). The controller never sees the current; only the plant integrates it.
+
+Conventions
+-----------
+World frame: the plant's own (``auv_sim.model``: ``xdot = u cos psi - v sin psi``), so
+angles are measured from the world x axis towards the world y axis, like psi.
+The current is given by its speed ``V_c >= 0`` (m/s) and its direction ``beta_c`` (rad): the
+direction the water flows **to** (the oceanographic convention; not "from", as for wind),
+in the world frame. Its world velocity is ``v_c^n = V_c (cos beta_c, sin beta_c)`` and, for
+a vehicle of heading psi, its body-frame velocity (Fossen 2011, sec. 8.3, irrotational
+current, no vertical component)::
+
+    nu_c = (u_c, v_c, 0),   u_c = V_c cos(beta_c - psi),   v_c = V_c sin(beta_c - psi).
+
+How the current enters the thesis's 3-DOF model (38)/(40)
+----------------------------------------------------------
+Fossen (2011, Handbook of Marine Craft Hydrodynamics and Motion Control, ch. 6 and
+sec. 8.3) writes the manoeuvring model with a current as::
+
+    M_RB nu_dot + M_A nu_r_dot + C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r = tau,
+    eta_dot = R(psi) nu,            nu_r = nu - nu_c,
+
+rigid-body terms in the velocity over ground nu, hydrodynamic ones (added mass, its
+Coriolis part, damping) in the velocity through the water nu_r. For a current that is
+constant in the world frame and irrotational, nu_c still changes in the body frame as the
+vehicle turns: ``nu_c_dot = (r v_c, -r u_c, 0)``, and then (his Property 8.1)
+``M_RB nu_dot + C_RB(nu) nu = M_RB nu_r_dot + C_RB(nu_r) nu_r`` (for the 3-DOF C_RB with
+x_g = 0 both of Fossen's parametrizations give the same C_RB(nu) nu, so the property
+holds). The whole kinetic equation becomes the current-free one in nu_r. The thesis's coefficients mix rigid-body and
+added-mass parts (m11 = m - X_udot, m22 = m - Y_vdot, m33 = I_z - N_rdot; d_ii linear), so
+the normalized model (40) with current reads, exactly::
+
+    u_r_dot = v_r r / c - a u_r + tau1
+    v_r_dot = -c u_r r - b v_r
+    r_dot   = kappa u_r v_r - d r + tau2
+    x_dot, y_dot = R(psi) (u, v) = R(psi) (u_r, v_r) + v_c^n,     psi_dot = r
+
+Term by term:
+
+- **take nu_r**: the damping terms ``a u`` (d11/m11) and ``b v`` (d22/m22) (D(nu_r) nu_r);
+  the Coriolis-centripetal terms ``v r / c`` in surge, ``c u r`` in sway and the Munk moment
+  ``kappa u v`` in yaw (C(nu_r) nu_r of the total mass: the added-mass part is in nu_r
+  by itself, and the rigid-body part obeys ``C_RB(nu) nu = C_RB(nu_r) nu_r - M_RB
+  nu_c_dot``, whose last term cancels against ``M_RB nu_dot = M_RB nu_r_dot + M_RB
+  nu_c_dot``); the accelerations on the left are those of nu_r;
+- **keep nu**: the kinematics (38) ``eta_dot = R(psi) nu`` (position over ground), the
+  yaw damping ``d r`` and the input terms tau1, tau2 (r_r = r for an irrotational current,
+  and the thrust does not depend on the velocity in this model).
+
+Written in the plant's state nu (what the engine integrates and the odometry measures, as
+a DVL in bottom lock would: velocity over ground), with ``nu_dot = nu_r_dot + nu_c_dot``::
+
+    u_dot = (v - v_c) r / c - a (u - u_c) + tau1 + r v_c
+    v_dot = -c (u - u_c) r - b (v - v_c) - r u_c
+    r_dot = kappa (u - u_c)(v - v_c) - d r + tau2
+
+:func:`model_rhs_with_current` computes exactly this by calling
+:func:`auv_sim.model.plant_dynamics` on the relative state and adding the current's terms;
+with nu_c = 0 it is that function bit for bit. Equivalently (Galilean invariance), in
+coordinates moving with the water (``p' = p - v_c^n t``, nu_r) the plant *is* (38)/(40)
+without current, so :func:`rk4_plant_step_with_current` advances one step with the model's
+own unchanged fast :func:`auv_sim.model.rk4_plant_step`: state to water frame, step, back.
+
+What model.py would need: nothing in its equations (both its right-hand side and its fast
+RK4 step are reused through the relative state). Only the plumbing: ``Plant.step`` (which
+the plant node calls) has no way to take a current; it would need an optional
+``current=(V_c, beta_c)`` argument that, when given, calls
+:func:`rk4_plant_step_with_current` instead of ``rk4_plant_step`` (the engine, which inlines
+its own plant loop, would call it directly). With ``kind: none`` neither is called, so the
+ideal output does not change.
+
+A varying current (``gauss_markov``) is held constant over each step [t_k, t_{k+1}) (one
+:meth:`OceanCurrent.step` per plant step), so the formulas above are exact within a step;
+from step to step nu_c jumps, nu (the state) does not. Its time constants (minutes) are
+far longer than dt, so the neglected ``d nu_c / dt`` of the current itself is small.
+
+Model mismatch (issue 10, point 3; no module of its own)
+--------------------------------------------------------
+Who reads the coefficients today (``scenario.model``, one ``ModelConfig``):
+
+- the plant, i.e. the truth: ``VehicleParams.from_scenario`` -> ``Plant.from_scenario``
+  (the plant node); the engine builds ``Plant.from_scenario`` and takes its local
+  ``a_, b_, c_, d_, kappa_`` from ``plant.params``, so it follows whatever Plant gets;
+- the nominal model the control side believes: ``VehicleController`` (a, c, d, kappa and
+  rho = c / b in (62) and (72)), ``ScheduledReference`` (b, c: the virtual AUV's sway of
+  (48)) and ``FollowerGuidance`` (b, c: the virtual structure's vdot_fd of (122)).
+
+A ``plant_model:`` section would give the plant's coefficients: the same keys as
+``model:`` (normalized a, b, c, d, kappa or physical m11 ... d33), each key it omits taken
+from ``model:`` (a physical form needs all six, since each mass enters several
+coefficients), validated like ``model:``, stored as ``Scenario.plant_model`` (None: same as
+``model``). Then only ``VehicleParams.from_scenario`` changes, to read
+``scenario.plant_model or scenario.model``; the engine and the plant node follow through
+``Plant.from_scenario``. Controller, reference and guidance keep reading
+``scenario.model``: they never see the plant's values. The actuator limits stay shared
+(``limits:``; the plant saturates). A relative form (``plant_model: {scale: {a: 1.05}}``)
+would be resolved to absolute values at load time, so the summary can print both models.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Mapping
+
+import numpy as np
+
+from auv_sim.model import VehicleParams, plant_dynamics, rk4_plant_step
+from auv_sim.scenario import ScenarioError
+
+#: Values of ``current.kind``.
+CURRENT_KINDS = ('none', 'constant', 'gauss_markov')
+_KEYS = {
+    'none': ('kind',),
+    'constant': ('kind', 'speed', 'direction'),
+    'gauss_markov': ('kind', 'speed', 'direction', 'speed_time_constant',
+                     'direction_time_constant', 'speed_std', 'direction_std', 'seed'),
+}
+_ALL_KEYS = _KEYS['gauss_markov']
+
+
+class CurrentError(ScenarioError):
+    """Invalid ``current:`` configuration or call (bad input: the CLI exits 2)."""
+
+
+@dataclass(frozen=True)
+class CurrentConfig:
+    """Ocean current of a run (scenario section ``current:``).
+
+    Attributes
+    ----------
+    kind : str
+        ``none`` (no current, the default), ``constant`` or ``gauss_markov``.
+    speed : float
+        V_c (constant) or its mean (gauss_markov), m/s, >= 0.
+    direction : float
+        beta_c (constant) or its mean (gauss_markov), rad: the direction the water flows
+        **to**, in the world frame, from the x axis towards the y axis (like psi).
+    speed_time_constant, direction_time_constant : float
+        Gauss-Markov correlation times T_V, T_beta, s, > 0 (gauss_markov only).
+    speed_std, direction_std : float
+        Stationary standard deviations sigma_V (m/s), sigma_beta (rad), >= 0.
+    seed : int
+        Seed of the generator (gauss_markov), >= 0.
+
+    YAML::
+
+        current: {kind: constant, speed: 0.2, direction: 1.5708}
+        current: {kind: gauss_markov, speed: 0.2, direction: 0.0,
+                  speed_time_constant: 600.0, direction_time_constant: 1200.0,
+                  speed_std: 0.05, direction_std: 0.2, seed: 7}
+    """
+
+    kind: str = 'none'
+    speed: float = 0.0
+    direction: float = 0.0
+    speed_time_constant: float = math.inf
+    direction_time_constant: float = math.inf
+    speed_std: float = 0.0
+    direction_std: float = 0.0
+    seed: int = 0
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping | None, *, where: str = 'current',
+                     source: str | None = None) -> 'CurrentConfig':
+        """Validate a ``current:`` mapping (as parsed from YAML).
+
+        Parameters
+        ----------
+        mapping : mapping or None
+            None or an empty mapping: no current.
+        where : str
+            Key path of the section, used in messages (``current`` -> ``current.speed``).
+        source : str, optional
+            File (or ``--set``) the section came from, to start each message with.
+
+        Raises
+        ------
+        CurrentError
+            Unknown key, key not used by the kind, missing key, wrong type or value out of
+            range; the message names the key path and the value.
+        """
+        prefix = f'{source}: ' if source else ''
+
+        def fail(key, value, why):
+            shown = '<missing>' if value is _MISSING else repr(value)
+            path = f'{where}.{key}' if where and key else (where or key)
+            raise CurrentError(f'{prefix}key {path!r} = {shown}: {why}')
+
+        if mapping is None:
+            return cls()
+        if not isinstance(mapping, Mapping):
+            fail('', mapping, 'must be a mapping')
+        for k in mapping:
+            if not isinstance(k, str) or k not in _ALL_KEYS:
+                fail(k, mapping[k], f'unknown key (allowed here: {", ".join(_ALL_KEYS)})')
+        kind = mapping.get('kind', 'none')
+        if not isinstance(kind, str) or kind not in CURRENT_KINDS:
+            fail('kind', kind, f'must be one of {", ".join(CURRENT_KINDS)}')
+        for k in mapping:
+            if k not in _KEYS[kind]:
+                fail(k, mapping[k], f'not used by kind {kind} (its keys: '
+                     f'{", ".join(_KEYS[kind])})')
+        if kind == 'none':
+            return cls()
+
+        def number(key, *, low=None, low_open=False):
+            value = mapping.get(key, _MISSING)
+            if value is _MISSING:
+                fail(key, value, f'required for kind {kind}')
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                fail(key, value, 'must be a number')
+            x = float(value)
+            if not math.isfinite(x):
+                fail(key, value, 'must be finite')
+            if low is not None and (x <= low if low_open else x < low):
+                fail(key, value, f'must be {">" if low_open else ">="} {low:g}')
+            return x
+
+        values = dict(kind=kind, speed=number('speed', low=0.0),
+                      direction=number('direction'))
+        if kind == 'gauss_markov':
+            for key in ('speed_time_constant', 'direction_time_constant'):
+                values[key] = number(key, low=0.0, low_open=True)
+            for key in ('speed_std', 'direction_std'):
+                values[key] = number(key, low=0.0)
+            seed = mapping.get('seed', 0)
+            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+                fail('seed', seed, 'must be an integer >= 0')
+            values['seed'] = seed
+        return cls(**values)
+
+    def to_dict(self) -> dict:
+        """The keys of this kind, as ``from_mapping`` takes them back."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name in _KEYS[self.kind]}
+
+
+_MISSING = object()
+
+
+class OceanCurrent:
+    """The current over successive steps of length dt.
+
+    Parameters
+    ----------
+    config : CurrentConfig
+    dt : float
+        Step, s (> 0): one :meth:`step` per plant step.
+    rng : numpy.random.Generator, optional
+        Source of every draw (gauss_markov); default ``np.random.default_rng(config.seed)``.
+        ``none`` and ``constant`` draw nothing.
+
+    Notes
+    -----
+    gauss_markov: the deviations ``x = V_c - V_mean`` and ``y = beta_c - beta_mean`` are
+    independent first-order Gauss-Markov processes ``T xdot = -x + noise``, discretized
+    exactly (not Euler)::
+
+        x_{k+1} = a x_k + sqrt(1 - a^2) sigma w_k,     a = exp(-dt / T),
+
+    started from their stationary law (``x_0 = sigma w``), so ``Var x_k = sigma^2`` at every
+    k and for any dt, and the lag-1 autocorrelation is a. Returned: ``V_c = max(0, V_mean +
+    x)`` (the speed floor; it is applied to the output only, so the process underneath stays
+    Gauss-Markov; the floored speed's mean exceeds V_mean, noticeably when V_mean <
+    3 sigma_V) and
+    ``beta_c = beta_mean + y`` (not wrapped).
+
+    Draw order (what an engine and a graph must reproduce): call k of :meth:`step`
+    (k = 0, 1, ...) draws ``rng.standard_normal(2)`` once, ``(w_speed, w_direction)``, and
+    nothing else; call 0 uses them for the stationary start, later calls for the
+    recursion. The draws do not depend on the sigmas (a zero sigma still draws).
+    """
+
+    def __init__(self, config: CurrentConfig, dt: float, *,
+                 rng: np.random.Generator | None = None) -> None:
+        if not isinstance(config, CurrentConfig):
+            raise CurrentError(f'config must be a CurrentConfig, got {type(config).__name__}')
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (
+                math.isfinite(dt) and dt > 0.0):
+            raise CurrentError(f'dt must be finite and > 0, got {dt!r}')
+        self.config = config
+        self.dt = float(dt)
+        self.k = 0
+        self._value = (config.speed, config.direction) if config.kind == 'constant' \
+            else (0.0, 0.0)
+        self.rng = None
+        if config.kind == 'gauss_markov':
+            self.rng = rng if rng is not None else np.random.default_rng(config.seed)
+            self.a_speed = math.exp(-self.dt / config.speed_time_constant)
+            self.a_direction = math.exp(-self.dt / config.direction_time_constant)
+            # sqrt(1 - a^2) sigma; expm1 keeps it accurate when dt << T
+            self.q_speed = math.sqrt(-math.expm1(-2.0 * self.dt / config.speed_time_constant)
+                                     ) * config.speed_std
+            self.q_direction = math.sqrt(
+                -math.expm1(-2.0 * self.dt / config.direction_time_constant)
+            ) * config.direction_std
+            self.deviation = (0.0, 0.0)
+
+    def step(self) -> tuple[float, float]:
+        """The current held over step k, [k dt, (k + 1) dt); then k advances.
+
+        Returns
+        -------
+        V_c : float
+            Speed, m/s (>= 0).
+        beta_c : float
+            Direction the water flows to, rad, world frame.
+        """
+        cfg = self.config
+        if cfg.kind != 'gauss_markov':
+            self.k += 1
+            return self._value
+        w_speed, w_direction = self.rng.standard_normal(2)
+        if self.k == 0:
+            x = cfg.speed_std * float(w_speed)
+            y = cfg.direction_std * float(w_direction)
+        else:
+            x0, y0 = self.deviation
+            x = self.a_speed * x0 + self.q_speed * float(w_speed)
+            y = self.a_direction * y0 + self.q_direction * float(w_direction)
+        self.deviation = (x, y)
+        self.k += 1
+        speed = cfg.speed + x
+        return (speed if speed > 0.0 else 0.0), cfg.direction + y
+
+
+def world_velocity(V_c: float, beta_c: float) -> tuple[float, float]:
+    """The current's world-frame velocity ``v_c^n = V_c (cos beta_c, sin beta_c)``, m/s."""
+    return V_c * math.cos(beta_c), V_c * math.sin(beta_c)
+
+
+def body_velocity(V_c: float, beta_c: float, psi: float) -> tuple[float, float, float]:
+    """The current in the body frame of a vehicle of heading psi (irrotational current).
+
+    Parameters
+    ----------
+    V_c : float
+        Speed, m/s.
+    beta_c : float
+        Direction the water flows to, rad, world frame.
+    psi : float
+        Heading, rad.
+
+    Returns
+    -------
+    (u_c, v_c, r_c) : tuple of 3 float
+        ``(V_c cos(beta_c - psi), V_c sin(beta_c - psi), 0)``, m/s, m/s, rad/s.
+    """
+    rel = beta_c - psi
+    return V_c * math.cos(rel), V_c * math.sin(rel), 0.0
+
+
+def model_rhs_with_current(t: float, x, u, params: VehicleParams,
+                           current: tuple[float, float]) -> np.ndarray:
+    """Right-hand side of (38)/(40) with an irrotational current, ``f(t, x, u, params)``
+    shaped like :func:`auv_sim.model.plant_dynamics` plus the current.
+
+    The current is passed in the world frame, not as nu_c, because nu_c depends on the
+    heading, which changes within a solver step; nu_c is evaluated at this x's psi.
+
+    Parameters
+    ----------
+    t : float
+        Time, s (unused; solver signature).
+    x : array_like, shape (6,)
+        State over ground (x m, y m, psi rad, u m/s, v m/s, r rad/s).
+    u : array_like, shape (2,)
+        Input (tau1 m/s^2, tau2 rad/s^2), applied as given.
+    params : VehicleParams
+        The plant's coefficients.
+    current : (V_c, beta_c)
+        Speed (m/s) and direction the water flows to (rad, world frame), constant.
+
+    Returns
+    -------
+    ndarray, shape (6,)
+        ``(xdot, ydot, psidot, udot, vdot, rdot)``: the model's own right-hand side at the
+        relative state ``(x, y, psi, u - u_c, v - v_c, r)``, plus ``v_c^n`` in the position
+        rows and ``nu_c_dot = (r v_c, -r u_c)`` in the surge and sway rows. With a zero
+        current it equals ``plant_dynamics(t, x, u, params)`` bit for bit.
+    """
+    X, Y, psi, su, sv, sr = (float(s) for s in x)
+    V_c, beta_c = float(current[0]), float(current[1])
+    u_c, v_c, _ = body_velocity(V_c, beta_c, psi)
+    out = plant_dynamics(t, (X, Y, psi, su - u_c, sv - v_c, sr), u, params)
+    cx, cy = world_velocity(V_c, beta_c)
+    out[0] += cx
+    out[1] += cy
+    out[3] += sr * v_c
+    out[4] -= sr * u_c
+    return out
+
+
+def rk4_plant_step_with_current(x, tau1: float, tau2: float, dt: float, a: float,
+                                b: float, c: float, d: float, kappa: float, V_c: float,
+                                beta_c: float) -> tuple[float, ...]:
+    """One RK4 step of the plant in a constant current, through the model's own fast step.
+
+    In coordinates moving with the water, ``(x - c_x t, y - c_y t, psi, u_r, v_r, r)``,
+    the plant is exactly (38)/(40) without current; so: to the water frame at t_k
+    (``nu_r = nu - nu_c(psi_k)``), one :func:`auv_sim.model.rk4_plant_step`, back at
+    t_k + dt (position + ``v_c^n dt``, ``nu = nu_r + nu_c(psi_{k+1})``). It is a 4th-order
+    step of :func:`model_rhs_with_current` (not the same rounding as RK4 applied to it),
+    and with a zero current it returns ``rk4_plant_step``'s numbers bit for bit.
+
+    Parameters
+    ----------
+    x : tuple of 6 float
+        State over ground at t_k.
+    tau1, tau2 : float
+        Applied (saturated) inputs, m/s^2, rad/s^2, held over the step.
+    dt : float
+        Step, s.
+    a, b, c, d, kappa : float
+        The plant's coefficients of (40).
+    V_c, beta_c : float
+        The current held over the step (m/s; rad, direction it flows to, world frame).
+
+    Returns
+    -------
+    tuple of 6 float
+        State over ground at t_k + dt.
+    """
+    X, Y, P, U, V, R = x
+    u_c, v_c, _ = body_velocity(V_c, beta_c, P)
+    Xr, Yr, Pr, Ur, Vr, Rr = rk4_plant_step((X, Y, P, U - u_c, V - v_c, R), tau1, tau2, dt,
+                                            a, b, c, d, kappa)
+    cx, cy = world_velocity(V_c, beta_c)
+    u_c1, v_c1, _ = body_velocity(V_c, beta_c, Pr)
+    return (Xr + cx * dt, Yr + cy * dt, Pr, Ur + u_c1, Vr + v_c1, Rr)
