@@ -27,11 +27,12 @@ rigid-body terms in the velocity over ground nu, hydrodynamic ones (added mass, 
 Coriolis part, damping) in the velocity through the water nu_r. For a current that is
 constant in the world frame and irrotational, nu_c still changes in the body frame as the
 vehicle turns: ``nu_c_dot = (r v_c, -r u_c, 0)``, and then (his Property 8.1)
-``M_RB nu_dot + C_RB(nu) nu = M_RB nu_r_dot + C_RB(nu_r) nu_r`` (for the 3-DOF C_RB with
-x_g = 0 both of Fossen's parametrizations give the same C_RB(nu) nu, so the property
-holds). The whole kinetic equation becomes the current-free one in nu_r. The thesis's coefficients mix rigid-body and
-added-mass parts (m11 = m - X_udot, m22 = m - Y_vdot, m33 = I_z - N_rdot; d_ii linear), so
-the normalized model (40) with current reads, exactly::
+``M_RB nu_dot + C_RB(nu) nu = M_RB nu_r_dot + C_RB(nu_r) nu_r`` (it asks for a C_RB
+independent of the linear velocity; in 3-DOF with x_g = 0 both of Fossen's
+parametrizations give the same vector C_RB(nu) nu for every nu, so it holds). The whole
+kinetic equation becomes the current-free one in nu_r. The thesis's coefficients mix
+rigid-body and added-mass parts (m11 = m - X_udot, m22 = m - Y_vdot, m33 = I_z - N_rdot;
+d_ii linear), so the normalized model (40) with current reads, exactly::
 
     u_r_dot = v_r r / c - a u_r + tau1
     v_r_dot = -c u_r r - b v_r
