@@ -481,7 +481,7 @@ def test_unknown_scenario_option(tmp_path, known_bag):
 def test_report_does_not_start_ros(known_bag):
     """No rclpy import on the report path."""
     path, _ = known_bag
-    code = ('import sys; from auv_sim import report; rc = report.main([sys.argv[1], "--json"]);'
+    code = ('import sys; from auv_sim.bags import report; rc = report.main([sys.argv[1], "--json"]);'
             'assert "rclpy" not in sys.modules, "rclpy imported"; sys.exit(rc)')
     proc = subprocess.run([sys.executable, '-c', code, str(path)], capture_output=True,
                           text=True, timeout=60, cwd=REPO)
