@@ -9,9 +9,10 @@ the ``rosbag2`` metadata record, and ours, ``auv_etc`` (``topic_bytes``; ``scena
 stream is unbuffered: a recorder killed at any instant leaves every closed chunk readable.
 
 Read: schemas, channels, counts and metadata from the summary (mcap's ``SeekingReader``);
-messages chunk by chunk from the chunk indexes (mcap's ``Chunk.read`` and ``breakup_chunk``);
-a file without summary (killed writer, cut file) by mcap's ``StreamReader`` up to the damage.
-Neither library's message iterator serves a 400 s bag (800,000 messages) well here: the
+messages chunk by chunk from the chunk indexes (mcap's ``Chunk.read`` and decompression; the
+records of a chunk by :func:`_chunk_messages`, the one reader of our own); a file without
+summary (killed writer, cut file) by mcap's ``StreamReader`` up to the damage. Neither
+library's message iterator serves a 400 s bag (800,000 messages) well here: the
 ``SeekingReader`` queue makes 160k messages/s, rosbags' ``Reader`` 380k/s for all topics but
 it parses every message-index entry in Python to pick topics (``bench/bench_bag.py``).
 """
@@ -29,7 +30,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 from mcap.writer import CompressionType, IndexType, Writer
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
@@ -384,20 +385,41 @@ class _McapFile:
                     (self.schemas if isinstance(rec, Schema) else self.channels)[rec.id] = rec
                 yield rec
 
-    def _chunk_records(self, cids) -> Iterator:
-        """The records of the chunks that may hold ``cids``, from the chunk indexes (no
-        message index is parsed: a third of a formation bag)."""
-        with open(self.path, 'rb') as f:
-            for ci in self.chunks:
-                if cids is None or not ci.message_index_offsets or \
-                        not cids.isdisjoint(ci.message_index_offsets):
-                    f.seek(ci.chunk_start_offset + 9)       # opcode, record length
-                    yield from breakup_chunk(Chunk.read(ReadDataStream(f)))
-
     def messages(self, cids) -> Iterator[tuple[int, int, bytes]]:
-        for rec in self._chunk_records(cids) if self.complete else self.records():
-            if isinstance(rec, Message) and (cids is None or rec.channel_id in cids):
-                yield rec.channel_id, rec.log_time, rec.data
+        if not self.complete:
+            for rec in self.records():
+                if isinstance(rec, Message) and (cids is None or rec.channel_id in cids):
+                    yield rec.channel_id, rec.log_time, rec.data
+            return
+        with open(self.path, 'rb') as f:     # chunk by chunk, from the chunk indexes
+            for ci in self.chunks:
+                if cids is not None and ci.message_index_offsets and \
+                        cids.isdisjoint(ci.message_index_offsets):
+                    continue
+                f.seek(ci.chunk_start_offset + 9)       # after opcode and record length
+                data, size = get_chunk_data_stream(Chunk.read(ReadDataStream(f)))
+                yield from _chunk_messages(data.read(size), cids)
+
+
+_RECORD = struct.Struct('<BQ')                  # opcode, length
+_MESSAGE = struct.Struct('<BQHIQ')              # ... channel id, sequence, log time
+
+
+def _chunk_messages(data: bytes, cids) -> Iterator[tuple[int, int, bytes]]:
+    """(channel id, log time, CDR) of the messages of ``cids`` in decompressed chunk data,
+    one ``struct`` call a record. mcap's ``breakup_chunk`` makes a Message object of every
+    record (3 us each: 74 % of ``auv-etc report`` of a 400 s formation bag, 800,000
+    messages, of which the report needs 360,000: 6.5 s against 4.3 s before, same machine
+    and hour); the rest of the file (summary, chunk records, decompression) is mcap's."""
+    pos, end = 0, len(data)
+    record, message = _RECORD.unpack_from, _MESSAGE.unpack_from
+    while pos < end:
+        op, length = record(data, pos)
+        if op == 0x05:
+            cid, log = message(data, pos)[2:5:2]
+            if cids is None or cid in cids:
+                yield cid, log, data[pos + 31:pos + 9 + length]
+        pos += 9 + length
 
 
 class Bag:
