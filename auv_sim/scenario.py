@@ -47,6 +47,11 @@ Complete YAML layout (``auv-etc show NAME`` prints one)::
       min_interval: 0.0
     formation:
       los: {k_D1: 3.0, k_D2: 1.0}    # (116) Delta = k_D1 + k_D2 * sgn(e_x - e_y), m
+    channel:                         # leader-velocity link (auv_sim.channel): ideal | acoustic
+      kind: ideal                    # ideal: next step, exact, lossless (the thesis's link)
+      modem: micromodem_rate0        # acoustic: preset of bit_rate, frame_bytes, preamble
+      loss: {model: bernoulli, p: 0.1}
+      seed: 0                        # the run's one generator of the channel's draws
 """
 from __future__ import annotations
 
@@ -156,6 +161,7 @@ class Scenario:
     description: str = ''
     source: str = ''                                 # file the scenario came from
     record_every: int = 1                            # engine keeps every n-th row (and N)
+    channel: object = field(default_factory=lambda: _default_channel())  # ChannelConfig
     raw: dict = field(default_factory=dict, compare=False, repr=False)  # validated YAML tree
 
     @property
@@ -372,7 +378,7 @@ def apply_override(tree: dict, override: str) -> tuple[str, object]:
 
 _TOP_KEYS = ('scenario', 'description', 'dt', 'duration', 'model', 'limits', 'gains',
              'reference', 'vehicles', 'actuator_trigger', 'communication_trigger', 'formation',
-             'record_every')
+             'record_every', 'channel')
 _NORMALIZED = ('a', 'b', 'c', 'd', 'kappa')
 _PHYSICAL = ('m11', 'm22', 'm33', 'd11', 'd22', 'd33')
 _ACTUATOR_KINDS = ('continuous', 'relative', 'periodic')
@@ -626,6 +632,56 @@ def _los(ctx: _Ctx, tree) -> LosConfig:
     return LosConfig(k_D1=k_d1, k_D2=k_d2)
 
 
+def _default_channel():
+    # auv_sim.channel imports AuvEtcError from here: imported when first needed
+    from auv_sim.channel import ChannelConfig
+    return ChannelConfig()
+
+
+#: ``where`` given to ChannelConfig.from_mapping, so that its message can be re-addressed.
+_CHANNEL_WHERE = '\x00channel'
+_CHANNEL_MSG_RE = re.compile(r"\x00channel: key '([^']*)' = (.*)$", re.DOTALL)
+
+
+def _channel(ctx: _Ctx, tree):
+    from auv_sim.channel import ChannelConfig, ChannelError
+    if tree is None:
+        return ChannelConfig()
+    if not isinstance(tree, dict):
+        ctx.fail('channel', tree, 'must be a mapping')
+    try:
+        return ChannelConfig.from_mapping(tree, where=_CHANNEL_WHERE)
+    except ChannelError as err:
+        # its message says "<where>: key 'loss.p' = 0.5: why": name the file (or --set)
+        # the key came from and the key's full path, as every other section does
+        m = _CHANNEL_MSG_RE.match(str(err))
+        if m is None:
+            raise ScenarioError(f'{ctx.origin("channel")}: channel: {err}') from err
+        key = 'channel' if m.group(1) == '<root>' else f'channel.{m.group(1)}'
+        raise ScenarioError(f'{ctx.origin(key)}: key {key!r} = {m.group(2)}') from err
+
+
+def _channel_to_dict(ch) -> dict:
+    """The complete ``channel:`` tree of a ChannelConfig (round trip exact)."""
+    enc = ch.encoding
+    loss = {'model': ch.loss.model}
+    loss.update({k: float(getattr(ch.loss, k)) for k in
+                 {'none': (), 'bernoulli': ('p',),
+                  'gilbert_elliott': ('p_good_to_bad', 'p_bad_to_good', 'loss_good',
+                                      'loss_bad')}[ch.loss.model]})
+    return {
+        'kind': ch.kind, 'modem': ch.modem, 'bit_rate': float(ch.bit_rate),
+        'frame_bytes': int(ch.frame_bytes), 'preamble': float(ch.preamble),
+        'processing_delay': float(ch.processing_delay),
+        'sound_speed': float(ch.sound_speed), 'max_range': float(ch.max_range),
+        'encoding': {**{n: {'min': float(f.min), 'max': float(f.max),
+                            'resolution': float(f.resolution)}
+                        for n, f in zip(('u', 'v', 'r'), enc.fields)},
+                     'id': int(enc.id), 'time_tag_bits': int(enc.time_tag_bits),
+                     'time_tag_resolution': float(enc.time_tag_resolution)},
+        'loss': loss, 'seed': int(ch.seed)}
+
+
 def _validate(tree, ctx: _Ctx, default_name: str) -> Scenario:
     if not isinstance(tree, dict):
         raise ScenarioError(f'{ctx.source}: a scenario must be a YAML mapping, '
@@ -668,7 +724,11 @@ def _validate(tree, ctx: _Ctx, default_name: str) -> Scenario:
     record_every = tree.get('record_every', 1)
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         ctx.fail('record_every', record_every, 'must be an integer >= 1 (keep every n-th step)')
-    return Scenario(record_every=record_every,
+    channel = _channel(ctx, tree.get('channel'))
+    if channel.kind != 'ideal' and not is_formation:
+        ctx.fail('channel.kind', channel.kind,
+                 'the channel carries the leader velocity: it needs a formation')
+    return Scenario(record_every=record_every, channel=channel,
                     name=name, dt=dt, duration=duration, model=model, limits=limits,
                     gains=gains, reference=reference, vehicles=vehicles,
                     actuator_trigger=actuator, communication_trigger=communication, los=los,
@@ -912,6 +972,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
                                   'min_interval': float(c.min_interval)},
         'formation': {'los': {'k_D1': float(scenario.los.k_D1),
                               'k_D2': float(scenario.los.k_D2)}},
+        'channel': _channel_to_dict(scenario.channel),
     }
 
 

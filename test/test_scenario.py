@@ -47,6 +47,15 @@ THESIS_SECTIONS = {
     'communication_trigger': {'kind': 'continuous', 'A': [0.01, 0.005, 0.005],
                               'B': [0.005, 0.005, 0.005], 'period': 1.0, 'min_interval': 0.0},
     'formation': {'los': {'k_D1': 3.0, 'k_D2': 1.0}},
+    # the thesis's link: next step, exact, lossless (issue 10's default)
+    'channel': {'kind': 'ideal', 'modem': None, 'bit_rate': 80.0, 'frame_bytes': 32,
+                'preamble': 0.0, 'processing_delay': 0.3, 'sound_speed': 1500.0,
+                'max_range': 2000.0,
+                'encoding': {'u': {'min': -3.0, 'max': 3.0, 'resolution': 0.01},
+                             'v': {'min': -1.0, 'max': 1.0, 'resolution': 0.01},
+                             'r': {'min': -1.0, 'max': 1.0, 'resolution': 0.001},
+                             'id': 124, 'time_tag_bits': 8, 'time_tag_resolution': 0.1},
+                'loss': {'model': 'none'}, 'seed': 0},
 }
 AT_REST = [0.0, 0.0, 0.0]
 
@@ -151,6 +160,44 @@ def test_invalid_values_name_file_key_and_value(override, key, why):
     assert f'key {key}' in text
     assert why in text
     assert isinstance(info.value, AuvEtcError)
+
+
+@pytest.mark.parametrize('override, key, why', [
+    ('channel.kind=radio', "'channel.kind' = 'radio'", 'must be ideal or acoustic'),
+    ('channel.loss={model: bernoulli, p: 2}', "'channel.loss.p' = 2", 'must be <= 1'),
+    ('channel.modem=rate9', "'channel.modem' = 'rate9'", 'no such preset'),
+    ('channel.frame_bytes=4', "'channel.frame_bytes' = 4", 'smaller than the encoded'),
+    ('channel.warp=1', "'channel.warp' = 1", 'unknown key'),
+    ('channel=3', "'channel' = 3", 'must be a mapping'),
+])
+def test_invalid_channel_names_file_key_and_value(override, key, why):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario('formation_etc', [override])
+    text = str(info.value)
+    assert f'formation_etc.yaml (--set {override}): key {key}' in text and why in text
+
+
+def test_channel_section_inherited_through_base_and_round_trips(tmp_path):
+    (tmp_path / 'sea.yaml').write_text(textwrap.dedent('''\
+        base: formation_etc
+        channel: {kind: acoustic, modem: modem_500, loss: {model: bernoulli, p: 0.1}, seed: 7}
+        '''))
+    (tmp_path / 'top.yaml').write_text('base: sea.yaml\nchannel: {processing_delay: 0.5}\n')
+    s = load_scenario(str(tmp_path / 'top.yaml'))
+    ch = s.channel
+    assert (ch.kind, ch.modem, ch.bit_rate, ch.frame_bytes) == ('acoustic', 'modem_500',
+                                                                500.0, 32)
+    assert (ch.loss.model, ch.loss.p, ch.seed, ch.processing_delay) == ('bernoulli', 0.1, 7,
+                                                                        0.5)
+    tree = scenario_to_dict(s)
+    assert scenario_from_dict(yaml.safe_load(yaml.safe_dump(tree)), source=s.source) == s
+    # a bad value is reported against the file that gave it, here the base
+    (tmp_path / 'sea.yaml').write_text('base: formation_etc\nchannel: {bit_rate: -1}\n')
+    with pytest.raises(ScenarioError, match=r"sea.yaml \(base of .*top.yaml\): key "
+                                            r"'channel.bit_rate' = -1: must be > 0"):
+        load_scenario(str(tmp_path / 'top.yaml'))
+    with pytest.raises(ScenarioError, match="'channel.kind' = 'acoustic': .*needs a formation"):
+        load_scenario('track', ['channel.kind=acoustic'])
 
 
 def test_missing_follower_offset_in_file(tmp_path):
