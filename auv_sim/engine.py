@@ -7,7 +7,10 @@ Step k = 0..N (N = scenario.steps, t_k = k dt), in this order:
    leader's measured pose;
 2. leader broadcaster: communication trigger on the leader's measured (u, v, r); a
    broadcast sampled at k becomes visible to the followers at k + 1 (before the first one
-   arrives they use (0, 0, 0));
+   arrives they use (0, 0, 0)). With ``channel.kind: acoustic`` it is offered instead to an
+   :class:`auv_sim.channel.AcousticLink` (generator seeded with ``channel.seed``) with the
+   leader's (x, y) at k, the link is stepped with every follower's (x, y) at k, and each
+   follower holds the newest (quantised) broadcast delivered to it up to k;
 3. follower guidance: slot, LOS, virtual structure from the sonar pose at k, the last
    broadcast visible at k and the follower's own measured state; its reference's psi_d is
    round-tripped through the quaternion the ``/<f>/reference`` topic carries;
@@ -29,6 +32,7 @@ import numpy as np
 from auv_control.controller import VehicleController
 from auv_formation.broadcaster import LeaderBroadcaster
 from auv_formation.guidance import FollowerGuidance
+from auv_sim.channel import AcousticLink
 from auv_sim.measurement import roundtrip_yaw
 from auv_sim.model import Plant, rk4_plant_step
 from auv_sim.record import (CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord,
@@ -229,6 +233,18 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     followers_loop = [(i, controllers[i].step_raw, guidances[i - 1].step_raw, rec_state[i],
                        rec_ref[i], rec_out[i]) for i in range(1, nv)]
     bstep = broadcaster.step if formation else None
+    # The ideal channel keeps today's path untouched (link None): the acoustic one gets its
+    # own branch, so nothing of the ideal run's arithmetic or order changes.
+    link = (AcousticLink(scenario.channel, followers,
+                         rng=np.random.default_rng(scenario.channel.seed))
+            if formation and scenario.channel.kind != 'ideal' else None)
+    # per follower: (delivery step, sample step) of every delivery, and the steps at which
+    # the held velocity changed (a newer sample arrived) with the value held from then on
+    deliveries = {f: [] for f in followers}
+    held_changes = {f: [] for f in followers}
+    held = [(0.0, 0.0, 0.0)] * len(followers)
+    held_sample = [-1] * len(followers)
+    f_index = {f: i for i, f in enumerate(followers)}
     visible = (0.0, 0.0, 0.0)     # leader velocity the followers can use at this step
     vrange = range(nv)
     # Rows become arrays block by block while they are still in the cache (converting all
@@ -323,7 +339,32 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                 s = states[0]
                 ml = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
                 rs0[j] = s
-                if formation:
+                if link is not None:
+                    # 2. broadcaster -> acoustic link: offered now, delivered when it arrives
+                    sent = bstep(k, ml)
+                    sonar = (ml[0], ml[1], ml[2])
+                    t_k = k * dt
+                    if sent is not None:
+                        broadcast_values.append(sent)
+                        link.offer(k, t_k, sent, (ml[0], ml[1]))
+                    for d in link.step(k, t_k, {f: (states[i][0], states[i][1])
+                                                for i, f in enumerate(followers, start=1)}):
+                        fi = f_index[d.follower]
+                        deliveries[d.follower].append((k, d.sample_step))
+                        if d.sample_step > held_sample[fi]:
+                            held_sample[fi] = d.sample_step
+                            held[fi] = tuple(d.velocity.tolist())
+                            held_changes[d.follower].append((k, held[fi]))
+                    rec_used[j] = held[0]   # per follower: rebuilt from held_changes
+                    for i, ctrl_step, guid_step, rs, rr, ro in followers_loop:
+                        s = states[i]
+                        rs[j] = s
+                        mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
+                        r = guid_step(k, mi, sonar, held[i - 1])
+                        ref = (r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8])
+                        rr[j] = ref
+                        ro[j] = ctrl_step(k, mi, ref)
+                elif formation:
                     # 2. broadcaster: sampled now, visible from k + 1
                     sent = bstep(k, ml)
                     sonar = (ml[0], ml[1], ml[2])
@@ -399,7 +440,8 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
         plant.k += N
     record = _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
                      arr_state[:], arr_pose, arr_out, arr_used, filled[0], received,
-                     broadcast_values)
+                     broadcast_values,
+                     channel=None if link is None else (link, deliveries, held_changes))
     if k_end < N:
         i, k_bad = bad[0], bad[1]
         what = (f'arithmetic failed ({bad[2]})' if len(bad) > 2 and bad[2] is not None else
@@ -413,9 +455,12 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
 
 
 def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
-            arr_state, arr_pose, arr_out, arr_used, rows, received, broadcast_values
-            ) -> RunRecord:
-    """The RunRecord of steps 0..k_end from the engine's arrays (``rows`` filled)."""
+            arr_state, arr_pose, arr_out, arr_used, rows, received, broadcast_values, *,
+            channel=None) -> RunRecord:
+    """The RunRecord of steps 0..k_end from the engine's arrays (``rows`` filled).
+
+    ``channel``: None (ideal link) or (AcousticLink, deliveries, held_changes) of the run.
+    """
     N = scenario.steps
     dt = scenario.dt
     formation = broadcaster is not None
@@ -450,11 +495,30 @@ def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
     formation_record = None
     if formation:
         bsteps = upto(broadcaster.trigger.event_steps(0))
-        links = {f: FollowerLink(slot=np.ascontiguousarray(arr_pose[j + 1][:, 0:2]),
-                                 leader_velocity_used=arr_used.copy(),
-                                 received_steps=upto(np.asarray(received, dtype=int)))
-                 for j, f in enumerate(followers)}
+        channel_counts = None
+        if channel is None:
+            links = {f: FollowerLink(slot=np.ascontiguousarray(arr_pose[j + 1][:, 0:2]),
+                                     leader_velocity_used=arr_used.copy(),
+                                     received_steps=upto(np.asarray(received, dtype=int)))
+                     for j, f in enumerate(followers)}
+        else:
+            link, deliveries, held_changes = channel
+            row_steps = steps if every > 1 else np.arange(k_end + 1)
+            links = {}
+            for j, f in enumerate(followers):
+                dl = np.array([d for d in deliveries[f] if d[0] <= k_end],
+                              dtype=int).reshape(-1, 2)
+                ch_steps = np.array([c[0] for c in held_changes[f]], dtype=int)
+                values = np.array([(0.0, 0.0, 0.0)] + [c[1] for c in held_changes[f]],
+                                  dtype=float)
+                used = values[np.searchsorted(ch_steps, row_steps, side='right')]
+                links[f] = FollowerLink(slot=np.ascontiguousarray(arr_pose[j + 1][:, 0:2]),
+                                        leader_velocity_used=used,
+                                        received_steps=np.ascontiguousarray(dl[:, 1]),
+                                        delivery_steps=np.ascontiguousarray(dl[:, 0]))
+            channel_counts = channel_record(link, k_end * dt)
         formation_record = FormationRecord(
+            channel=channel_counts,
             broadcast_steps=bsteps,
             broadcast_values=np.array(broadcast_values[:bsteps.size],
                                       dtype=float).reshape(-1, 3),
@@ -471,6 +535,22 @@ def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
     return RunRecord(scenario=scenario.name, dt=dt, duration=k_end * dt if k_end < N
                      else scenario.duration, vehicles=vehicles, formation=formation_record,
                      meta=meta, record_every=every, step_stats=stats)
+
+
+def channel_record(link: AcousticLink, t: float) -> dict:
+    """The counters of ``link`` as of time ``t`` (s), plus its configuration figures, as
+    plain types (``FormationRecord.channel``)."""
+    c = link.counters(t)
+    cfg = link.config
+    return {'kind': cfg.kind, 'modem': cfg.modem, 'bit_rate': float(cfg.bit_rate),
+            'frame_bytes': int(cfg.frame_bytes), 'air_time': float(cfg.air_time),
+            'message_bytes': int(cfg.payload_bytes), 'loss_model': cfg.loss.model,
+            'seed': int(cfg.seed), 'offered': c.offered, 'sent': c.sent,
+            'superseded': c.superseded, 'queued': c.queued,
+            'delivered': dict(c.delivered), 'lost': dict(c.lost),
+            'lost_range': dict(c.lost_range), 'in_flight': dict(c.in_flight),
+            'payload_bytes': int(c.payload_bytes), 'air_time_bytes': int(c.air_time_bytes),
+            'busy_time': float(c.busy_time)}
 
 
 def _fill(out: np.ndarray, rows, r0: int, m: int, width: int) -> None:

@@ -68,11 +68,15 @@ class FollowerLink:
         (u_l_hat, v_l_hat, r_l_hat) the guidance used at step k.
     received_steps : ndarray of int, shape (M,)
         Step index at which each broadcast was sampled, as received by this follower.
+    delivery_steps : ndarray of int, shape (M,), or None
+        Step at which each of those arrived (acoustic channel); None for the ideal link,
+        where it is the sample step + 1.
     """
 
     slot: np.ndarray
     leader_velocity_used: np.ndarray
     received_steps: np.ndarray
+    delivery_steps: np.ndarray | None = None
 
 
 @dataclass
@@ -90,6 +94,11 @@ class FormationRecord:
     communication_trigger : bool
         Whether the communication trigger was on (else every step is a broadcast).
     followers : dict of str to FollowerLink
+    channel : dict or None
+        Counters of a non-ideal channel at the end of the run
+        (:func:`auv_sim.engine.channel_record`: offered, sent, superseded, queued, and per
+        follower delivered, lost, lost_range, in_flight; payload_bytes, air_time_bytes,
+        busy_time in s; the modem's figures); None for the ideal link.
     """
 
     broadcast_steps: np.ndarray
@@ -97,6 +106,7 @@ class FormationRecord:
     communication_trigger: bool
     followers: dict[str, FollowerLink]
     broadcast_bytes: int | None = None
+    channel: dict | None = None
 
 
 @dataclass
