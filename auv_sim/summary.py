@@ -14,7 +14,17 @@ the ROS graph and a replayed bag give the same keys. The JSON layout (issue 2)::
                                               "tau_r": {...}}}},     # only with actuator ETC
      "formation": {follower: {"final_error_m", "mean_error_m_after_150s"}},   # formations
      "communication": {"leader_velocity": {"messages", "max_interval", "min_interval",
-                                           "last_time", "triggered", "bytes"}}}
+                                           "last_time", "triggered", "bytes"},
+                       "channel": {...}}}    # only with a non-ideal channel (below)
+
+``communication.channel`` (acoustic link, :func:`channel_summary`): ``kind``, ``modem``,
+``bit_rate`` (bit/s), ``air_time_s`` per frame, ``message_bytes`` (encoded broadcast),
+``offered`` (by the trigger), ``sent``, ``superseded`` (replaced in the queue of one),
+``queued`` (waiting at the end), per follower ``delivered``, ``lost``, ``lost_range``,
+``in_flight``; ``payload_bytes``, ``air_time_bytes`` (frames x frame size),
+``busy_fraction`` (time on air / duration), per follower ``held_age_s`` {``mean``, ``max``}
+(age t_k - t_sample of the velocity held, over the steps from its first delivery on), and
+``overloaded`` with ``message`` when the trigger offered more than the channel carried.
 
 Intervals are in s between consecutive events (``null`` with fewer than two events).
 """
@@ -232,6 +242,59 @@ def summarize(record: RunRecord) -> dict:
             'triggered': bool(fm.communication_trigger),
             'bytes': None if fm.broadcast_bytes is None else int(fm.broadcast_bytes),
         }}
+        if fm.channel is not None:
+            out['communication']['channel'] = channel_summary(record)
+    return out
+
+
+def held_age(delivery_steps, received_steps, n_steps: int, dt: float
+             ) -> tuple[float | None, float | None]:
+    """Mean and max age (s) of the velocity a follower holds, over steps k from its first
+    delivery to N: ``(k - s(k)) dt`` with s(k) the newest sample step delivered by k.
+
+    Parameters
+    ----------
+    delivery_steps, received_steps : array of int, shape (M,)
+        Arrival step and sample step of each delivery, in arrival order.
+    n_steps : int
+        N.
+    dt : float
+        s.
+    """
+    arrive = np.asarray(delivery_steps, dtype=np.int64)
+    if arrive.size == 0:
+        return None, None
+    newest = np.maximum.accumulate(np.asarray(received_steps, dtype=np.int64))
+    k = np.arange(arrive[0], n_steps + 1, dtype=np.int64)
+    age = (k - newest[np.searchsorted(arrive, k, side='right') - 1]) * dt
+    return _f(age.mean()), _f(age.max())
+
+
+def channel_summary(record: RunRecord) -> dict:
+    """``communication.channel`` of the summary (layout in the module docstring)."""
+    fm = record.formation
+    c = fm.channel
+    out = {k: c[k] for k in ('kind', 'modem', 'bit_rate')}
+    out['air_time_s'] = c['air_time']
+    out['message_bytes'] = c['message_bytes']
+    for k in ('offered', 'sent', 'superseded', 'queued'):
+        out[k] = int(c[k])
+    for k in ('delivered', 'lost', 'lost_range', 'in_flight'):
+        out[k] = {f: int(n) for f, n in c[k].items()}
+    out['payload_bytes'] = int(c['payload_bytes'])
+    out['air_time_bytes'] = int(c['air_time_bytes'])
+    out['busy_fraction'] = _f(c['busy_time'] / record.duration) if record.duration else None
+    ages = {}
+    for name, link in fm.followers.items():
+        mean, mx = (None, None) if link.delivery_steps is None else held_age(
+            link.delivery_steps, link.received_steps, record.steps, record.dt)
+        ages[name] = {'mean': mean, 'max': mx}
+    out['held_age_s'] = ages
+    out['overloaded'] = out['superseded'] > 0
+    out['message'] = (
+        f"the trigger offered {out['offered']} broadcasts, the channel sent {out['sent']}: "
+        f"{out['superseded']} were superseded in the modem's queue (one frame takes "
+        f"{c['air_time']:g} s on air)" if out['overloaded'] else None)
     return out
 
 
@@ -366,4 +429,19 @@ def format_table(summary: dict) -> str:
                                format_number(c.get('min_interval')),
                                format_number(c['max_interval']),
                                format_number(c['last_time'])]])
+        ch = summary['communication'].get('channel')
+        if ch is not None:
+            lines += ['', f"channel: {ch['kind']} {ch.get('modem') or ''} "
+                          f"({format_number(ch['bit_rate'])} bps, air time "
+                          f"{format_number(ch['air_time_s'])} s, busy "
+                          f"{_pct(ch['busy_fraction'])} %)"]
+            lines += format_grid(
+                ['follower', 'offered', 'sent', 'superseded', 'delivered', 'lost',
+                 'mean age [s]', 'max age [s]'],
+                [[f, format_number(ch['offered']), format_number(ch['sent']),
+                  format_number(ch['superseded']), format_number(ch['delivered'][f]),
+                  format_number(ch['lost'][f]), format_number(ch['held_age_s'][f]['mean']),
+                  format_number(ch['held_age_s'][f]['max'])] for f in ch['delivered']])
+            if ch.get('message'):
+                lines.append(f"warning: {ch['message']}")
     return '\n'.join(lines)
