@@ -42,16 +42,6 @@ class BagRecordError(AuvEtcError):
     """The bag lacks what a run record needs (topic missing, steps missing)."""
 
 
-# -- CDR ------------------------------------------------------------------------------
-def _stamped_ns(factory):
-    """A cached-layout decoder of :mod:`auv_sim.bags.cdr` (a new one per topic: it learns that
-    topic's layout) returning ``(sec, nsec, *fields)`` -> ``(stamp ns, *fields)``."""
-    def decode_ns(data, decode=factory()):
-        sec, nsec, *fields = decode(data)
-        return (sec * 1_000_000_000 + nsec, *fields)
-    return decode_ns
-
-
 # -- where the bag and its scenario are --------------------------------------------------
 def locate_bag(path) -> Path:
     """The bag a user names: a bag (a directory with metadata.yaml or .mcap files, or a
@@ -125,22 +115,62 @@ def bag_scenario(bag):
 # -- record ---------------------------------------------------------------------------
 
 
-def read_topics(bag, topics) -> dict[str, list[tuple[int, bytes]]]:
-    """``{topic: [(log time ns, CDR bytes), ...]}`` of the ``topics`` the bag has, in one
-    pass over it: every chunk holds every topic, so each pass costs a decompression of the
-    whole bag (about half the time of reading a 400 s bag)."""
-    out = {t: [] for t in topics if t in bag.topics}
-    if out:
-        for topic, log_ns, data in bag.messages(list(out)):
-            out[topic].append((log_ns, data))
+def read_topics(bag, decoders) -> tuple[dict[str, list], dict[str, tuple[int, bytes]]]:
+    """One pass over ``bag`` for every topic of ``decoders`` it has (every chunk holds every
+    topic, so each pass decompresses the whole bag): ``rows[topic]``, the ``(log time ns,
+    decode(CDR))`` of its messages in file order (``decode`` None: None), and
+    ``last[topic]``, ``(log time ns, CDR)`` of its message with the latest log time.
+    Decoding while reading keeps only what the caller needs in memory."""
+    rows = {t: [] for t in decoders if t in bag.topics}
+    last: dict[str, tuple[int, bytes]] = {}
+    for topic, log_ns, data in bag.messages(list(rows)) if rows else ():
+        decode = decoders[topic]
+        rows[topic].append((log_ns, None if decode is None else decode(data)))
+        if topic not in last or log_ns >= last[topic][0]:
+            last[topic] = (log_ns, data)
+    return rows, last
+
+
+def _odometry():
+    """-> (stamp ns, x, y, qz, qw, u, v, r) of an Odometry."""
+    decode = cdr.odometry_decoder()
+
+    def odometry(data):
+        sec, nsec, x, y, _z, _qx, _qy, qz, qw, u, v, _w, _p, _q, r = decode(data)
+        return sec * 1_000_000_000 + nsec, x, y, qz, qw, u, v, r
+    return odometry
+
+
+def _positions():
+    """-> the position array of a JointState status."""
+    decode = cdr.joint_state_position_decoder()
+    return lambda data: decode(data)[2:]
+
+
+def _twist():
+    """-> (stamp ns, u, v, r) of a TwistStamped."""
+    decode = cdr.vector6_stamped_decoder()
+
+    def twist(data):
+        sec, nsec, lx, ly, _lz, _ax, _ay, az = decode(data)
+        return sec * 1_000_000_000 + nsec, lx, ly, az
+    return twist
+
+
+def record_decoders(scenario) -> dict:
+    """``{topic: decode}`` of what :func:`record_from_bag` reads for ``scenario`` (one
+    decoder per topic: each learns its topic's layout)."""
+    out = {}
+    for t in graph_plan.topic_plan(scenario, recording=True):
+        if t.endswith('/odom'):
+            out[t] = _odometry()
+        elif '/thruster/' in t:
+            out[t] = cdr.stamp_ns
+        elif t.startswith('/sim/') and t.endswith('/status') and t != '/sim/recorder/status':
+            out[t] = _positions()
+        elif t == graph_plan.LEADER_VELOCITY_TOPIC:
+            out[t] = _twist()
     return out
-
-
-def record_topics(scenario) -> list[str]:
-    """The topics :func:`record_from_bag` reads for ``scenario``."""
-    plan = graph_plan.topic_plan(scenario, recording=True)
-    return [t for t in plan if t.endswith('/odom') or '/thruster/' in t or '/sim/' in t
-            or t == graph_plan.LEADER_VELOCITY_TOPIC]
 
 
 def _missing(topic, out, what, path):
@@ -150,12 +180,10 @@ def _missing(topic, out, what, path):
                              f'(first: step {missing[0]}) for {what}')
 
 
-def _rows(msgs, path, topic, factory, n_rows, dt_ns, what):
-    """Decoded messages of ``topic`` indexed by step 0..n_rows-1 (status -1 skipped)."""
+def _rows(rows, path, topic, n_rows, dt_ns, what):
+    """Decoded ``(stamp, *fields)`` of ``topic`` -> fields indexed by step 0..n_rows-1."""
     out = [None] * n_rows
-    decode = _stamped_ns(factory)
-    for _, data in msgs.get(topic, ()):
-        t, *rest = decode(data)
+    for _, (t, *rest) in rows.get(topic, ()):
         k = (t + dt_ns // 2) // dt_ns
         if 0 <= k < n_rows:
             out[k] = rest
@@ -163,12 +191,10 @@ def _rows(msgs, path, topic, factory, n_rows, dt_ns, what):
     return out
 
 
-def _status_rows(msgs, path, topic, n_rows, what):
+def _status_rows(rows, path, topic, n_rows, what):
     out = [None] * n_rows
     last = None
-    decode = cdr.joint_state_position_decoder()
-    for _, data in msgs.get(topic, ()):
-        pos = decode(data)[2:]
+    for _, pos in rows.get(topic, ()):
         k = int(pos[0])
         if 0 <= k < n_rows:
             out[k] = pos
@@ -177,8 +203,8 @@ def _status_rows(msgs, path, topic, n_rows, what):
     return out, last
 
 
-def _stamps(msgs, topic, dt_ns) -> list[int]:
-    return [(cdr.stamp_ns(data) + dt_ns // 2) // dt_ns for _, data in msgs.get(topic, ())]
+def _stamps(rows, topic, dt_ns) -> list[int]:
+    return [(t + dt_ns // 2) // dt_ns for _, t in rows.get(topic, ())]
 
 
 def _check_topics(bag, topics) -> None:
@@ -187,7 +213,7 @@ def _check_topics(bag, topics) -> None:
         raise BagRecordError(f'{bag.path}: topics missing from the bag: {", ".join(missing)}')
 
 
-def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
+def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
     """Read a bag of ``auv-etc run`` into a RunRecord (same keys as the engine's).
 
     Parameters
@@ -196,9 +222,9 @@ def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
         The bag (directory or ``.mcap``) or the run folder holding it (:func:`locate_bag`).
     scenario : Scenario, optional
         The scenario of the run; default: the one stored in the bag (:func:`bag_scenario`).
-    messages : dict, optional
-        What :func:`read_topics` gave for (at least) :func:`record_topics`, when the caller
-        read the bag already; default: read here, in one pass.
+    rows : dict, optional
+        The rows :func:`read_topics` gave for (at least) :func:`record_decoders`, when the
+        caller read the bag already; default: read here, in one pass.
     """
     from auv_control.trigger import (actuator_trigger_from_config,
                                      communication_trigger_from_config)
@@ -215,27 +241,26 @@ def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
         dt = scenario.dt
         dt_ns = graph_plan.dt_ns(scenario)
         n = scenario.steps
-        rows = n + 1
+        n_rows = n + 1
         plan = graph_plan.topic_plan(scenario, recording=True)
         _check_topics(bag, [t for t in plan if t.endswith('/odom') or '/sim/' in t])
-        msgs = messages if messages is not None else read_topics(
-            bag, record_topics(scenario))
+        msgs = rows if rows is not None else read_topics(bag, record_decoders(scenario))[0]
         actuator_triggered = actuator_trigger_from_config(scenario.actuator_trigger,
                                                           dt).is_event_triggered
-        t = np.arange(rows, dtype=float) * dt
+        t = np.arange(n_rows, dtype=float) * dt
         vehicles = {}
         for v in scenario.vehicles:
-            # x, y, z, qx, qy, qz, qw, u, v, w, p, q, r
-            odom = np.array(_rows(msgs, path, f'/{v.name}/odom', cdr.odometry_decoder, rows,
-                                  dt_ns, f'{v.name} state'), dtype=float)
-            psi = np.arctan2(2.0 * (odom[:, 6] * odom[:, 5]), 1.0 - 2.0 * (odom[:, 5] ** 2))
+            # x, y, qz, qw, u, v, r
+            odom = np.array(_rows(msgs, path, f'/{v.name}/odom', n_rows, dt_ns,
+                                  f'{v.name} state'), dtype=float)
+            psi = np.arctan2(2.0 * (odom[:, 3] * odom[:, 2]), 1.0 - 2.0 * (odom[:, 2] ** 2))
             psi = np.unwrap(psi)
             psi0 = float(v.initial_state[2])
             psi += 2.0 * math.pi * round((psi0 - psi[0]) / (2.0 * math.pi))
-            state = np.column_stack([odom[:, 0], odom[:, 1], psi, odom[:, 7], odom[:, 8],
-                                     odom[:, 12]])
+            state = np.column_stack([odom[:, 0], odom[:, 1], psi, odom[:, 4], odom[:, 5],
+                                     odom[:, 6]])
             ctrl = graph_plan.plan_node_name('controller', v.name)
-            status, _ = _status_rows(msgs, path, graph_plan.status_topic(ctrl), rows,
+            status, _ = _status_rows(msgs, path, graph_plan.status_topic(ctrl), n_rows,
                                      f'{v.name} controller')
             st = np.array(status, dtype=float)
             events = {}
@@ -255,20 +280,18 @@ def record_from_bag(path, scenario=None, *, messages=None) -> RunRecord:
             lv = graph_plan.LEADER_VELOCITY_TOPIC
             steps, values = [], []
             if lv in bag.topics:
-                decode = _stamped_ns(cdr.vector6_stamped_decoder)
-                for _, data in msgs[lv]:
-                    ts, lx, ly, _lz, _ax, _ay, az = decode(data)
+                for _, (ts, lx, ly, az) in msgs[lv]:
                     k = (ts + dt_ns // 2) // dt_ns
                     if k <= n:
                         steps.append(k)
                         values.append((lx, ly, az))
-            _, bstat = _status_rows(msgs, path, graph_plan.status_topic('leader_broadcaster'), rows,
-                                    'broadcaster')
+            _, bstat = _status_rows(msgs, path, graph_plan.status_topic('leader_broadcaster'),
+                                    n_rows, 'broadcaster')
             followers = {}
             received = {}
             for f in scenario.followers:
                 g = graph_plan.plan_node_name('guidance', f.name)
-                gst, last = _status_rows(msgs, path, graph_plan.status_topic(g), rows, g)
+                gst, last = _status_rows(msgs, path, graph_plan.status_topic(g), n_rows, g)
                 gs = np.array(gst, dtype=float)
                 got = int(last[1])
                 received[f.name] = got

@@ -136,17 +136,16 @@ def _scan_topics(bag) -> list[str]:
             or t in (LEADER_VELOCITY, BROADCASTER_STATUS)]
 
 
-def _scan(msgs) -> tuple[dict, dict]:
-    times = {t: np.asarray([log_ns for log_ns, _ in v], dtype=np.int64)
-             for t, v in msgs.items()}
-    last = {t: max(v, key=lambda m: m[0]) for t, v in msgs.items()
-            if t.startswith('/sim/') and v}
-    return times, {t: (log_ns, bytes(data)) for t, (log_ns, data) in last.items()}
+def _scan(read, topics) -> tuple[dict, dict]:
+    rows, last = read
+    times = {t: np.asarray([log_ns for log_ns, _ in rows[t]], dtype=np.int64)
+             for t in topics if t in rows}
+    return times, {t: last[t] for t in times if t.startswith('/sim/') and t in last}
 
 
-def bag_numbers(bag, messages=None) -> dict:
+def bag_numbers(bag, read=None) -> dict:
     """``bag``, ``communication_cost`` and ``actuator_events`` sections of a report;
-    ``messages``: what :func:`auv_sim.bags.bag_record.read_topics` gave for (at least)
+    ``read``: what :func:`auv_sim.bags.bag_record.read_topics` gave for (at least)
     :func:`_scan_topics` (default: read here)."""
     topics = bag.topic_bytes()
     facts = {
@@ -164,9 +163,9 @@ def bag_numbers(bag, messages=None) -> dict:
     }
     if bag.start_ns is not None and bag.end_ns is not None:
         facts['duration'] = _f((bag.end_ns - bag.start_ns) / 1e9)
-    if messages is None:
-        messages = _read(bag, _scan_topics(bag))
-    times, last = _scan({t: messages[t] for t in _scan_topics(bag) if t in messages})
+    if read is None:
+        read = _read(bag, dict.fromkeys(_scan_topics(bag)))
+    times, last = _scan(read, _scan_topics(bag))
 
     actuators: dict = {}
     for topic in sorted(times):
@@ -210,11 +209,11 @@ def bag_numbers(bag, messages=None) -> dict:
     return {'bag': facts, 'communication_cost': comm, 'actuator_events': actuators}
 
 
-def _read(bag, topics) -> dict:
+def _read(bag, decoders) -> tuple[dict, dict]:
     from auv_sim.bags.bag_record import read_topics
 
     try:
-        return read_topics(bag, topics)
+        return read_topics(bag, decoders)
     except BagError as err:
         raise ReportError(f'{bag.path}: {err}') from err
 
@@ -225,18 +224,18 @@ def _every_step_topics(bag, scenario) -> list[str]:
                          and t.endswith('/status') and t != '/sim/recorder/status']
 
 
-def _recovered_steps(bag, scenario, messages) -> int | None:
+def _recovered_steps(bag, scenario, rows) -> int | None:
     """Last step k for which every per-step topic of the run is in the (damaged) bag."""
     from auv_sim import graph_plan
 
     every_step = _every_step_topics(bag, scenario)
-    if any(t not in bag.topics or not messages.get(t) for t in every_step):
+    if any(t not in bag.topics or not rows.get(t) for t in every_step):
         return None
-    last = [max(log_ns for log_ns, _ in messages[t]) for t in every_step]
+    last = [max(log_ns for log_ns, _ in rows[t]) for t in every_step]
     return int(min(last) // graph_plan.dt_ns(scenario))
 
 
-def _record(path: Path, scenario, bag, notes: list, messages):
+def _record(path: Path, scenario, bag, notes: list, rows):
     """(RunRecord or None, reason when None). A damaged bag gives the record of the
     recovered steps (the scenario cut to them), with a note saying so."""
     from auv_sim.bags.bag_record import record_from_bag
@@ -246,7 +245,7 @@ def _record(path: Path, scenario, bag, notes: list, messages):
                       f'beside it (bags of auv-etc run and of the launch file have one); '
                       f'pass --scenario NAME|FILE for the run summary')
     try:
-        return record_from_bag(path, scenario=scenario, messages=messages), None
+        return record_from_bag(path, scenario=scenario, rows=rows), None
     except AuvEtcError as err:
         reason = str(err)
     except (KeyError, ValueError, IndexError, struct.error) as err:
@@ -256,11 +255,11 @@ def _record(path: Path, scenario, bag, notes: list, messages):
     import dataclasses
 
     try:
-        k_last = _recovered_steps(bag, scenario, messages)
+        k_last = _recovered_steps(bag, scenario, rows)
         if k_last is None or k_last < 1:
             return None, reason
         cut = dataclasses.replace(scenario, duration=k_last * scenario.dt)
-        record = record_from_bag(path, scenario=cut, messages=messages)
+        record = record_from_bag(path, scenario=cut, rows=rows)
     except (AuvEtcError, KeyError, ValueError, IndexError, struct.error):
         return None, reason
     notes.append(f'run summary covers the recovered part of the run only: steps 0..{k_last} '
@@ -275,7 +274,7 @@ def build_report(path, scenario=None) -> BagReport:
     ``path``: the bag or the run folder of ``auv-etc run`` holding it. ``scenario``: the
     run's Scenario, for a bag that holds none (and has no ``scenario.json`` beside it).
     """
-    from auv_sim.bags.bag_record import bag_scenario, locate_bag, record_topics
+    from auv_sim.bags.bag_record import bag_scenario, locate_bag, record_decoders
 
     try:
         path = locate_bag(path)
@@ -294,17 +293,18 @@ def build_report(path, scenario=None) -> BagReport:
             raise ReportError(f'{path}: no readable message in the bag{extra}')
         _check_known_types(bag)
         # one pass over the bag for everything below (each pass decompresses all of it)
-        topics = _scan_topics(bag)
+        decoders = dict.fromkeys(_scan_topics(bag))
         if scenario is not None and not scenario_error:
-            topics += record_topics(scenario) + _every_step_topics(bag, scenario)
-        messages = _read(bag, topics)
-        numbers = bag_numbers(bag, messages)
+            decoders.update(dict.fromkeys(_every_step_topics(bag, scenario)))
+            decoders.update(record_decoders(scenario))
+        read = _read(bag, decoders)
+        numbers = bag_numbers(bag, read)
         notes = []
         if not bag.complete:
             notes.append(f'INCOMPLETE bag: recovered {bag.message_count} messages up to the '
                          f'damage ({bag.damage})')
         record, reason = ((None, scenario_error) if scenario_error else
-                          _record(path, scenario, bag, notes, messages))
+                          _record(path, scenario, bag, notes, read[0]))
     data: dict = {}
     if record is not None:
         from auv_sim.summary import summarize
