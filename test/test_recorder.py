@@ -131,3 +131,25 @@ def test_kill_9_leaves_a_recoverable_bag(rosprocs, tmp_path):
             got = _recorded(bag, topic)
             assert got == raw[topic][:len(got)], topic          # an exact prefix
             assert bag.topics[topic].msgtype == rp.TOPICS[topic]
+
+
+@pytest.mark.parametrize('gap,skipped', [(0.1, False), (1.5, True)])
+def test_a_second_signal_skips_the_drain_unless_it_comes_with_the_first(rosprocs, tmp_path,
+                                                                        gap, skipped):
+    """One Ctrl-C under ros2 launch without a tty delivers two SIGINTs at once (the
+    terminal's to the group, then launch's own): the drain must still run. A second signal
+    a while later is a user insisting: the drain is skipped."""
+    import time
+
+    out = tmp_path / 'bag'
+    rec = _start_recorder(rosprocs, out, extra=['-p', 'drain_quiet:=3.0'])
+    pub = rosprocs.python('publisher', 'test/ros_publisher.py', '--count', '50')
+    rec.wait_for_log('recorder ready', 30)
+    pub.wait_for_log('published 50 steps', 30)
+    rec.send_signal(signal.SIGINT)
+    time.sleep(gap)
+    rec.send_signal(signal.SIGINT)
+    assert rec.wait(30) == 0, rec.tail()
+    assert ('second signal: drain skipped' in rec.log()) == skipped
+    with open_bag(out) as bag:
+        assert bag.complete and bag.counts() == rp.expected_counts(50)

@@ -69,7 +69,8 @@ topic is written (or at close for topics that got none).
 
 SIGINT/SIGTERM: rclpy's own signal handlers are off (they would shut the context down
 before the drain); ours set a flag, the spin loop drains and the bag is closed with its
-summary and metadata.yaml. A second signal skips the drain. ``kill -9`` leaves a bag
+summary and metadata.yaml. A second signal skips the drain (one within a second of the
+first does not: one Ctrl-C under ``ros2 launch`` without a tty delivers two). ``kill -9`` leaves a bag
 without summary or metadata; every closed chunk is on disk and :func:`auv_sim.bags.bag.open_bag`
 recovers it.
 """
@@ -321,13 +322,24 @@ class Recorder(Node):
 
 
 class _Stop:
-    """SIGINT/SIGTERM flag; the second signal also skips the drain."""
+    """SIGINT/SIGTERM flag; a second signal also skips the drain, unless it comes within
+    ``REPEAT_WINDOW`` s of the first: Ctrl-C in a terminal reaches the whole process group,
+    and ``ros2 launch`` without a tty then signals each node itself, so the recorder gets
+    two signals at once for one Ctrl-C (and would have lost what was still in flight)."""
+
+    REPEAT_WINDOW = 1.0
 
     def __init__(self) -> None:
         self.count = 0
+        self._first = None
 
     def __call__(self, signum, frame) -> None:
-        self.count += 1
+        now = time.monotonic()
+        if self._first is None:
+            self._first = now
+            self.count = 1
+        elif now - self._first >= self.REPEAT_WINDOW:
+            self.count += 1
 
     def __bool__(self) -> bool:
         return self.count > 0
@@ -409,6 +421,8 @@ def main(args=None) -> int:
                 if count != seen:
                     seen = count
                     node.last_message = time.monotonic()
+        if stop.count > 1:
+            node.get_logger().warning('second signal: drain skipped')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BagError as err:
