@@ -330,6 +330,28 @@ def test_signal_to_launcher_exits_130(request, tmp_path, sig, how):
     check_bag_and_no_orphans(out, proc)
 
 
+def test_report_of_a_run_stopped_early_covers_the_steps_it_holds(tmp_path):
+    """Ctrl-C a long run: the bag is complete but holds only the first steps; report
+    summarizes those (the scenario cut to them) and says so."""
+    out = tmp_path / 'run'
+    proc = graphrun.start('formation_etc', out)           # 400 s: far from done when stopped
+    try:
+        wait_for_steps(out, proc, 200)
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.communicate(timeout=90)
+    finally:
+        graphrun.kill(proc, out)
+    assert proc.returncode == 130
+    rep = subprocess.run([sys.executable, '-m', 'auv_sim.cli', 'report', str(out), '--json'],
+                         capture_output=True, text=True, env=graphrun.env(), timeout=120)
+    assert rep.returncode == 0, rep.stderr
+    data = json.loads(rep.stdout)
+    assert data['bag']['complete'] is True
+    assert 200 <= data['steps'] < 40000
+    assert any(f'steps 0..{data["steps"]}' in n and 'before it was stopped' in n
+               for n in data['notes']), data['notes']
+
+
 @pytest.mark.parametrize('overrides', [['dt=-1'], ['vehicles.leader.initial_state=[1,2]'],
                                        ['no_such_key=3']])
 def test_bad_input_fails_before_any_process_starts(tmp_path, overrides):

@@ -236,8 +236,9 @@ def _recovered_steps(bag, scenario, rows) -> int | None:
 
 
 def _record(path: Path, scenario, bag, notes: list, rows):
-    """(RunRecord or None, reason when None). A damaged bag gives the record of the
-    recovered steps (the scenario cut to them), with a note saying so."""
+    """(RunRecord or None, reason when None). A damaged bag, or a complete one of a run
+    stopped early (Ctrl-C), gives the record of the steps it holds (the scenario cut to
+    them), with a note saying so."""
     from auv_sim.bags.bag_record import record_from_bag
 
     if scenario is None:
@@ -250,8 +251,6 @@ def _record(path: Path, scenario, bag, notes: list, rows):
         reason = str(err)
     except (KeyError, ValueError, IndexError, struct.error) as err:
         reason = f'bag does not hold a complete run record ({err.__class__.__name__}: {err})'
-    if bag.complete:
-        return None, reason
     import dataclasses
 
     try:
@@ -262,7 +261,8 @@ def _record(path: Path, scenario, bag, notes: list, rows):
         record = record_from_bag(path, scenario=cut, rows=rows)
     except (AuvEtcError, KeyError, ValueError, IndexError, struct.error):
         return None, reason
-    notes.append(f'run summary covers the recovered part of the run only: steps 0..{k_last} '
+    part = 'recovered part' if not bag.complete else 'part recorded before it was stopped'
+    notes.append(f'run summary covers the {part} of the run only: steps 0..{k_last} '
                  f'(t <= {k_last * scenario.dt:g} s of {scenario.duration:g} s)')
     record.meta['recovered_steps'] = k_last
     return record, None
