@@ -104,12 +104,12 @@ def summary_topics(scenario) -> list[str]:
     """Topics :func:`auv_sim.bags.bag_record.record_from_bag` reads (odometry, thruster commands
     as events, the leader velocity, every ``/sim/*/status``, which are also the recorder's
     progress topics)."""
-    from auv_sim.graph import ros_params
     from auv_sim import graph_plan
+    from auv_sim.bags.bag_record import record_decoders
 
+    read = record_decoders(scenario)
     return [t for t in graph_plan.topic_plan(scenario, recording=True)
-            if t.endswith('/odom') or '/thruster/' in t or t.startswith('/sim/')
-            or t == graph_plan.LEADER_VELOCITY_TOPIC]
+            if t in read or t.startswith('/sim/')]
 
 
 def check_exclude(scenario, regex: str) -> str:
