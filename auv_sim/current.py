@@ -109,7 +109,8 @@ from typing import Mapping
 import numpy as np
 
 from auv_sim.model import VehicleParams, plant_dynamics, rk4_plant_step
-from auv_sim.scenario import ScenarioError
+from auv_sim.scenario import (MISSING, ScenarioError, check_integer, check_mapping,
+                              check_number, key_context)
 
 #: Values of ``current.kind``.
 CURRENT_KINDS = ('none', 'constant', 'gauss_markov')
@@ -165,7 +166,7 @@ class CurrentConfig:
 
     @classmethod
     def from_mapping(cls, mapping: Mapping | None, *, where: str = 'current',
-                     source: str | None = None) -> 'CurrentConfig':
+                     source: str | None = None, ctx=None) -> 'CurrentConfig':
         """Validate a ``current:`` mapping (as parsed from YAML).
 
         Parameters
@@ -176,6 +177,9 @@ class CurrentConfig:
             Key path of the section, used in messages (``current`` -> ``current.speed``).
         source : str, optional
             File (or ``--set``) the section came from, to start each message with.
+        ctx : optional
+            The scenario's key context (``auv_sim.scenario``), which names the file, base
+            or ``--set`` of each key; replaces ``source``.
 
         Raises
         ------
@@ -183,54 +187,40 @@ class CurrentConfig:
             Unknown key, key not used by the kind, missing key, wrong type or value out of
             range; the message names the key path and the value.
         """
-        prefix = f'{source}: ' if source else ''
+        ctx = (ctx or key_context(source)).raising(CurrentError)
 
-        def fail(key, value, why):
-            shown = '<missing>' if value is _MISSING else repr(value)
-            path = f'{where}.{key}' if where and key else (where or key)
-            raise CurrentError(f'{prefix}key {path!r} = {shown}: {why}')
+        def key(k):
+            return f'{where}.{k}' if where else k
 
         if mapping is None:
             return cls()
         if not isinstance(mapping, Mapping):
-            fail('', mapping, 'must be a mapping')
-        for k in mapping:
-            if not isinstance(k, str) or k not in _ALL_KEYS:
-                fail(k, mapping[k], f'unknown key (allowed here: {", ".join(_ALL_KEYS)})')
+            ctx.fail(where, mapping, 'must be a mapping')
+        check_mapping(ctx, where, dict(mapping), _ALL_KEYS)
         kind = mapping.get('kind', 'none')
         if not isinstance(kind, str) or kind not in CURRENT_KINDS:
-            fail('kind', kind, f'must be one of {", ".join(CURRENT_KINDS)}')
+            ctx.fail(key('kind'), kind, f'must be one of {", ".join(CURRENT_KINDS)}')
         for k in mapping:
             if k not in _KEYS[kind]:
-                fail(k, mapping[k], f'not used by kind {kind} (its keys: '
-                     f'{", ".join(_KEYS[kind])})')
+                ctx.fail(key(k), mapping[k], f'not used by kind {kind} (its keys: '
+                         f'{", ".join(_KEYS[kind])})')
         if kind == 'none':
             return cls()
 
-        def number(key, *, low=None, low_open=False):
-            value = mapping.get(key, _MISSING)
-            if value is _MISSING:
-                fail(key, value, f'required for kind {kind}')
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                fail(key, value, 'must be a number')
-            x = float(value)
-            if not math.isfinite(x):
-                fail(key, value, 'must be finite')
-            if low is not None and (x <= low if low_open else x < low):
-                fail(key, value, f'must be {">" if low_open else ">="} {low:g}')
-            return x
+        def number(k, **bounds):
+            value = mapping.get(k, MISSING)
+            if value is MISSING:
+                ctx.fail(key(k), value, f'required for kind {kind}')
+            return check_number(ctx, key(k), value, **bounds)
 
         values = dict(kind=kind, speed=number('speed', low=0.0),
                       direction=number('direction'))
         if kind == 'gauss_markov':
-            for key in ('speed_time_constant', 'direction_time_constant'):
-                values[key] = number(key, low=0.0, low_open=True)
-            for key in ('speed_std', 'direction_std'):
-                values[key] = number(key, low=0.0)
-            seed = mapping.get('seed', 0)
-            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-                fail('seed', seed, 'must be an integer >= 0')
-            values['seed'] = seed
+            for k in ('speed_time_constant', 'direction_time_constant'):
+                values[k] = number(k, low=0.0, low_open=True)
+            for k in ('speed_std', 'direction_std'):
+                values[k] = number(k, low=0.0)
+            values['seed'] = check_integer(ctx, key('seed'), mapping.get('seed', 0))
         return cls(**values)
 
     def to_dict(self) -> dict:
@@ -238,8 +228,6 @@ class CurrentConfig:
         return {f.name: getattr(self, f.name) for f in fields(self)
                 if f.name in _KEYS[self.kind]}
 
-
-_MISSING = object()
 
 
 class OceanCurrent:

@@ -52,6 +52,18 @@ Complete YAML layout (``auv-etc show NAME`` prints one)::
       modem: micromodem_rate0        # acoustic: preset of bit_rate, frame_bytes, preamble
       loss: {model: bernoulli, p: 0.1}
       seed: 0                        # the run's one generator of the channel's draws
+    current:                         # ocean current in the plant only (auv_sim.current)
+      kind: none                     # none | constant | gauss_markov
+      speed: 0.2                     # V_c, m/s (mean for gauss_markov)
+      direction: 1.5708              # beta_c, rad: where the water flows to, world frame
+    plant_model:                     # the plant's own coefficients (model mismatch); null: model
+      a: 0.19                        # any of a, b, c, d, kappa (the others: model's) ...
+      # ... or all of m11, m22, m33, d11, d22, d33; and/or scale: 1.05 (every coefficient)
+      # or scale: {a: 1.05, d: 0.9} (factors applied last). The controllers keep model:.
+    sensor_noise:                    # seeded Gaussian sensor noise (auv_sim.sensors)
+      odometry: {x: 0.1, y: 0.1, psi: 0.01, u: 0.02, v: 0.02, r: 0.002}   # sigmas
+      sonar: {x: 0.5, y: 0.5, psi: 0.02, dropout: 0.05}   # the followers' sonar of the leader
+      seed: 0
 """
 from __future__ import annotations
 
@@ -162,6 +174,11 @@ class Scenario:
     source: str = ''                                 # file the scenario came from
     record_every: int = 1                            # engine keeps every n-th row (and N)
     channel: object = field(default_factory=lambda: _default_channel())  # ChannelConfig
+    current: object = field(default_factory=lambda: _default_current())  # CurrentConfig
+    #: The plant's coefficients when they differ from ``model`` (the controllers' nominal
+    #: ones); None: the plant is ``model``.
+    plant_model: ModelConfig | None = None
+    sensor_noise: object = field(default_factory=lambda: _default_sensor_noise())
     raw: dict = field(default_factory=dict, compare=False, repr=False)  # validated YAML tree
 
     @property
@@ -378,7 +395,7 @@ def apply_override(tree: dict, override: str) -> tuple[str, object]:
 
 _TOP_KEYS = ('scenario', 'description', 'dt', 'duration', 'model', 'limits', 'gains',
              'reference', 'vehicles', 'actuator_trigger', 'communication_trigger', 'formation',
-             'record_every', 'channel')
+             'record_every', 'channel', 'current', 'plant_model', 'sensor_noise')
 _NORMALIZED = ('a', 'b', 'c', 'd', 'kappa')
 _PHYSICAL = ('m11', 'm22', 'm33', 'd11', 'd22', 'd33')
 _ACTUATOR_KINDS = ('continuous', 'relative', 'periodic')
@@ -408,9 +425,17 @@ class _Ctx:
     its nearest ancestor that is, else ``source``.
     """
 
-    def __init__(self, source: str, origins: dict[str, str] | None = None):
+    def __init__(self, source: str, origins: dict[str, str] | None = None, *,
+                 error: type[ScenarioError] | None = None):
         self.source = source or '<scenario>'
         self.origins = origins or {}
+        self.error = error or ScenarioError
+
+    def raising(self, error: type[ScenarioError]) -> '_Ctx':
+        """The same provenance, failing with ``error`` (a section's own error class)."""
+        other = copy.copy(self)
+        other.error = error
+        return other
 
     def origin(self, key: str) -> str:
         while key:
@@ -424,7 +449,24 @@ class _Ctx:
 
     def fail(self, key: str, value, why: str):
         shown = '<missing>' if value is _MISSING else repr(value)
-        raise ScenarioError(f'{self.origin(key)}: key {key!r} = {shown}: {why}')
+        origin = self.origin(key)
+        prefix = f'{origin}: ' if origin else ''
+        raise self.error(f'{prefix}key {key!r} = {shown}: {why}')
+
+
+def key_context(source: str | None = None, *, error: type[ScenarioError] = ScenarioError
+                ) -> _Ctx:
+    """Where a section's keys come from, for a validator outside this module
+    (``auv_sim.current``, ``auv_sim.sensors``): its messages then read like every other
+    section's, ``<source>: key 'current.speed' = -1: must be >= 0``. No source: no prefix.
+
+    The section validators take this context (or the scenario's own, which names the file,
+    base or ``--set`` of each key) and check with :func:`check_mapping`,
+    :func:`check_number` and :func:`check_integer`: one way of failing for every section.
+    """
+    ctx = _Ctx(source or '', error=error)
+    ctx.source = source or ''
+    return ctx
 
 
 _MISSING = object()
@@ -455,6 +497,19 @@ def _number(ctx: _Ctx, key: str, value, *, low=None, low_open=False, high=None) 
     if high is not None and x > high:
         ctx.fail(key, value, f'must be <= {high:g}')
     return x
+
+
+def _integer(ctx: _Ctx, key: str, value, *, low: int = 0, what: str = '') -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        ctx.fail(key, value, f'must be an integer >= {low}{what}')
+    return value
+
+
+#: The checks of :func:`key_context` (public names for the section validators).
+MISSING = _MISSING
+check_mapping = _mapping
+check_number = _number
+check_integer = _integer
 
 
 def _vector(ctx: _Ctx, key: str, value, n: int | tuple[int, ...], **bounds) -> tuple[float, ...]:
@@ -661,6 +716,74 @@ def _channel(ctx: _Ctx, tree):
         raise ScenarioError(f'{ctx.origin(key)}: key {key!r} = {m.group(2)}') from err
 
 
+def _default_current():
+    # auv_sim.current imports ScenarioError from here: imported when first needed
+    from auv_sim.current import CurrentConfig
+    return CurrentConfig()
+
+
+def _default_sensor_noise():
+    from auv_sim.sensors import SensorNoiseConfig
+    return SensorNoiseConfig()
+
+
+def _current(ctx: _Ctx, tree):
+    from auv_sim.current import CurrentConfig
+    return CurrentConfig.from_mapping(tree, ctx=ctx)
+
+
+def _sensor_noise(ctx: _Ctx, tree):
+    from auv_sim.sensors import SensorNoiseConfig
+    return SensorNoiseConfig.from_mapping(tree, ctx=ctx)
+
+
+_PLANT_KEYS = _NORMALIZED + _PHYSICAL + ('scale',)
+
+
+def _plant_model(ctx: _Ctx, tree, model: ModelConfig) -> ModelConfig | None:
+    """``plant_model:`` resolved to the plant's absolute coefficients (None: absent or
+    empty, the plant is ``model``).
+
+    Normalized keys replace the model's one by one (the others stay ``model``'s); the
+    physical form needs all six (each mass enters several coefficients) and excludes the
+    normalized keys; ``scale`` (a number: every coefficient, or a mapping of a, b, c, d,
+    kappa to factors > 0) multiplies the result last. Bounds as in ``model:``.
+    """
+    if tree is None:
+        return None
+    m = _mapping(ctx, 'plant_model', tree, _PLANT_KEYS)
+    if not m:
+        return None
+    normal = [k for k in _NORMALIZED if k in m]
+    phys = [k for k in _PHYSICAL if k in m]
+    if phys and normal:
+        ctx.fail(f'plant_model.{normal[0]}', m[normal[0]],
+                 'give normalized coefficients (a, b, c, d, kappa) or the physical form '
+                 '(m11, m22, m33, d11, d22, d33), not both')
+    if phys:
+        missing = [k for k in _PHYSICAL if k not in m]
+        if missing:
+            ctx.fail(f'plant_model.{missing[0]}', _MISSING,
+                     'the physical form needs all of m11, m22, m33, d11, d22, d33')
+        plant = model_from_physical(**{k: _number(ctx, f'plant_model.{k}', m[k], low=0.0,
+                                                  low_open=True) for k in _PHYSICAL})
+    else:
+        plant = replace(model, **{
+            k: _number(ctx, f'plant_model.{k}', m[k]) if k == 'kappa' else
+            _number(ctx, f'plant_model.{k}', m[k], low=0.0, low_open=True) for k in normal})
+    scale = m.get('scale')
+    if scale is not None:
+        if isinstance(scale, dict):
+            _mapping(ctx, 'plant_model.scale', scale, _NORMALIZED)
+            factors = {k: _number(ctx, f'plant_model.scale.{k}', scale[k], low=0.0,
+                                  low_open=True) for k in scale}
+        else:
+            f = _number(ctx, 'plant_model.scale', scale, low=0.0, low_open=True)
+            factors = dict.fromkeys(_NORMALIZED, f)
+        plant = replace(plant, **{k: getattr(plant, k) * f for k, f in factors.items()})
+    return plant
+
+
 def _channel_to_dict(ch) -> dict:
     """The complete ``channel:`` tree of a ChannelConfig (round trip exact)."""
     enc = ch.encoding
@@ -728,7 +851,11 @@ def _validate(tree, ctx: _Ctx, default_name: str) -> Scenario:
     if channel.kind != 'ideal' and not is_formation:
         ctx.fail('channel.kind', channel.kind,
                  'the channel carries the leader velocity: it needs a formation')
-    return Scenario(record_every=record_every, channel=channel,
+    current = _current(ctx, tree.get('current'))
+    plant_model = _plant_model(ctx, tree.get('plant_model'), model)
+    sensor_noise = _sensor_noise(ctx, tree.get('sensor_noise'))
+    return Scenario(record_every=record_every, channel=channel, current=current,
+                    plant_model=plant_model, sensor_noise=sensor_noise,
                     name=name, dt=dt, duration=duration, model=model, limits=limits,
                     gains=gains, reference=reference, vehicles=vehicles,
                     actuator_trigger=actuator, communication_trigger=communication, los=los,
@@ -746,7 +873,8 @@ _OWN_KEYS = ('scenario', 'description')
 #: Sections with alternative forms: a file that gives keys of one form only replaces the
 #: inherited section instead of adding to the other form (the physical model over the
 #: thesis's normalized one).
-_ALTERNATIVE_FORMS = {'model': (_NORMALIZED, _PHYSICAL)}
+_ALTERNATIVE_FORMS = {'model': (_NORMALIZED, _PHYSICAL),
+                      'plant_model': (_NORMALIZED, _PHYSICAL)}
 
 
 def _read_tree(path: Path, label: str) -> dict:
@@ -973,6 +1101,10 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         'formation': {'los': {'k_D1': float(scenario.los.k_D1),
                               'k_D2': float(scenario.los.k_D2)}},
         'channel': _channel_to_dict(scenario.channel),
+        'current': scenario.current.to_dict(),
+        'plant_model': None if scenario.plant_model is None else
+        {k: float(getattr(scenario.plant_model, k)) for k in _NORMALIZED},
+        'sensor_noise': scenario.sensor_noise.to_dict(),
     }
 
 

@@ -43,7 +43,8 @@ from typing import Mapping
 
 import numpy as np
 
-from auv_sim.scenario import ScenarioError
+from auv_sim.scenario import (ScenarioError, check_integer, check_mapping, check_number,
+                              key_context)
 
 ODOMETRY_CHANNELS = ('x', 'y', 'psi', 'u', 'v', 'r')
 SONAR_CHANNELS = ('x', 'y', 'psi')
@@ -53,8 +54,6 @@ _SECTIONS = ('odometry', 'sonar', 'seed')
 class SensorNoiseError(ScenarioError):
     """Invalid ``sensor_noise:`` configuration (bad input: the CLI exits 2)."""
 
-
-_MISSING = object()
 
 
 @dataclass(frozen=True)
@@ -92,7 +91,7 @@ class SensorNoiseConfig:
 
     @classmethod
     def from_mapping(cls, mapping: Mapping | None, *, where: str = 'sensor_noise',
-                     source: str | None = None) -> 'SensorNoiseConfig':
+                     source: str | None = None, ctx=None) -> 'SensorNoiseConfig':
         """Validate a ``sensor_noise:`` mapping (as parsed from YAML).
 
         Parameters
@@ -103,6 +102,9 @@ class SensorNoiseConfig:
             Key path of the section, used in messages.
         source : str, optional
             File (or ``--set``) the section came from, to start each message with.
+        ctx : optional
+            The scenario's key context (``auv_sim.scenario``), which names the file, base
+            or ``--set`` of each key; replaces ``source``.
 
         Raises
         ------
@@ -110,47 +112,29 @@ class SensorNoiseConfig:
             Unknown key, wrong type or value out of range; the message names the key path
             and the value.
         """
-        prefix = f'{source}: ' if source else ''
+        ctx = (ctx or key_context(source)).raising(SensorNoiseError)
 
-        def fail(key, value, why):
-            shown = '<missing>' if value is _MISSING else repr(value)
-            path = '.'.join(p for p in (where, key) if p)
-            raise SensorNoiseError(f'{prefix}key {path!r} = {shown}: {why}')
+        def key(k):
+            return '.'.join(p for p in (where, k) if p)
 
-        def section(key, value, allowed):
+        def section(k, value, allowed):
             if not isinstance(value, Mapping):
-                fail(key, value, 'must be a mapping')
-            for k in value:
-                if not isinstance(k, str) or k not in allowed:
-                    fail(f'{key}.{k}' if key else str(k), value[k],
-                         f'unknown key (allowed here: {", ".join(allowed)})')
-            return value
-
-        def number(key, value, high=None):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                fail(key, value, 'must be a number')
-            x = float(value)
-            if not math.isfinite(x):
-                fail(key, value, 'must be finite')
-            if x < 0.0:
-                fail(key, value, 'must be >= 0')
-            if high is not None and x > high:
-                fail(key, value, f'must be <= {high:g}')
-            return x
+                ctx.fail(key(k), value, 'must be a mapping')
+            return check_mapping(ctx, key(k), dict(value), allowed)
 
         if mapping is None:
             return cls()
         top = section('', mapping, _SECTIONS)
         odo = section('odometry', top.get('odometry', {}) or {}, ODOMETRY_CHANNELS)
         son = section('sonar', top.get('sonar', {}) or {}, SONAR_CHANNELS + ('dropout',))
-        seed = top.get('seed', 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            fail('seed', seed, 'must be an integer >= 0')
+        seed = check_integer(ctx, key('seed'), top.get('seed', 0))
         return cls(
-            odometry_std=tuple(number(f'odometry.{k}', odo.get(k, 0.0))
-                               for k in ODOMETRY_CHANNELS),
-            sonar_std=tuple(number(f'sonar.{k}', son.get(k, 0.0)) for k in SONAR_CHANNELS),
-            sonar_dropout=number('sonar.dropout', son.get('dropout', 0.0), high=1.0),
+            odometry_std=tuple(check_number(ctx, key(f'odometry.{k}'), odo.get(k, 0.0),
+                                            low=0.0) for k in ODOMETRY_CHANNELS),
+            sonar_std=tuple(check_number(ctx, key(f'sonar.{k}'), son.get(k, 0.0), low=0.0)
+                            for k in SONAR_CHANNELS),
+            sonar_dropout=check_number(ctx, key('sonar.dropout'), son.get('dropout', 0.0),
+                                       low=0.0, high=1.0),
             seed=seed)
 
     def to_dict(self) -> dict:
