@@ -103,8 +103,10 @@ class VehicleParams:
 
     @classmethod
     def from_scenario(cls, scenario) -> 'VehicleParams':
-        """Parameters of a :class:`auv_sim.scenario.Scenario` (all vehicles share them)."""
-        m = scenario.model
+        """The plant's parameters of a :class:`auv_sim.scenario.Scenario` (all vehicles
+        share them): ``plant_model`` when the scenario gives one (model mismatch), else
+        ``model``. The controllers read ``scenario.model`` themselves."""
+        m = getattr(scenario, 'plant_model', None) or scenario.model
         return cls.from_normalized(m.a, m.b, m.c, m.d, m.kappa, scenario.limits)
 
 
@@ -355,13 +357,16 @@ class Plant:
         p = self.params
         return saturate(tau_hat[0], p.tau1_max), saturate(tau_hat[1], p.tau2_max)
 
-    def step(self, tau_hat: dict) -> None:
+    def step(self, tau_hat: dict, *, current: tuple[float, float] | None = None) -> None:
         """Integrate every vehicle from step k to k + 1 holding ``sat(tau_hat[name])``.
 
         Parameters
         ----------
         tau_hat : mapping of str to (tau1, tau2)
             Held (unsaturated) commands per vehicle; each is saturated here.
+        current : (V_c, beta_c), optional
+            Ocean current held over the step (m/s; rad, the direction it flows to):
+            :func:`auv_sim.current.rk4_plant_step_with_current`. None: no current.
         """
         p = self.params
         a, b, c, d, kappa = p.a, p.b, p.c, p.d, p.kappa
@@ -369,6 +374,17 @@ class Plant:
         dt = self.dt
         states = self.states
         step = rk4_plant_step
+        if current is not None:
+            from auv_sim.current import rk4_plant_step_with_current  # imports this module
+            V_c, beta_c = current
+            for name in self._names:
+                t1, t2 = tau_hat[name]
+                t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
+                t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+                states[name] = rk4_plant_step_with_current(states[name], t1, t2, dt, a, b, c,
+                                                           d, kappa, V_c, beta_c)
+            self.k += 1
+            return
         for name in self._names:
             t1, t2 = tau_hat[name]
             t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
