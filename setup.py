@@ -28,6 +28,7 @@ node_scripts = {
     'controller': 'auv_control.controller_node:main',
     'leader_broadcaster': 'auv_formation.broadcaster_node:main',
     'follower_guidance': 'auv_formation.guidance_node:main',
+    'acoustic_channel': 'auv_sim.graph.acoustic_channel_node:main',
     'recorder': 'auv_sim.graph.recorder_node:main',
     'replay': 'auv_sim.graph.replay_node:main',
 }

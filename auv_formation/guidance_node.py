@@ -11,6 +11,13 @@ latency; (0, 0, 0) before the first). At the last step N it also waits for the
 broadcaster's status N and every broadcast it counts, so that its final status tells how
 many broadcasts it received in all (equal to the number published).
 
+With an acoustic channel (``channel.kind`` not ``ideal``) the leader velocity comes from
+the :mod:`~auv_sim.graph.acoustic_channel_node` instead: ``/<f>/acoustic/leader_velocity``
+(what reached this follower, stamp = sample step) and the channel's status
+``/sim/acoustic_channel/status`` (this follower's cumulative deliveries). The node acts on
+step k when it has the channel's status of step k and as many deliveries as it counts; it
+holds the newest sample delivered so far (the engine's rule), (0, 0, 0) before the first.
+
 Outputs: ``/<f>/reference`` (trajectory_msgs/MultiDOFJointTrajectory, one point:
 transform (x_fd, y_fd, yaw psi_fd), velocity (u_fd, v_fd, r_fd), acceleration
 (udot_fd, vdot_fd, rdot_fd), frame ``world``) and ``/sim/<f>_guidance/status`` (layout
@@ -55,9 +62,24 @@ class GuidanceNode(LockstepNode):
         self.odom_sub = self.plan_sub(f'/{f}/odom', Odometry, self._odom_cb)
         self.sonar_sub = self.plan_sub(f'/{f}/sonar/leader_pose', PoseStamped,
                                        self._sonar_cb)
-        self.plan_sub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped, self._broadcast_cb)
-        self.plan_sub(graph_plan.status_topic('leader_broadcaster'), JointState,
-                      self._bstatus_cb)
+        self.acoustic = graph_plan.acoustic(self.scenario)
+        if self.acoustic:
+            # deliveries up to step k are known at k (no one-step latency of their own)
+            self.lag = 0
+            self.held = (-1, (0.0, 0.0, 0.0))    # (sample step, velocity) held
+            self.n_used = 0                       # deliveries folded into ``held``
+            layout = graph_plan.channel_status(self.scenario)
+            self._count_at = 2 + layout.index(f'{f}.delivered')
+            self.plan_sub(graph_plan.acoustic_topic(f), TwistStamped, self._delivery_cb)
+            self.plan_sub(graph_plan.status_topic(graph_plan.CHANNEL_NODE), JointState,
+                          self._bstatus_cb)
+        else:
+            self.lag = 1
+            self._count_at = 4                    # the broadcaster's 'broadcasts'
+            self.plan_sub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped,
+                          self._broadcast_cb)
+            self.plan_sub(graph_plan.status_topic('leader_broadcaster'), JointState,
+                          self._bstatus_cb)
 
     def _odom_cb(self, data) -> None:
         d = self._odom_decode(data)
@@ -74,10 +96,28 @@ class GuidanceNode(LockstepNode):
         self.broadcasts.append((d[2], d[3], d[7]))
         self.poll()
 
+    def _delivery_cb(self, data) -> None:
+        d = self._twist_decode(data)
+        self.broadcasts.append((step_of(d[0], d[1], self.dt_ns), (d[2], d[3], d[7])))
+        self.poll()
+
     def _bstatus_cb(self, data) -> None:
         p = self._status_decode(data)
-        self.bcounts[int(p[2])] = int(p[4])
+        self.bcounts[int(p[2])] = int(p[self._count_at])
         self.poll()
+
+    def _visible(self, count: int):
+        """The leader velocity used with ``count`` broadcasts (ideal) or deliveries
+        (acoustic) in."""
+        if not self.acoustic:
+            return self.broadcasts[count - 1] if count else (0.0, 0.0, 0.0)
+        # the newest sample wins (a delivery may, in principle, overtake another)
+        held = self.held
+        for sample, value in self.broadcasts[self.n_used:count]:
+            if sample > held[0]:
+                held = (sample, value)
+        self.held, self.n_used = held, count
+        return held[1]
 
     def wait_for(self):
         # the plant sends this follower's odometry, then its sonar; the broadcaster's
@@ -94,8 +134,9 @@ class GuidanceNode(LockstepNode):
         if k not in self.odom or k not in self.sonar:
             return
         bcounts = self.bcounts
-        if k >= 1:
-            visible_count = bcounts.get(k - 1)
+        lag = self.lag
+        if k >= lag:
+            visible_count = bcounts.get(k - lag)
             if visible_count is None or len(self.broadcasts) < visible_count:
                 return
         else:
@@ -106,10 +147,10 @@ class GuidanceNode(LockstepNode):
             received = bcounts.get(k)
             if received is None or len(self.broadcasts) < received:
                 return
-        visible = self.broadcasts[visible_count - 1] if visible_count else (0.0, 0.0, 0.0)
+        visible = self._visible(visible_count)
         own = self.odom.pop(k)
         sonar = self.sonar.pop(k)
-        bcounts.pop(k - 2, None)
+        bcounts.pop(k - 1 - lag, None)
         g = self.guidance.step(k, own, sonar, visible)
         r = g.reference
         sec, nsec = stamp_of(k, self.dt_ns)

@@ -733,6 +733,21 @@ class AcousticLink:
             busy_time=busy if wire else 0.0)
 
 
+def channel_record(config: ChannelConfig, c: ChannelCounters) -> dict:
+    """``FormationRecord.channel``: the counters ``c`` of a link (as of the run's end) and
+    the figures of its ``config``, as plain types. The engine builds it from its
+    :class:`AcousticLink`, the bag reader from the channel node's last status."""
+    return {'kind': config.kind, 'modem': config.modem, 'bit_rate': float(config.bit_rate),
+            'frame_bytes': int(config.frame_bytes), 'air_time': float(config.air_time),
+            'message_bytes': int(config.payload_bytes), 'loss_model': config.loss.model,
+            'seed': int(config.seed), 'offered': c.offered, 'sent': c.sent,
+            'superseded': c.superseded, 'queued': c.queued,
+            'delivered': dict(c.delivered), 'lost': dict(c.lost),
+            'lost_range': dict(c.lost_range), 'in_flight': dict(c.in_flight),
+            'payload_bytes': int(c.payload_bytes), 'air_time_bytes': int(c.air_time_bytes),
+            'busy_time': float(c.busy_time)}
+
+
 def _position(p) -> np.ndarray:
     a = np.array(p, dtype=float)
     if a.shape not in ((2,), (3,)) or not all(map(math.isfinite, a.tolist())):

@@ -28,11 +28,17 @@ STATUS = 'sensor_msgs/msg/JointState'
 CLOCK = 'rosgraph_msgs/msg/Clock'
 
 LEADER_VELOCITY_TOPIC = '/formation/leader_velocity'
+#: Node of the acoustic link (``channel.kind: acoustic``) and its status topic.
+CHANNEL_NODE = 'acoustic_channel'
 
 CONTROLLER_STATUS = ('step', 'tau_u_continuous', 'tau_r_continuous', 'tau_u_held', 'tau_r_held',
                      'x_e', 'y_e', 'psi_e', 'x_d', 'y_d', 'psi_d', 'tau_u_event', 'tau_r_event',
                      'tau_u_events', 'tau_r_events')
 BROADCASTER_STATUS = ('step', 'event', 'broadcasts', 'u_hat', 'v_hat', 'r_hat')
+#: Head of the acoustic channel's status; :func:`channel_status` adds the followers' fields.
+CHANNEL_STATUS_HEAD = ('step', 'offered', 'sent', 'superseded', 'queued', 'busy_time')
+#: Per-follower fields of the channel's status (cumulative counts).
+CHANNEL_STATUS_FOLLOWER = ('delivered', 'lost', 'lost_range', 'in_flight')
 GUIDANCE_STATUS = ('step', 'broadcasts_received', 'u_l_hat', 'v_l_hat', 'r_l_hat', 'x_slot',
                    'y_slot', 'x_fd', 'y_fd', 'psi_fd', 'u_fd', 'v_fd', 'r_fd')
 
@@ -53,6 +59,36 @@ class TopicSpec:
     subscribers: tuple[str, ...]
 
 
+def acoustic(scenario: Scenario) -> bool:
+    """The leader's link is an acoustic channel (a node of its own between the
+    broadcaster and the followers)."""
+    return scenario.is_formation and scenario.channel.kind != 'ideal'
+
+
+def acoustic_topic(follower: str) -> str:
+    """What ``follower`` received over the acoustic link, published at its arrival step."""
+    return f'/{follower}/acoustic/leader_velocity'
+
+
+def channel_status(scenario: Scenario) -> tuple[str, ...]:
+    """Layout of ``/sim/acoustic_channel/status``: :data:`CHANNEL_STATUS_HEAD`, then
+    ``<f>.<field>`` of :data:`CHANNEL_STATUS_FOLLOWER` per follower in name order (the
+    link's order)."""
+    names = sorted(f.name for f in scenario.followers)
+    return CHANNEL_STATUS_HEAD + tuple(f'{f}.{field}' for f in names
+                                       for field in CHANNEL_STATUS_FOLLOWER)
+
+
+def truth_topic(scenario: Scenario, vehicle: str) -> str:
+    """The topic that carries ``vehicle``'s true state: its odometry, unless the sensors
+    are noisy (``sensor_noise:``), when the plant also publishes ``/<v>/ground_truth``
+    (same layout). The acoustic channel propagates sound between true positions."""
+    noise = getattr(scenario, 'sensor_noise', None)
+    if noise is not None and getattr(noise, 'enabled', False):
+        return f'/{vehicle}/ground_truth'
+    return f'/{vehicle}/odom'
+
+
 def dt_ns(scenario: Scenario) -> int:
     return int(round(scenario.dt * 1e9))
 
@@ -64,6 +100,8 @@ def plan_node_name(role: str, vehicle: str = '') -> str:
         return f'{vehicle}_guidance'
     if role == 'broadcaster':
         return 'leader_broadcaster'
+    if role == 'channel':
+        return CHANNEL_NODE
     return role
 
 
@@ -82,6 +120,8 @@ def graph_nodes(scenario: Scenario, recording: bool = True) -> list[GraphNode]:
     if scenario.is_formation:
         nodes.append(GraphNode('leader_broadcaster', 'leader_broadcaster', 'broadcaster',
                                scenario.leader.name))
+        if acoustic(scenario):
+            nodes.append(GraphNode(CHANNEL_NODE, CHANNEL_NODE, 'channel'))
         for f in scenario.followers:
             nodes.append(GraphNode(plan_node_name('guidance', f.name), 'follower_guidance',
                                    'guidance', f.name))
@@ -102,12 +142,15 @@ def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpe
         plan[name] = TopicSpec(name, type_, pub, tuple(subs) + rec)
 
     add('/clock', CLOCK, 'plant', ())
+    sea = acoustic(scenario)
     for v in scenario.vehicles:
         subs = [plan_node_name('controller', v.name)]
         if formation and v.name == leader:
             subs.append('leader_broadcaster')
         if v.name in followers:
             subs.append(plan_node_name('guidance', v.name))
+        if sea and truth_topic(scenario, v.name).endswith('/odom'):
+            subs.append(CHANNEL_NODE)
         add(f'/{v.name}/odom', ODOM, 'plant', subs)
     for f in followers:
         add(f'/{f}/sonar/leader_pose', POSE, 'plant', [plan_node_name('guidance', f)])
@@ -115,8 +158,13 @@ def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpe
         ctrl = plan_node_name('controller', v.name)
         add(f'/{v.name}/thruster/surge_force', WRENCH, ctrl, ['plant'])
         add(f'/{v.name}/thruster/yaw_moment', WRENCH, ctrl, ['plant'])
-    if formation:
+    if formation and sea:
+        add(LEADER_VELOCITY_TOPIC, TWIST, 'leader_broadcaster', [CHANNEL_NODE])
+        for f in followers:
+            add(acoustic_topic(f), TWIST, CHANNEL_NODE, [plan_node_name('guidance', f)])
+    elif formation:
         add(LEADER_VELOCITY_TOPIC, TWIST, 'leader_broadcaster', guidances)
+    if formation:
         for f in followers:
             add(f'/{f}/reference', TRAJ, plan_node_name('guidance', f),
                 [plan_node_name('controller', f)])
@@ -125,7 +173,11 @@ def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpe
             plan_node_name('controller', v.name), ['plant'])
     if formation:
         add(status_topic('leader_broadcaster'), STATUS, 'leader_broadcaster',
-            ('plant',) + guidances)
+            ('plant', CHANNEL_NODE) if sea else ('plant',) + guidances)
+        if sea:
+            # read by the guidance nodes (deliveries up to step k); the plant does not
+            # wait for it: a follower's controller status of step k implies it
+            add(status_topic(CHANNEL_NODE), STATUS, CHANNEL_NODE, guidances)
         # The plant does not wait for these: a follower controller acts on step k only
         # with its guidance's reference of step k, so its status implies the guidance's.
         for g in guidances:

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from auv_sim.engine import run_scenario
-from auv_sim.graph import launcher
 from auv_sim.scenario import load_scenario
 from auv_sim.summary import summarize
 
@@ -179,7 +178,7 @@ def test_seed_repeats_a_run_and_another_seed_changes_the_losses():
             assert 0.15 * c['sent'] < c['lost'][f] < 0.45 * c['sent']
 
 
-def test_cli_sim_acoustic_json_and_run_refused(acoustic, capsys):
+def test_cli_sim_acoustic_json(acoustic):
     args = ['formation_etc', '--set', 'channel.kind=acoustic', '--set',
             'channel.modem=micromodem_rate0']
     proc = subprocess.run([str(EXE), 'sim', *args, '--set', 'duration=30', '--json'],
@@ -187,7 +186,3 @@ def test_cli_sim_acoustic_json_and_run_refused(acoustic, capsys):
     assert proc.returncode == 0, proc.stderr
     ch = json.loads(proc.stdout)['communication']['channel']
     assert ch == summarize(acoustic)['communication']['channel']
-    # refused before anything starts (no ROS process, no run folder)
-    assert launcher.main([*args, '--out', '/nonexistent/never']) == 2
-    err = capsys.readouterr().err
-    assert "key 'channel.kind' = 'acoustic'" in err and 'acoustic_channel node' in err

@@ -12,7 +12,10 @@ What comes from where (design.md topic table):
 - ``events``: the stamps of the messages on ``/<v>/thruster/surge_force`` and
   ``/<v>/thruster/yaw_moment`` (one message per actuator update);
 - formation: broadcasts = the messages on ``/formation/leader_velocity``; per follower
-  slot, leader velocity used and broadcasts received from ``/sim/<f>_guidance/status``.
+  slot, leader velocity used and broadcasts received from ``/sim/<f>_guidance/status``;
+- acoustic channel: per follower the deliveries on ``/<f>/acoustic/leader_velocity``
+  (stamp = sample step) and their arrival steps from the cumulative counts of
+  ``/sim/acoustic_channel/status``, whose last status gives ``FormationRecord.channel``.
 
 ``meta['leader_velocity_counts']`` holds the number of broadcasts as published (the
 broadcaster's last status), as received (each guidance node's last status) and as found in
@@ -168,7 +171,7 @@ def record_decoders(scenario) -> dict:
             out[t] = cdr.stamp_ns
         elif t.startswith('/sim/') and t.endswith('/status') and t != '/sim/recorder/status':
             out[t] = _positions()
-        elif t == graph_plan.LEADER_VELOCITY_TOPIC:
+        elif t == graph_plan.LEADER_VELOCITY_TOPIC or t.endswith('/acoustic/leader_velocity'):
             out[t] = _twist()
     return out
 
@@ -211,6 +214,25 @@ def _check_topics(bag, topics) -> None:
     missing = [t for t in topics if t not in bag.topics]
     if missing:
         raise BagRecordError(f'{bag.path}: topics missing from the bag: {", ".join(missing)}')
+
+
+def _channel_counts(scenario, last, layout) -> dict:
+    """``FormationRecord.channel`` from the channel node's last status ``last`` (positions,
+    layout ``layout``): the engine's :func:`auv_sim.channel.channel_record`."""
+    from auv_sim.channel import ChannelCounters, channel_record
+
+    at = dict(zip(layout, (float(x) for x in last)))
+    names = sorted(f.name for f in scenario.followers)
+    per = {field: {f: int(at[f'{f}.{field}']) for f in names}
+           for field in graph_plan.CHANNEL_STATUS_FOLLOWER}
+    cfg = scenario.channel
+    sent = int(at['sent'])
+    return channel_record(cfg, ChannelCounters(
+        offered=int(at['offered']), sent=sent, superseded=int(at['superseded']),
+        queued=int(at['queued']), delivered=per['delivered'], lost=per['lost'],
+        lost_range=per['lost_range'], in_flight=per['in_flight'],
+        payload_bytes=sent * cfg.payload_bytes, air_time_bytes=sent * cfg.frame_bytes,
+        busy_time=at['busy_time']))
 
 
 def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
@@ -289,17 +311,36 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
                                     n_rows, 'broadcaster')
             followers = {}
             received = {}
+            sea = graph_plan.acoustic(scenario)
+            if sea:
+                cst, clast = _status_rows(msgs, path, graph_plan.status_topic(
+                    graph_plan.CHANNEL_NODE), n_rows, 'acoustic channel')
+                layout = graph_plan.channel_status(scenario)
+                cs = np.array(cst, dtype=float)
             for f in scenario.followers:
                 g = graph_plan.plan_node_name('guidance', f.name)
                 gst, last = _status_rows(msgs, path, graph_plan.status_topic(g), n_rows, g)
                 gs = np.array(gst, dtype=float)
                 got = int(last[1])
                 received[f.name] = got
+                if sea:
+                    # the i-th delivery arrived at the first step whose count reaches i
+                    count = cs[:, layout.index(f'{f.name}.delivered')].astype(np.int64)
+                    topic = graph_plan.acoustic_topic(f.name)
+                    samples = np.asarray([(r[0] + dt_ns // 2) // dt_ns for _, r in
+                                          msgs.get(topic, ())], dtype=int)[:got]
+                    followers[f.name] = FollowerLink(
+                        slot=gs[:, 5:7], leader_velocity_used=gs[:, 2:5],
+                        received_steps=samples,
+                        delivery_steps=np.searchsorted(count, np.arange(1, got + 1)))
+                    continue
                 followers[f.name] = FollowerLink(
                     slot=gs[:, 5:7], leader_velocity_used=gs[:, 2:5],
                     received_steps=np.asarray([s for s in steps[:got] if s < n], dtype=int))
             topic_bytes = bag.topic_bytes().get(lv)
+            channel = _channel_counts(scenario, clast, layout) if sea else None
             formation = FormationRecord(
+                channel=channel,
                 broadcast_steps=np.asarray(steps, dtype=int),
                 broadcast_values=np.array(values, dtype=float).reshape(-1, 3),
                 communication_trigger=communication_trigger_from_config(

@@ -25,6 +25,7 @@ def build_nodes(node_args):
     from auv_control.controller_node import ControllerNode
     from auv_formation.broadcaster_node import BroadcasterNode
     from auv_formation.guidance_node import GuidanceNode
+    from auv_sim.graph.acoustic_channel_node import AcousticChannelNode
     from auv_sim import graph_plan
     from auv_sim.graph.plant_node import PlantNode
     from auv_sim.graph.recorder_node import Recorder
@@ -43,6 +44,8 @@ def build_nodes(node_args):
             nodes.append(BroadcasterNode(node.name))
         elif node.role == 'guidance':
             nodes.append(GuidanceNode(node.name))
+        elif node.role == 'channel':
+            nodes.append(AcousticChannelNode(node.name))
     nodes.append(plant)
     return plant, recorder, nodes
 

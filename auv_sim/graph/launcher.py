@@ -536,12 +536,6 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         print(f'auv-etc: invalid scenario: {err}', file=sys.stderr)
         return EXIT_USAGE
-    if scenario.channel.kind != 'ideal':
-        # the engine has the channel (auv-etc sim); the graph has no node for it yet
-        print(f"{PROG}: {scenario.source or scenario.name}: key 'channel.kind' = "
-              f"{scenario.channel.kind!r}: the graph's acoustic_channel node is not built yet; "
-              "run it in-process with auv-etc sim, or use channel.kind=ideal", file=sys.stderr)
-        return EXIT_USAGE
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(f'{PROG}: --domain-id must be in 0..232, got {args.domain_id}', file=sys.stderr)
         return EXIT_USAGE
