@@ -17,6 +17,24 @@ Step k = 0..N (N = scenario.steps, t_k = k dt), in this order:
 4. controller of every vehicle (law, actuator trigger, auxiliary states -> k + 1);
 5. plant: one RK4 step per vehicle holding sat(tau_hat_k) over [t_k, t_{k+1}); not at k = N.
 
+The non-ideal sea (issue 10; each off by default, and then the loop is today's, same
+arithmetic in the same order):
+
+- ``current:`` the plant steps with :func:`auv_sim.current.rk4_plant_step_with_current`
+  and the current (V_c, beta_c) of step k, one :meth:`auv_sim.current.OceanCurrent.step`
+  per step k = 0..N (the one of step N is drawn and recorded, not used), generator
+  ``default_rng(current.seed)``; ``RunRecord.current`` holds its world velocity per row;
+- ``plant_model:`` the plant's coefficients (``VehicleParams.from_scenario``); the
+  controllers, the reference and the guidance keep ``model:``;
+- ``sensor_noise:`` vehicle i (index in ``scenario.vehicles``) draws its odometry from
+  stream ``(seed, (i, 0))`` and, a follower, its sonar of the leader's true pose from
+  ``(seed, (i, 1))`` (:meth:`auv_sim.sensors.SensorNoise.for_vehicle`): one odometry draw
+  per vehicle and one sonar draw per follower at every step k = 0..N, each stream in step
+  order, so the order across vehicles does not matter; the heading noise is added before
+  the quaternion round trip, as the plant node publishes the noisy heading. The record's
+  state stays the true plant state; the acoustic channel (``channel:``) propagates between
+  the true positions (leader at the offer, followers at every step), never noisy ones.
+
 The engine calls the very same core objects as the ROS nodes do, so the graph reproduces
 it to the last bit.
 """
@@ -32,12 +50,14 @@ import numpy as np
 from auv_control.controller import VehicleController
 from auv_formation.broadcaster import LeaderBroadcaster
 from auv_formation.guidance import FollowerGuidance
-from auv_sim.channel import AcousticLink, channel_record
+from auv_sim.channel import AcousticLink
+from auv_sim.current import OceanCurrent, rk4_plant_step_with_current, world_velocity
 from auv_sim.measurement import roundtrip_yaw
 from auv_sim.model import Plant, rk4_plant_step
 from auv_sim.record import (CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord,
                             estimate_record_bytes, recorded_steps)
 from auv_sim.scenario import AuvEtcError, ScenarioError, scenario_to_dict
+from auv_sim.sensors import SensorNoise
 from auv_sim.summary import StepStats
 
 #: How often (in steps) the progress callback is called.
@@ -247,6 +267,25 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     f_index = {f: i for i, f in enumerate(followers)}
     visible = (0.0, 0.0, 0.0)     # leader velocity the followers can use at this step
     vrange = range(nv)
+    # The sea (all off: None, and the loop below takes today's branches only)
+    ocean = OceanCurrent(scenario.current, dt) if scenario.current.kind != 'none' else None
+    rk4c = rk4_plant_step_with_current
+    current_rows = []             # world velocity (c_x, c_y) of the current of each step
+    cur = (0.0, 0.0)
+    noisy = scenario.sensor_noise.enabled
+    sensors = ([SensorNoise.for_vehicle(scenario.sensor_noise, i) for i in vrange]
+               if noisy else None)
+    if noisy:
+        odometry = [n.odometry for n in sensors]
+        sonar_of = [n.sonar for n in sensors]
+
+        def measured(i, s):
+            (x, y, psi), (u, v, r) = odometry[i]((s[0], s[1], s[2]), (s[3], s[4], s[5]))
+            return (x, y, rt(psi), u, v, r)
+
+        def sonar_measured(i):
+            x, y, psi = sonar_of[i](states[0][:3])
+            return (x, y, rt(psi))
     # Rows become arrays block by block while they are still in the cache (converting all
     # of them at the end reads ~10^6 tuples scattered over the heap: 3x slower). Decimated,
     # a block goes through scratch arrays: statistics over every step, then the kept rows.
@@ -337,8 +376,12 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
             for j, k in enumerate(range(k0, k1)):
                 # 1. measurement (odometry carries psi as a quaternion)
                 s = states[0]
-                ml = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
+                ml = (s[0], s[1], rt(s[2]), s[3], s[4], s[5]) if not noisy else \
+                    measured(0, s)
                 rs0[j] = s
+                if ocean is not None:
+                    cur = ocean.step()
+                    current_rows.append(world_velocity(*cur))
                 if link is not None:
                     # 2. broadcaster -> acoustic link: offered now, delivered when it arrives
                     sent = bstep(k, ml)
@@ -346,7 +389,8 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                     t_k = k * dt
                     if sent is not None:
                         broadcast_values.append(sent)
-                        link.offer(k, t_k, sent, (ml[0], ml[1]))
+                        # the true position (the sound leaves from where the leader is)
+                        link.offer(k, t_k, sent, (states[0][0], states[0][1]))
                     for d in link.step(k, t_k, {f: (states[i][0], states[i][1])
                                                 for i, f in enumerate(followers, start=1)}):
                         fi = f_index[d.follower]
@@ -359,7 +403,11 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                     for i, ctrl_step, guid_step, rs, rr, ro in followers_loop:
                         s = states[i]
                         rs[j] = s
-                        mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
+                        if noisy:
+                            mi = measured(i, s)
+                            sonar = sonar_measured(i)
+                        else:
+                            mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
                         r = guid_step(k, mi, sonar, held[i - 1])
                         ref = (r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8])
                         rr[j] = ref
@@ -374,7 +422,11 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                     for i, ctrl_step, guid_step, rs, rr, ro in followers_loop:
                         s = states[i]
                         rs[j] = s
-                        mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
+                        if noisy:
+                            mi = measured(i, s)
+                            sonar = sonar_measured(i)
+                        else:
+                            mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
                         r = guid_step(k, mi, sonar, visible)
                         # the slot (112) is the reference's (x_fd, y_fd): read from rec_ref
                         ref = (r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8])
@@ -391,12 +443,22 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                 ro0[j] = step_leader(k, ml, ref)
                 # 5. plant: sat(tau_hat_k) held over [t_k, t_{k+1})
                 if k < N:
-                    for i in vrange:
-                        o = rec_out[i][j]
-                        t1, t2 = o[2], o[3]
-                        t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
-                        t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
-                        states[i] = rk4(states[i], t1, t2, pdt, a_, b_, c_, d_, kappa_)
+                    if ocean is None:
+                        for i in vrange:
+                            o = rec_out[i][j]
+                            t1, t2 = o[2], o[3]
+                            t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
+                            t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+                            states[i] = rk4(states[i], t1, t2, pdt, a_, b_, c_, d_, kappa_)
+                    else:
+                        V_c, beta_c = cur
+                        for i in vrange:
+                            o = rec_out[i][j]
+                            t1, t2 = o[2], o[3]
+                            t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
+                            t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+                            states[i] = rk4c(states[i], t1, t2, pdt, a_, b_, c_, d_, kappa_,
+                                             V_c, beta_c)
                     if progress is not None and k % PROGRESS_EVERY == 0:
                         progress(k, N)
                 elif progress is not None:
@@ -441,7 +503,8 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     record = _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
                      arr_state[:], arr_pose, arr_out, arr_used, filled[0], received,
                      broadcast_values,
-                     channel=None if link is None else (link, deliveries, held_changes))
+                     channel=None if link is None else (link, deliveries, held_changes),
+                     current=current_rows if ocean is not None else None, sensors=sensors)
     if k_end < N:
         i, k_bad = bad[0], bad[1]
         what = (f'arithmetic failed ({bad[2]})' if len(bad) > 2 and bad[2] is not None else
@@ -456,10 +519,12 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
 
 def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
             arr_state, arr_pose, arr_out, arr_used, rows, received, broadcast_values, *,
-            channel=None) -> RunRecord:
+            channel=None, current=None, sensors=None) -> RunRecord:
     """The RunRecord of steps 0..k_end from the engine's arrays (``rows`` filled).
 
-    ``channel``: None (ideal link) or (AcousticLink, deliveries, held_changes) of the run.
+    ``channel``: None (ideal link) or (AcousticLink, deliveries, held_changes) of the run;
+    ``current``: None or the current's world velocity of every step computed; ``sensors``:
+    None or every vehicle's SensorNoise.
     """
     N = scenario.steps
     dt = scenario.dt
@@ -516,7 +581,7 @@ def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
                                         leader_velocity_used=used,
                                         received_steps=np.ascontiguousarray(dl[:, 1]),
                                         delivery_steps=np.ascontiguousarray(dl[:, 0]))
-            channel_counts = channel_record(link.config, link.counters(k_end * dt))
+            channel_counts = channel_record(link, k_end * dt)
         formation_record = FormationRecord(
             channel=channel_counts,
             broadcast_steps=bsteps,
@@ -530,11 +595,33 @@ def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
             'scenario': scenario_to_dict(scenario), 'source': scenario.source}
     if every > 1:
         meta['record_every'] = every
+    if sensors is not None:
+        meta['sonar_dropouts'] = {f: sensors[i].sonar_dropouts
+                                  for i, f in enumerate(followers, start=1)}
+    current_arr = None
+    if current is not None:
+        current_arr = np.array(current, dtype=float).reshape(-1, 2)[steps]
     if scenario.reference.goal is not None:
         meta['goal'] = [float(g) for g in scenario.reference.goal]
     return RunRecord(scenario=scenario.name, dt=dt, duration=k_end * dt if k_end < N
                      else scenario.duration, vehicles=vehicles, formation=formation_record,
-                     meta=meta, record_every=every, step_stats=stats)
+                     meta=meta, record_every=every, step_stats=stats, current=current_arr)
+
+
+def channel_record(link: AcousticLink, t: float) -> dict:
+    """The counters of ``link`` as of time ``t`` (s), plus its configuration figures, as
+    plain types (``FormationRecord.channel``)."""
+    c = link.counters(t)
+    cfg = link.config
+    return {'kind': cfg.kind, 'modem': cfg.modem, 'bit_rate': float(cfg.bit_rate),
+            'frame_bytes': int(cfg.frame_bytes), 'air_time': float(cfg.air_time),
+            'message_bytes': int(cfg.payload_bytes), 'loss_model': cfg.loss.model,
+            'seed': int(cfg.seed), 'offered': c.offered, 'sent': c.sent,
+            'superseded': c.superseded, 'queued': c.queued,
+            'delivered': dict(c.delivered), 'lost': dict(c.lost),
+            'lost_range': dict(c.lost_range), 'in_flight': dict(c.in_flight),
+            'payload_bytes': int(c.payload_bytes), 'air_time_bytes': int(c.air_time_bytes),
+            'busy_time': float(c.busy_time)}
 
 
 def _fill(out: np.ndarray, rows, r0: int, m: int, width: int) -> None:

@@ -124,6 +124,10 @@ class RunRecord:
     #: Statistics over every step of a decimated run (:class:`auv_sim.summary.StepStats`);
     #: ``None``: the summary computes them from the rows (which are then every step).
     step_stats: object = None
+    #: Ocean current (``current:``) at each row's step: its world-frame velocity
+    #: ``(c_x, c_y) = V_c (cos beta_c, sin beta_c)`` (m/s), shape (rows, 2), held over
+    #: [t_k, t_{k+1}) (the engine's, or ``/sim/current`` of a bag); None: no current.
+    current: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
