@@ -28,6 +28,9 @@ STATUS = 'sensor_msgs/msg/JointState'
 CLOCK = 'rosgraph_msgs/msg/Clock'
 
 LEADER_VELOCITY_TOPIC = '/formation/leader_velocity'
+#: The ocean current the plant steps with (``current:``): TwistStamped, frame ``world``,
+#: linear x, y = its world velocity over [t_k, t_{k+1}), published by the plant every step.
+CURRENT_TOPIC = '/sim/current'
 #: Node of the acoustic link (``channel.kind: acoustic``) and its status topic.
 CHANNEL_NODE = 'acoustic_channel'
 
@@ -77,6 +80,12 @@ def channel_status(scenario: Scenario) -> tuple[str, ...]:
     names = sorted(f.name for f in scenario.followers)
     return CHANNEL_STATUS_HEAD + tuple(f'{f}.{field}' for f in names
                                        for field in CHANNEL_STATUS_FOLLOWER)
+
+
+def ground_truth_topic(vehicle: str) -> str:
+    """``/<v>/ground_truth``: the true state (Odometry, odom's layout) the plant publishes
+    beside the measured odometry when the sensors are noisy."""
+    return f'/{vehicle}/ground_truth'
 
 
 def truth_topic(scenario: Scenario, vehicle: str) -> str:
@@ -154,6 +163,13 @@ def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpe
         add(f'/{v.name}/odom', ODOM, 'plant', subs)
     for f in followers:
         add(f'/{f}/sonar/leader_pose', POSE, 'plant', [plan_node_name('guidance', f)])
+    if scenario.sensor_noise.enabled:
+        # the true state beside the measured: for the record (its state is the plant's)
+        # and the acoustic channel (sound travels between true positions)
+        for v in scenario.vehicles:
+            add(ground_truth_topic(v.name), ODOM, 'plant', [CHANNEL_NODE] if sea else [])
+    if scenario.current.kind != 'none':
+        add(CURRENT_TOPIC, TWIST, 'plant', ())
     for v in scenario.vehicles:
         ctrl = plan_node_name('controller', v.name)
         add(f'/{v.name}/thruster/surge_force', WRENCH, ctrl, ['plant'])

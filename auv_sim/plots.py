@@ -4,6 +4,8 @@
 
 - ``trajectory.png``: x-y paths of every vehicle with their references (and, in formations,
   the followers' slots (112) and a few snapshots of the formation shape) (Figs. 8, 17);
+  with an ocean current (``RunRecord.current``), arrows of the current's world velocity
+  at a dozen instants along the first vehicle's path, scaled to the plot, speed in the key;
 - ``errors.png``: body-frame errors x_e, y_e (m) and psi_e (rad) of (49) over time, and in
   formations the distance of each follower to its slot (Figs. 9, 17);
 - ``inputs_<vehicle>.png``: continuous controller output vs the held command tau_hat,
@@ -88,6 +90,8 @@ def plot_trajectory(record: RunRecord, path: Path) -> Path:
             ax.annotate(f'{lead.t[k]:.0f} s', lead.state[k, :2], fontsize=7, color='0.35',
                         xytext=(4, 4), textcoords='offset points')
         ax.plot([], [], color='0.5', lw=0.8, label='formation shape')
+    if record.current is not None:
+        _current_arrows(ax, record)
     ax.plot([], [], 'o', color='0.3', mfc='none', label='start')
     ax.plot([], [], 's', color='0.3', label='end')
     goal = record.meta.get('goal') if record.meta else None
@@ -100,6 +104,28 @@ def plot_trajectory(record: RunRecord, path: Path) -> Path:
     ax.legend(fontsize=8, loc='best')
     ax.set_title(_title(record, 'trajectories'))
     return _save(fig, path)
+
+
+def _current_arrows(ax, record: RunRecord) -> None:
+    """The current (world velocity, the same everywhere in the water) at ~12 rows, drawn
+    at the first vehicle's position then, length proportional to the speed."""
+    v = next(iter(record.vehicles.values()))
+    c = np.asarray(record.current, dtype=float)
+    rows = np.linspace(0, c.shape[0] - 1, min(12, c.shape[0])).astype(int)
+    speed = np.hypot(c[:, 0], c[:, 1])
+    top = float(speed.max())
+    if top <= 0.0:
+        return
+    span = float(max(np.ptp(v.state[:, 0]), np.ptp(v.state[:, 1]), 1.0))
+    # the fastest current of the run is drawn 1/10 of the path's extent long
+    scale = top / (0.1 * span)
+    q = ax.quiver(v.state[rows, 0], v.state[rows, 1], c[rows, 0], c[rows, 1],
+                  color='tab:cyan', angles='xy', scale_units='xy', scale=scale,
+                  width=0.005, alpha=0.9, zorder=5)
+    ax.quiverkey(q, 0.86, 0.04, top, f'current {top:.2f} m/s', labelpos='W',
+                 coordinates='axes', fontproperties={'size': 8})
+    ax.plot([], [], color='tab:cyan', lw=2,
+            label=f'ocean current (mean {speed.mean():.2f} m/s)')
 
 
 def plot_errors(record: RunRecord, path: Path) -> Path:

@@ -6,7 +6,9 @@ a generic deserializer on the ~10^5 messages of a formation run.
 
 What comes from where (design.md topic table):
 
-- ``state``: ``/<v>/odom`` (x, y, yaw of the quaternion, unwrapped, u, v, r);
+- ``state``: ``/<v>/odom`` (x, y, yaw of the quaternion, unwrapped, u, v, r), or
+  ``/<v>/ground_truth`` when the sensors are noisy (the record's state is the true one);
+- ``current`` (``current:``): linear x, y of ``/sim/current``, the current's world velocity;
 - ``reference``, ``error``, ``tau_continuous``, ``tau_held``:
   ``/sim/<v>_controller/status``;
 - ``events``: the stamps of the messages on ``/<v>/thruster/surge_force`` and
@@ -165,13 +167,14 @@ def record_decoders(scenario) -> dict:
     decoder per topic: each learns its topic's layout)."""
     out = {}
     for t in graph_plan.topic_plan(scenario, recording=True):
-        if t.endswith('/odom'):
+        if t.endswith('/odom') or t.endswith('/ground_truth'):
             out[t] = _odometry()
         elif '/thruster/' in t:
             out[t] = cdr.stamp_ns
         elif t.startswith('/sim/') and t.endswith('/status') and t != '/sim/recorder/status':
             out[t] = _positions()
-        elif t == graph_plan.LEADER_VELOCITY_TOPIC or t.endswith('/acoustic/leader_velocity'):
+        elif (t in (graph_plan.LEADER_VELOCITY_TOPIC, graph_plan.CURRENT_TOPIC)
+              or t.endswith('/acoustic/leader_velocity')):
             out[t] = _twist()
     return out
 
@@ -273,8 +276,8 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
         vehicles = {}
         for v in scenario.vehicles:
             # x, y, qz, qw, u, v, r
-            odom = np.array(_rows(msgs, path, f'/{v.name}/odom', n_rows, dt_ns,
-                                  f'{v.name} state'), dtype=float)
+            odom = np.array(_rows(msgs, path, graph_plan.truth_topic(scenario, v.name),
+                                  n_rows, dt_ns, f'{v.name} state'), dtype=float)
             psi = np.arctan2(2.0 * (odom[:, 3] * odom[:, 2]), 1.0 - 2.0 * (odom[:, 2] ** 2))
             psi = np.unwrap(psi)
             psi0 = float(v.initial_state[2])
@@ -348,6 +351,10 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
                 followers=followers, broadcast_bytes=topic_bytes)
             counts_meta = {'published': int(bstat[2]), 'in_bag': len(steps),
                            'received': received}
+        current = None
+        if scenario.current.kind != 'none':
+            current = np.array(_rows(msgs, path, graph_plan.CURRENT_TOPIC, n_rows, dt_ns,
+                                     'ocean current'), dtype=float)[:, :2]
         topic_counts = bag.counts()
         complete = bag.complete
     meta = {'engine': 'ros2-graph', 'steps': n, 'bag': str(path),
@@ -360,4 +367,4 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
     if counts_meta is not None:
         meta['leader_velocity_counts'] = counts_meta
     return RunRecord(scenario=scenario.name, dt=dt, duration=scenario.duration,
-                     vehicles=vehicles, formation=formation, meta=meta)
+                     vehicles=vehicles, formation=formation, meta=meta, current=current)

@@ -3,7 +3,12 @@
 Publishes, at each step k (stamp ``k * dt_ns``): ``/clock``; ``/<v>/odom``
 (nav_msgs/Odometry, frame ``world``, child ``<v>/base_link``, pose x, y and yaw quaternion,
 body twist u, v, r); ``/<f>/sonar/leader_pose`` (geometry_msgs/PoseStamped, the leader's
-pose, frame ``world``). Then waits for the status of step k of every controller and of
+pose, frame ``world``). With ``sensor_noise:`` on, odometry and sonar carry what the sensors measure
+(:class:`auv_sim.sensors.SensorNoise` streams per vehicle, the engine's) and
+``/<v>/ground_truth`` (Odometry, same layout) the true state of every vehicle; with a
+``current:``, ``/sim/current`` (TwistStamped, frame ``world``: linear x, y = the current's
+world velocity held over [t_k, t_{k+1})), drawn at step k as the engine draws it.
+Then waits for the status of step k of every controller and of
 the broadcaster (a follower controller's status implies its guidance acted) and
 for as many thruster commands as the controllers' statuses count, applies the last command
 per channel (saturated, zero-order hold) and integrates one RK4 step (the core's
@@ -23,7 +28,7 @@ import json
 import os
 import time
 
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -33,10 +38,12 @@ from auv_sim.bags import cdr
 from auv_sim.graph import ros_params
 
 from auv_sim import graph_plan
+from auv_sim.current import OceanCurrent, world_velocity
 from auv_sim.graph.lockstep_node import QOS, LockstepNode, run_node, stamp_of
 from auv_sim.measurement import quaternion_from_yaw
 from auv_sim.model import Plant
 from auv_sim.graph.recorder_node import STATUS_TOPIC as RECORDER_STATUS_TOPIC
+from auv_sim.sensors import SensorNoise
 
 STALL_REPORT = 5.0   # s without progress before the plant logs what it is waiting for
 
@@ -75,6 +82,21 @@ class PlantNode(LockstepNode):
         self.sonar_enc = cdr.PoseStampedEncoder('world')
         order = [f.name for f in sc.followers] + [n for n in self.names if n not in sonar]
         self.publish_order = [(name, *odom[name], sonar.get(name)) for name in order]
+        # The sea: the current the plant steps with (drawn at each published step, as the
+        # engine draws it), the sensors' own streams, the true state beside the measured
+        self.ocean = OceanCurrent(sc.current, sc.dt) if sc.current.kind != 'none' else None
+        self.current = None             # (V_c, beta_c) of the step published last
+        if self.ocean is not None:
+            self.current_pub = self.plan_pub(graph_plan.CURRENT_TOPIC, TwistStamped)
+            self.current_enc = cdr.Vector6StampedEncoder('world')
+        self.noisy = sc.sensor_noise.enabled
+        if self.noisy:
+            index = {n: i for i, n in enumerate(self.names)}
+            self.noisy_order = [
+                (name, pub, enc, sonar_pub,
+                 self.plan_pub(graph_plan.ground_truth_topic(name), Odometry),
+                 SensorNoise.for_vehicle(sc.sensor_noise, index[name]))
+                for name, pub, enc, sonar_pub in self.publish_order]
 
         # Commands: per vehicle, [received surge, received yaw], last values.
         self.received = {n: [0, 0] for n in self.names}
@@ -225,7 +247,8 @@ class PlantNode(LockstepNode):
             if self._recorder_behind(self.k + 1):
                 break
             held = self.held
-            self.plant.step({name: (h[0], h[1]) for name, h in held.items()})
+            self.plant.step({name: (h[0], h[1]) for name, h in held.items()},
+                            current=self.current)
             self.publish_step(self.k + 1)
             advanced = True
         now = time.perf_counter()
@@ -242,6 +265,15 @@ class PlantNode(LockstepNode):
         self.k = k
         sec, nsec = stamp_of(k, self.dt_ns)
         states = self.plant.states
+        if self.ocean is not None:
+            self.current = self.ocean.step()
+            cx, cy = world_velocity(*self.current)
+            self.current_pub.publish(self.current_enc.pack(sec, nsec, cx, cy, 0.0, 0.0, 0.0,
+                                                           0.0))
+        if self.noisy:
+            self._publish_measured(sec, nsec, states)
+            self.clock_pub.publish(self.clock_enc.pack(sec, nsec))
+            return
         sonar = None
         for name, pub, enc, sonar_pub in self.publish_order:
             x, y, psi, u, v, r = states[name]
@@ -254,6 +286,23 @@ class PlantNode(LockstepNode):
                     sonar = self.sonar_enc.pack(sec, nsec, xl, yl, qz, qw)
                 sonar_pub.publish(sonar)
         self.clock_pub.publish(self.clock_enc.pack(sec, nsec))
+
+    def _publish_measured(self, sec: int, nsec: int, states) -> None:
+        """Step k's sensors with noise: per vehicle the true state on ground_truth, the
+        measured one on odom (one odometry draw), a follower's sonar of the leader's true
+        pose (one sonar draw, held when dropped)."""
+        leader = states[self.leader][:3]
+        for name, pub, enc, sonar_pub, truth_pub, sensors in self.noisy_order:
+            x, y, psi, u, v, r = states[name]
+            qz, qw = quaternion_from_yaw(psi)
+            truth_pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
+            (x, y, psi), (u, v, r) = sensors.odometry((x, y, psi), (u, v, r))
+            qz, qw = quaternion_from_yaw(psi)
+            pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
+            if sonar_pub is not None:
+                xl, yl, psil = sensors.sonar(leader)
+                qz, qw = quaternion_from_yaw(psil)
+                sonar_pub.publish(self.sonar_enc.pack(sec, nsec, xl, yl, qz, qw))
 
     # -- reporting ------------------------------------------------------------------
     def _maybe_report_stall(self) -> None:

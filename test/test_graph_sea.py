@@ -1,0 +1,72 @@
+"""The ROS 2 graph in a non-ideal sea (issue 10, points 2-4) against the in-process engine.
+
+One 10 s formation_etc run with a Gauss-Markov current, a 5 % plant mismatch and noisy
+odometry and sonar (with dropout): the graph (real processes, read from its bag) must give
+the engine's record bit for bit (true states from ``/<v>/ground_truth``, commands, events,
+broadcasts, the current from ``/sim/current``), and the odometry the plant published must
+be the true state plus exactly the draws of the vehicle's own odometry stream.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import graphrun  # noqa: E402
+
+from auv_sim.bags.bag import open_bag  # noqa: E402
+from auv_sim.bags.bag_record import _odometry, read_topics, record_from_bag  # noqa: E402
+from auv_sim.engine import run_scenario  # noqa: E402
+from auv_sim.scenario import load_scenario  # noqa: E402
+from auv_sim.sensors import SensorNoise  # noqa: E402
+
+SEA = ('duration=10',
+       'current={kind: gauss_markov, speed: 0.2, direction: 1.0, speed_time_constant: 60, '
+       'direction_time_constant: 120, speed_std: 0.05, direction_std: 0.2, seed: 5}',
+       'plant_model.scale=1.05',
+       'sensor_noise={odometry: {x: 0.1, y: 0.1, psi: 0.01, u: 0.02, v: 0.02, r: 0.002}, '
+       'sonar: {x: 0.5, y: 0.5, psi: 0.02, dropout: 0.2}, seed: 3}')
+
+
+def test_graph_equals_engine_in_a_current_with_mismatch_and_noise(tmp_path):
+    out = tmp_path / 'run'
+    graphrun.run('formation_etc', out, *SEA)
+    scenario = load_scenario('formation_etc', list(SEA))
+    engine = run_scenario(scenario)
+    graph = record_from_bag(out / 'bag')
+    assert graph.steps == engine.steps == 1000
+    for name, ev in engine.vehicles.items():
+        gv = graph.vehicles[name]
+        # x, y, u, v, r as the plant holds them; psi through the quaternion and unwrap
+        np.testing.assert_array_equal(gv.state[:, [0, 1, 3, 4, 5]], ev.state[:, [0, 1, 3, 4, 5]],
+                                      err_msg=f'{name} true state')
+        np.testing.assert_allclose(gv.state[:, 2], ev.state[:, 2], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(gv.tau_held, ev.tau_held, err_msg=name)
+        np.testing.assert_array_equal(gv.tau_continuous, ev.tau_continuous, err_msg=name)
+        for ch in ev.events:
+            np.testing.assert_array_equal(gv.events[ch], ev.events[ch], err_msg=f'{name} {ch}')
+    ef, gf = engine.formation, graph.formation
+    np.testing.assert_array_equal(gf.broadcast_steps, ef.broadcast_steps)
+    np.testing.assert_array_equal(gf.broadcast_values, ef.broadcast_values)
+    for f, link in ef.followers.items():
+        np.testing.assert_array_equal(gf.followers[f].leader_velocity_used,
+                                      link.leader_velocity_used)
+        np.testing.assert_array_equal(gf.followers[f].slot, link.slot)
+    assert engine.current.shape == (1001, 2)
+    np.testing.assert_array_equal(graph.current, engine.current)
+    # the sea did something: the current drifts, the sonar dropped samples
+    assert 0.1 < np.hypot(*engine.current.T).min() and sum(engine.meta['sonar_dropouts'].values())
+
+    # /<v>/odom = the true state + the vehicle's odometry stream, draw by draw
+    with open_bag(out / 'bag') as bag:
+        rows, _ = read_topics(bag, {f'/{n}/odom': _odometry() for n in engine.vehicles})
+    for i, (name, ev) in enumerate(engine.vehicles.items()):
+        sensors = SensorNoise.for_vehicle(scenario.sensor_noise, i)
+        expected = np.array([sum(sensors.odometry(s[:3], s[3:]), ()) for s in
+                             map(tuple, ev.state.tolist())])
+        odom = np.array([r[1] for r in rows[f'/{name}/odom']])     # stamp, x, y, qz, qw, u..
+        np.testing.assert_array_equal(odom[:, [1, 2, 5, 6, 7]], expected[:, [0, 1, 3, 4, 5]])
+        assert np.abs(odom[:, 1] - ev.state[:, 0]).max() > 0.1     # noise of sigma 0.1 m
