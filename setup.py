@@ -21,6 +21,11 @@ install_requires = ros_wheels + [
     'rosbags>=0.11',
     'mcap',
     'zstandard',
+    # design studies (auv_sim.study): the table, the cluster, the progress bar
+    'pyarrow',
+    'pandas',
+    'dask[distributed]',
+    'tqdm',
 ]
 
 node_scripts = {

@@ -14,6 +14,8 @@ Subcommands
 ``run``, ``replay``, ``report``
     The ROS 2 graph, bag replay and bag report: dispatched to ``auv_sim.graph.launcher``,
     ``auv_sim.graph.replay_node`` and ``auv_sim.bags.report`` (``main(argv) -> int``).
+``sweep``, ``study plot``
+    Design studies and their figures: ``auv_sim.study.sweep`` and ``auv_sim.study.plots``.
 
 Exit codes: 0 success, 1 runtime failure, 2 invalid input (scenario, override, option).
 Progress and warnings go to stderr; with ``--json`` stdout carries the JSON object only.
@@ -36,6 +38,8 @@ DELEGATED = {
     'run': ('auv_sim.graph.launcher', 'run a scenario as a ROS 2 graph and record a bag'),
     'replay': ('auv_sim.graph.replay_node', 'replay a recorded bag'),
     'report': ('auv_sim.bags.report', 'summarize (and plot) a recorded bag'),
+    'sweep': ('auv_sim.study.sweep', 'run a design study (sweep) into a table'),
+    'study': ('auv_sim.study.plots', 'work with a study directory (study plot DIR)'),
 }
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 
