@@ -1,0 +1,110 @@
+"""auv_sim.study.runner: rows, failures as rows, the engine interface, the executors."""
+import pandas as pd
+import pytest
+
+from auv_sim.engine import run_scenario
+from auv_sim.scenario import load_scenario
+from auv_sim.study.runner import (ENGINES, EngineError, Task, engine_ref, flatten, run_scalar,
+                                  run_tasks)
+from auv_sim.study.spec import BaseTree, study_from_args
+from auv_sim.study.sweep import prepare, run_study
+from auv_sim.study.table import read_table
+from auv_sim.summary import summarize
+
+SETS = ['duration=5', 'actuator_trigger.kind=relative']
+
+
+def test_flatten_dotted_keys_lists_by_index():
+    tree = {'a': 1, 'b': {'c': [1.5, None], 'd': {'e': 'x'}}, 'f': [[1, 2], [3]], 'g': {}}
+    assert flatten(tree) == {'a': 1, 'b.c.0': 1.5, 'b.c.1': None, 'b.d.e': 'x',
+                             'f.0.0': 1, 'f.0.1': 2, 'f.1.0': 3}
+
+
+def _task(point, overrides, values=None):
+    return Task(point=point, variant='point', sample=None,
+                values=tuple(values or ()), overrides=tuple(overrides))
+
+
+def test_rows_carry_every_summary_field_and_failures_are_rows():
+    base = BaseTree.of(study_from_args(scenario='formation_etc', sets=SETS))
+    tasks = [_task(0, ['communication_trigger.A.0=0.02'], [('communication_trigger.A.0', 0.02)]),
+             _task(1, ['dt=2', 'duration=10'], [('dt', 2)]),  # diverges at step 4
+             _task(2, ['dt=-1'], [('dt', -1)]),               # not a valid scenario
+             _task(3, ['communication_trigger.B=[1,2]'], [('communication_trigger.B', [1, 2])])]
+    rows = run_tasks(base, tasks, ENGINES['scalar'])
+    ok, diverged, bad, short = rows
+    want = summarize(run_scenario(load_scenario('formation_etc',
+                                                SETS + ['communication_trigger.A.0=0.02'])))
+    assert {k: ok[k] for k in flatten(want)} == flatten(want)
+    assert ok['param.communication_trigger.A.0'] == 0.02 and ok['error_type'] is None
+    assert ok['trigger.actuator'] == 'relative' and ok['trigger.communication'] == 'joint'
+    assert ok['vehicles.follower_2.actuator_updates.tau_r.count'] == \
+        want['vehicles']['follower_2']['actuator_updates']['tau_r']['count']
+    assert diverged['error_type'] == 'Diverged' and 'step 4' in diverged['error']
+    assert 'communication.leader_velocity.messages' not in diverged
+    assert bad['error_type'] == 'ScenarioError'
+    assert "sweep point 2 dt=-1" in bad['error'] and "key 'dt' = -1" in bad['error']
+    assert short['error_type'] == 'ScenarioError' and 'communication_trigger.B' in short['error']
+    assert short['param.communication_trigger.B.0'] == 1
+    assert [r['point'] for r in rows] == [0, 1, 2, 3]
+
+
+def batch_that_raises(scenarios):
+    """An engine that fails a whole batch when one scenario cannot run (as a vectorised
+    engine may): the runner must rerun the batch one scenario at a time."""
+    if len(scenarios) > 1 and any(s.dt > 1 for s in scenarios):
+        raise FloatingPointError('overflow somewhere in the batch')
+    if scenarios[0].dt > 1:
+        raise FloatingPointError('overflow in this run')
+    return run_scalar(scenarios)
+
+
+def test_an_engine_that_raises_for_the_batch_is_rerun_one_by_one():
+    base = BaseTree.of(study_from_args(scenario='formation_etc', sets=SETS))
+    tasks = [_task(0, ['dt=0.02']), _task(1, ['dt=2']), _task(2, [])]
+    rows = run_tasks(base, tasks, 'test_study_runner:batch_that_raises')
+    ref = run_tasks(base, tasks, ENGINES['scalar'])
+    assert rows[1]['error_type'] == 'FloatingPointError'
+    assert rows[1]['error'] == 'overflow in this run'
+    assert rows[0] == ref[0] and rows[2] == ref[2]
+
+
+@pytest.mark.parametrize('name, words', [
+    ('nope', ['nope', "'module:function'"]),
+    ('auv_sim.nothing:run', ['cannot import auv_sim.nothing']),
+    ('auv_sim.engine:no_such', ["no function 'no_such'"]),
+])
+def test_bad_engine_names(name, words):
+    with pytest.raises(EngineError) as err:
+        engine_ref(name)
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_auto_engine_is_the_batched_one_when_installed():
+    try:
+        import auv_sim.batch as batch
+        has = callable(getattr(batch, 'run_batch', None))
+    except ImportError:
+        has = False
+    assert engine_ref('auto') == (ENGINES['batch'] if has else ENGINES['scalar'])
+
+
+def test_same_table_in_process_on_two_processes_and_on_a_two_worker_dask_cluster(tmp_path):
+    study = study_from_args(scenario='formation_etc', sets=SETS + ['duration=10'],
+                            grid=['communication_trigger.A.0=0.005,0.02', 'dt=0.01,2'],
+                            random=['vehicles.follower_1.initial_state.0=5:15'], samples=3,
+                            seed=1, baseline='periodic')
+    tables = {}
+    for name, kw in (('one', dict(workers=1)), ('two', dict(workers=2)),
+                     ('dask', dict(workers=2, dask='local'))):
+        result = run_study(prepare(study, tmp_path / name), engine='scalar', quiet=True,
+                           batch_size=3, **kw)
+        assert result['runs'] == 13 + 7        # 12 points + design; baselines of 7 that ran
+        assert result['failed'] == {'Diverged': 6}
+        tables[name] = read_table(tmp_path / name)
+    pd.testing.assert_frame_equal(tables['one'], tables['two'])
+    pd.testing.assert_frame_equal(tables['one'], tables['dask'])
+    t = tables['one']
+    assert list(t['point']) == [-1, -1] + [p for i in range(12)
+                                           for p in ([i, i] if i % 6 < 3 else [i])]
