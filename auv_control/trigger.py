@@ -19,6 +19,11 @@ Rules:
   channel fires, all are re-sampled (one message carries them all).
 - :class:`PeriodicTrigger`: all channels fire every ``round(period/dt)`` steps.
 - :class:`ContinuousTrigger`: every step fires (no ETC).
+
+The rules themselves are :func:`auv_control.kernels.relative_fires`,
+:func:`~auv_control.kernels.joint_fires` and :func:`~auv_control.kernels.periodic_fires`
+(one copy, which the batched engine compiles); these classes keep the held values and the
+event lists.
 """
 from __future__ import annotations
 
@@ -27,6 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
+from auv_control.kernels import joint_fires, periodic_fires, relative_fires
 from auv_sim.scenario import AuvEtcError
 
 
@@ -72,7 +78,7 @@ class Trigger:
         self.min_steps = _steps_of(min_interval, dt, 'min_interval')
         self.held: tuple[float, ...] = (0.0,) * self.n
         self.events: list[list[int]] = [[] for _ in range(self.n)]
-        self._last = [None] * self.n
+        self._last = [-1] * self.n          # step of each channel's last event, -1: none
         self._k_prev: int | None = None
 
     @property
@@ -171,13 +177,8 @@ class RelativeTrigger(Trigger):
 
     def _test(self, k, i, value):
         """Whether channel i fires at step k (the threshold test of (97)/(124))."""
-        last = self._last[i]
-        if last is None:
-            return True                       # t_{i,0} = 0: the first step always fires
-        if k - last < self.min_steps:
-            return False
-        h = self.held[i]
-        return abs(value - h) >= self.C[i] * abs(h) + self.D[i]
+        return relative_fires(k, self._last[i], value, self.held[i], self.C[i], self.D[i],
+                              self.min_steps)
 
     def update(self, k, values):
         self._check_k(k)
@@ -191,30 +192,18 @@ class RelativeTrigger(Trigger):
         return self.held, fired
 
     def update2(self, k, v0, v1):
-        """Two-channel fast path of :meth:`update`: the tests of :meth:`_test` and the
-        bookkeeping of :meth:`_fire`, inlined (same comparisons, same arithmetic)."""
+        """Two-channel fast path of :meth:`update` (same tests, the bookkeeping of
+        :meth:`_fire` inlined)."""
         kp = self._k_prev
         if kp is not None and k <= kp:
             self._check_k(k)                  # raises
         self._k_prev = k
         h0, h1 = self.held
         last = self._last
-        l0, l1 = last
-        C0, C1 = self.C
-        D0, D1 = self.D
+        C, D = self.C, self.D
         ms = self.min_steps
-        if l0 is None:
-            f0 = True                         # t_{i,0} = 0: the first step always fires
-        elif k - l0 < ms:
-            f0 = False
-        else:
-            f0 = abs(v0 - h0) >= C0 * abs(h0) + D0
-        if l1 is None:
-            f1 = True
-        elif k - l1 < ms:
-            f1 = False
-        else:
-            f1 = abs(v1 - h1) >= C1 * abs(h1) + D1
+        f0 = relative_fires(k, last[0], v0, h0, C[0], D[0], ms)
+        f1 = relative_fires(k, last[1], v1, h1, C[1], D[1], ms)
         if f0 or f1:
             ev = self.events
             if f0:
@@ -243,20 +232,7 @@ class JointTrigger(RelativeTrigger):
         if kp is not None and k <= kp:
             self._check_k(k)                  # raises
         self._k_prev = k
-        last = self._last[0]
-        if last is None:
-            fire = True                       # k = 0 (first call) always fires
-        elif k - last < self.min_steps:
-            fire = False
-        else:
-            fire = False
-            held, C, D = self.held, self.C, self.D
-            for i in range(self.n):
-                h = held[i]
-                if abs(values[i] - h) >= C[i] * abs(h) + D[i]:
-                    fire = True
-                    break
-        if fire:
+        if joint_fires(k, self._last[0], values, self.held, self.C, self.D, self.min_steps):
             self.held = tuple(map(float, values))
             for j in range(self.n):
                 self._fire(k, j)
@@ -283,8 +259,7 @@ class PeriodicTrigger(Trigger):
 
     def update(self, k, values):
         self._check_k(k)
-        last = self._last[0]
-        if last is None or k - last >= self.period_steps:
+        if periodic_fires(k, self._last[0], self.period_steps):
             self.held = tuple(float(v) for v in values)
             for i in range(self.n):
                 self._fire(k, i)

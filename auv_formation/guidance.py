@@ -19,13 +19,16 @@ Accelerations handed to the controller (deterministic from the guidance state, n
 numerical differentiation): ``rdot_fd = 0`` (r_l held), ``vdot_fd`` from (122), and
 ``udot_fd = d/dt sqrt(S - v_fd^2) = -v_fd vdot_fd / u_fd`` with S held (0 when u_fd = 0).
 The jumps of u_fd at broadcast instants are not differentiated.
+
+The arithmetic is :mod:`auv_formation.kernels` (one copy: scalar engine, node and batched
+engine).
 """
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 from auv_control.reference import Reference
+from auv_formation.kernels import slot_and_los, virtual_structure
 from auv_sim.scenario import AuvEtcError
 
 
@@ -58,23 +61,15 @@ class GuidanceOutput(NamedTuple):
 def slot_position(leader_pose, offset) -> tuple[float, float]:
     """(112): leader position plus the offset rotated by the leader heading (m)."""
     xl, yl, pl = leader_pose
-    Lx, Ly = offset
-    c, s = math.cos(pl), math.sin(pl)
-    return xl + c * Lx - s * Ly, yl + s * Lx + c * Ly
+    return slot_and_los(xl, yl, pl, xl, yl, offset[0], offset[1], 1.0, 0.0)[:2]
 
 
 def los_heading(leader_pose, follower_xy, offset, k_D1: float, k_D2: float
                 ) -> tuple[float, float, float]:
     """(113)-(116): returns (psi_fd, e_x, e_y) (rad, m, m)."""
     xl, yl, pl = leader_pose
-    Lx, Ly = offset
-    c, s = math.cos(pl), math.sin(pl)
-    dx, dy = follower_xy[0] - xl, follower_xy[1] - yl
-    e_x = c * dx + s * dy - Lx
-    e_y = -s * dx + c * dy - Ly
-    diff = e_x - e_y
-    sgn = 1.0 if diff > 0.0 else (-1.0 if diff < 0.0 else 0.0)
-    return pl - math.atan(e_y / (k_D1 + k_D2 * sgn)), e_x, e_y
+    return slot_and_los(xl, yl, pl, follower_xy[0], follower_xy[1], offset[0], offset[1],
+                        k_D1, k_D2)[2:]
 
 
 class FollowerGuidance:
@@ -128,45 +123,20 @@ class FollowerGuidance:
 
     def step_raw(self, k: int, own_measured_state, leader_measured_pose,
                  leader_velocity_hat=(0.0, 0.0, 0.0)) -> tuple:
-        """:meth:`step` returning one flat tuple (the engine's fast path; same arithmetic):
+        """:meth:`step` returning one flat tuple (the engine's fast path):
         ``(x_fd, y_fd, psi_fd, u_fd, v_fd, r_fd, udot_fd, vdot_fd, rdot_fd, e_x, e_y, u_l,
         v_l, r_l)``; the first nine are the :class:`Reference`, (x_fd, y_fd) the slot."""
         if k != self._k_next:
             raise GuidanceError(f'{self.name}: expected step {self._k_next}, got {k}')
         xl, yl, pl = leader_measured_pose
         Lx, Ly = self.offset
-        cl, sl = math.cos(pl), math.sin(pl)
-        x_fd = xl + cl * Lx - sl * Ly
-        y_fd = yl + sl * Lx + cl * Ly
-        dx, dy = own_measured_state[0] - xl, own_measured_state[1] - yl
-        e_x = cl * dx + sl * dy - Lx
-        e_y = -sl * dx + cl * dy - Ly
-        diff = e_x - e_y
-        sgn = 1.0 if diff > 0.0 else (-1.0 if diff < 0.0 else 0.0)
-        psi_fd = pl - math.atan(e_y / (self.k_D1 + self.k_D2 * sgn))
+        x_fd, y_fd, psi_fd, e_x, e_y = slot_and_los(
+            xl, yl, pl, own_measured_state[0], own_measured_state[1], Lx, Ly, self.k_D1,
+            self.k_D2)
         u_l, v_l, r_l = leader_velocity_hat
-        S = u_l * u_l + v_l * v_l + r_l * r_l * self.L2
         v_fd = self.v_fd
-        b, c = self.b, self.c
-        q = S - v_fd * v_fd
-        u_fd = math.sqrt(q) if q > 0.0 else 0.0
-        vdot_fd = -c * u_fd * r_l - b * v_fd
-        udot_fd = -v_fd * vdot_fd / u_fd if u_fd > 0.0 else 0.0
-        # RK4 of the desired sway with S and r_l held over [t_k, t_{k+1}).
-        dt = self.dt
-        h2 = 0.5 * dt
-        sqrt = math.sqrt
-        k1 = vdot_fd
-        v = v_fd + h2 * k1
-        q = S - v * v
-        k2 = -c * (sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
-        v = v_fd + h2 * k2
-        q = S - v * v
-        k3 = -c * (sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
-        v = v_fd + dt * k3
-        q = S - v * v
-        k4 = -c * (sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
-        self.v_fd = v_fd + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        u_fd, vdot_fd, udot_fd, self.v_fd = virtual_structure(u_l, v_l, r_l, v_fd, self.L2,
+                                                              self.b, self.c, self.dt)
         self._k_next = k + 1
         return (x_fd, y_fd, psi_fd, u_fd, v_fd, r_l, udot_fd, vdot_fd, 0.0, e_x, e_y,
                 u_l, v_l, r_l)

@@ -1,11 +1,10 @@
-"""Chapter-4 controller (57)-(62), (72): closed forms and the fast/readable twins."""
+"""Chapter-4 controller (57)-(62), (72): closed forms, and step() wiring the one kernel."""
 import math
 
 import numpy as np
 import pytest
 
-from auv_control.controller import (AuxState, ControllerError, VehicleController, body_errors,
-                                    wrap_angle)
+from auv_control.controller import AuxState, ControllerError, VehicleController, wrap_angle
 from auv_control.reference import Reference
 from auv_sim.model import VehicleParams, plant_dynamics
 from auv_sim.scenario import AuvEtcError, load_scenario
@@ -23,8 +22,10 @@ def test_wrap_angle_range(angle):
     np.testing.assert_allclose(math.remainder(w - angle, 2 * math.pi), 0.0, atol=1e-12)
 
 
-def test_body_errors_rotate_into_body_frame():
-    x_e, y_e, psi_e = body_errors((1.0, 1.0, math.pi / 2, 0, 0, 0), 0.0, 0.0, 2 * math.pi)
+def test_body_errors_rotate_into_body_frame(track_etc):
+    ctrl = VehicleController(track_etc, 'auv')
+    _, _, x_e, y_e, psi_e, _ = ctrl.control_law((1.0, 1.0, math.pi / 2, 0, 0, 0),
+                                                Reference(0.0, 0.0, 2 * math.pi), AuxState())
     np.testing.assert_allclose([x_e, y_e, psi_e], [1.0, -1.0, math.pi / 2], atol=1e-12)
 
 
@@ -55,7 +56,7 @@ def test_yaw_closed_loop_is_63(track_etc, state, ref, aux):
 @pytest.mark.parametrize('state', STATES)
 @pytest.mark.parametrize('ref', REFS)
 @pytest.mark.parametrize('aux', AUX)
-def test_fast_path_equals_readable_law(track_etc, state, ref, aux):
+def test_step_outputs_the_law(track_etc, state, ref, aux):
     ctrl = VehicleController(track_etc, 'auv')
     ctrl.aux = aux
     expected = ctrl.control_law(state, ref, aux)

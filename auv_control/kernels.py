@@ -1,0 +1,174 @@
+"""The controller's and the triggers' equations, written once as scalar kernels.
+
+Every function here is plain Python on floats, ints and tuples (no objects, no numpy, no
+``**``, no exceptions), so that the very same function serves three callers:
+
+- :class:`auv_control.controller.VehicleController` and the trigger classes of
+  :mod:`auv_control.trigger` call it as Python (the scalar engine and the ROS nodes: no
+  compilation at a node's start);
+- :mod:`auv_sim.batch` compiles it with numba (``register_jitable``) for the batched
+  engine. numba evaluates the same expressions in the same order with the same libm
+  (``fastmath`` off, no FMA contraction), so the compiled results are the Python ones to
+  the last bit (``test/test_batch.py`` checks it).
+
+Keep it that way: a change here changes the scalar engine, the graph and the batch alike.
+The equations are documented in :mod:`auv_control.controller` and
+:mod:`auv_control.trigger`.
+"""
+from __future__ import annotations
+
+import math
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap an angle to (-pi, pi], rad."""
+    if -_PI < angle <= _PI:
+        return angle
+    return angle - _TWO_PI * math.ceil((angle - _PI) / _TWO_PI)
+
+
+def delta_filter(C: float, T: float) -> tuple:
+    """Exact ZOH discretization of the delta filter (57): x' = A x + B w with
+    A = [[0, 1], [-C^2, -2C]], B = [0, 1], step T (s).
+
+    Returns
+    -------
+    (phi00, phi01, phi10, phi11, gam0, gam1) : tuple of 6 float
+        x_{k+1} = Phi x_k + Gamma w_k.
+    """
+    if C > 0.0:
+        e = math.exp(-C * T)
+        return (e * (1.0 + C * T), e * T, -e * C * C * T, e * (1.0 - C * T),
+                (1.0 - e * (1.0 + C * T)) / (C * C), T * e)
+    return (1.0, T, 0.0, 1.0, 0.5 * T * T, T)          # C = 0: a double integrator
+
+
+def controller_constants(a: float, b: float, c: float, d: float, kappa: float, k_r: float,
+                         k_u: float, k_delta: float, C_delta: float, k_g: float,
+                         dt: float) -> tuple:
+    """The constants :func:`control_step` unpacks, computed once per vehicle.
+
+    Parameters
+    ----------
+    a, b, c, d, kappa : float
+        Plant coefficients of (40) (b, c > 0).
+    k_r, k_u, k_delta, C_delta, k_g : float
+        Gains of (57)-(62), (72).
+    dt : float
+        Control step, s.
+
+    Returns
+    -------
+    tuple of 20 float
+        (rho, c, a, rho/c, 1 - a rho, 2 C_delta, C_delta^2, k_delta, kappa, d, k_r, k_u,
+        k_g, dt) followed by :func:`delta_filter` of (C_delta, dt); rho = c / b.
+    """
+    rho = c / b
+    return (rho, c, a, rho / c, 1.0 - a * rho, 2.0 * C_delta, C_delta * C_delta, k_delta,
+            kappa, d, k_r, k_u, k_g, dt) + delta_filter(C_delta, dt)
+
+
+def h_decay(k_h: float, r_d: float, dt: float) -> float:
+    """Factor of the exact step of (58): h_{k+1} = h_k exp(-k_h r_d^2 dt)."""
+    return math.exp(-k_h * r_d * r_d * dt)
+
+
+def control_step(state, ref, aux, h_factor: float, p) -> tuple:
+    """One step of the chapter-4 law (49)-(62), (72) and of the auxiliary states (57)-(59).
+
+    Parameters
+    ----------
+    state : tuple of 6 float
+        Measured (x, y, psi, u, v, r) at step k.
+    ref : tuple of 9 float
+        Reference (x_d, y_d, psi_d, u_d, v_d, r_d, udot_d, vdot_d, rdot_d) at step k.
+    aux : tuple of 5 float
+        (delta, deltadot, h, g, gdot) at step k.
+    h_factor : float
+        :func:`h_decay` of r_d (callers cache it while r_d does not change).
+    p : tuple
+        :func:`controller_constants`.
+
+    Returns
+    -------
+    tuple of 11 float
+        (tau1, tau2, x_e, y_e, psi_e, z2, delta, deltadot, h, g, gdot): the unsaturated
+        law (72)/(62) (m/s^2, rad/s^2), the errors (49) (m, m, rad, psi_e wrapped), z2
+        of (53) (m) and the auxiliary states at step k + 1, every sampled input held over
+        [t_k, t_{k+1}).
+    """
+    X, Y, P, U, V, R = state
+    x_d, y_d, psi_d, u_d, v_d, r_d, udot_d, _vdot_d, rdot_d = ref
+    delta, deltadot, h, g, gdot = aux
+    (rho, c, a, rho_c, one_m_arho, C2, CC, k_delta, kappa, d, k_r, k_u, k_g, dt,
+     p00, p01, p10, p11, g0, g1) = p
+    # errors (49) in the body frame, psi_e wrapped (NOTES item 7); (51), (53)
+    cp, sp = math.cos(P), math.sin(P)
+    dx, dy = X - x_d, Y - y_d
+    x_e = cp * dx + sp * dy
+    y_e = -sp * dx + cp * dy
+    psi_e = P - psi_d
+    if not (-_PI < psi_e <= _PI):
+        psi_e = wrap_angle(psi_e)
+    u_e = U - u_d
+    z1 = x_e + rho * u_e
+    z2 = y_e + rho_c * (V - v_d)
+    w = k_delta * h * math.tanh((g + u_d) * z2)                    # forcing of (57)
+    deltaddot = w - C2 * deltadot - CC * delta                      # (57)
+    psibar_e = psi_e + delta                                        # (60)
+    rbar_e = R - r_d + deltadot                                     # (61)
+    tau2 = (-kappa * U * V + rdot_d - deltaddot + d * (r_d - deltadot)
+            - k_r * math.tanh(rbar_e + psibar_e))                   # (62)
+    f1 = u_d * (1.0 - math.cos(delta)) + v_d * math.sin(delta)      # (71)
+    tau1 = (udot_d + a * u_d + (-r_d + deltadot) / c * v_d
+            - (f1 + one_m_arho * u_e) / rho - k_u * math.tanh(z1))  # (72)
+    # auxiliary states -> k + 1: (57) exactly with w held, (58) exactly, (59) by RK4 of
+    # gdd = -lam gd - g with u_d held
+    lam = k_g * u_d * u_d
+    hs = 0.5 * dt
+    a1, b1 = gdot, -lam * gdot - g
+    ga, qa = g + hs * a1, gdot + hs * b1
+    a2, b2 = qa, -lam * qa - ga
+    ga, qa = g + hs * a2, gdot + hs * b2
+    a3, b3 = qa, -lam * qa - ga
+    ga, qa = g + dt * a3, gdot + dt * b3
+    a4, b4 = qa, -lam * qa - ga
+    s6 = dt / 6.0
+    return (tau1, tau2, x_e, y_e, psi_e, z2,
+            p00 * delta + p01 * deltadot + g0 * w,
+            p10 * delta + p11 * deltadot + g1 * w,
+            h * h_factor,
+            g + s6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+            gdot + s6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4))
+
+
+# Triggers. ``last`` is the step of the channel's last event, -1 before the first one.
+
+def relative_fires(k: int, last: int, value: float, held: float, C: float, D: float,
+                   min_steps: int) -> bool:
+    """Rule (97) for one channel at step k: fires when
+    ``abs(value - held) >= C abs(held) + D`` (at equality too); the first step always
+    fires (t_{i,0} = 0) and none fires before ``min_steps`` steps since the last event."""
+    if last < 0:
+        return True
+    if k - last < min_steps:
+        return False
+    return abs(value - held) >= C * abs(held) + D
+
+
+def joint_fires(k: int, last: int, values, held, A, B, min_steps: int) -> bool:
+    """Rule (124)-(126) at step k: the test of :func:`relative_fires` with (A_i, B_i) on
+    every channel, ``last`` the joint last event; any channel firing re-samples all."""
+    for i in range(len(values)):
+        if relative_fires(k, last, values[i], held[i], A[i], B[i], min_steps):
+            return True
+    return False
+
+
+def periodic_fires(k: int, last: int, period_steps: int) -> bool:
+    """Time-triggered sampling: the first step and every ``period_steps`` steps after the
+    last event."""
+    return last < 0 or k - last >= period_steps
