@@ -1,7 +1,8 @@
 """The ROS 2 graph in a non-ideal sea (issue 10, points 2-4) against the in-process engine.
 
-One 10 s formation_etc run with a Gauss-Markov current, a 5 % plant mismatch and noisy
-odometry and sonar (with dropout): the graph (real processes, read from its bag) must give
+One 10 s formation_etc run with a Gauss-Markov current, a 5 % plant mismatch, noisy
+odometry and sonar (with dropout) and an acoustic link (which must propagate between the
+true positions, ``/<v>/ground_truth``, as the engine does): the graph (real processes, read from its bag) must give
 the engine's record bit for bit (true states from ``/<v>/ground_truth``, commands, events,
 broadcasts, the current from ``/sim/current``), and the odometry the plant published must
 be the true state plus exactly the draws of the vehicle's own odometry stream.
@@ -28,7 +29,8 @@ SEA = ('duration=10',
        'direction_time_constant: 120, speed_std: 0.05, direction_std: 0.2, seed: 5}',
        'plant_model.scale=1.05',
        'sensor_noise={odometry: {x: 0.1, y: 0.1, psi: 0.01, u: 0.02, v: 0.02, r: 0.002}, '
-       'sonar: {x: 0.5, y: 0.5, psi: 0.02, dropout: 0.2}, seed: 3}')
+       'sonar: {x: 0.5, y: 0.5, psi: 0.02, dropout: 0.2}, seed: 3}',
+       'channel={kind: acoustic, modem: modem_500, loss: {model: bernoulli, p: 0.1}, seed: 2}')
 
 
 def test_graph_equals_engine_in_a_current_with_mismatch_and_noise(tmp_path):
@@ -55,6 +57,9 @@ def test_graph_equals_engine_in_a_current_with_mismatch_and_noise(tmp_path):
         np.testing.assert_array_equal(gf.followers[f].leader_velocity_used,
                                       link.leader_velocity_used)
         np.testing.assert_array_equal(gf.followers[f].slot, link.slot)
+        np.testing.assert_array_equal(gf.followers[f].delivery_steps, link.delivery_steps)
+        np.testing.assert_array_equal(gf.followers[f].received_steps, link.received_steps)
+    assert gf.channel == ef.channel and ef.channel['delivered']['follower_1'] > 5
     assert engine.current.shape == (1001, 2)
     np.testing.assert_array_equal(graph.current, engine.current)
     # the sea did something: the current drifts, the sonar dropped samples

@@ -200,6 +200,78 @@ def test_channel_section_inherited_through_base_and_round_trips(tmp_path):
         load_scenario('track', ['channel.kind=acoustic'])
 
 
+def test_sea_sections_default_off_in_every_preset():
+    for name in PRESETS:
+        tree = scenario_to_dict(load_scenario(name))
+        assert tree['current'] == {'kind': 'none'} and tree['plant_model'] is None
+        assert tree['sensor_noise'] == {
+            'odometry': dict.fromkeys(('x', 'y', 'psi', 'u', 'v', 'r'), 0.0),
+            'sonar': {'x': 0.0, 'y': 0.0, 'psi': 0.0, 'dropout': 0.0}, 'seed': 0}
+
+
+@pytest.mark.parametrize('overrides, expected', [
+    # normalized keys replace the model's one by one
+    (['plant_model={a: 0.2, kappa: -0.001}'], dict(a=0.2, kappa=-0.001)),
+    # a number scales every coefficient, a mapping some, after the absolute keys
+    (['plant_model.scale=1.05'], {k: 1.05 * v for k, v in THESIS_SECTIONS['model'].items()}),
+    (['plant_model={d: 0.2, scale: {d: 0.5, b: 2}}'], dict(d=0.1, b=2 * 0.561)),
+    # the physical form: the definitions under (40)
+    (['plant_model={m11: 200, m22: 250, m33: 80, d11: 40, d22: 150, d33: 20}'],
+     dict(a=0.2, b=0.6, c=0.8, d=0.25, kappa=-50 / 80)),
+])
+def test_plant_model_forms_resolve_to_absolute_coefficients(overrides, expected):
+    s = load_scenario('track', overrides)
+    want = {**THESIS_SECTIONS['model'], **expected}
+    assert {k: getattr(s.plant_model, k) for k in want} == pytest.approx(want, rel=1e-15)
+    assert s.model == load_scenario('track').model          # the controllers' nominal
+    tree = scenario_to_dict(s)
+    assert tree['plant_model'] == pytest.approx(want, rel=1e-15)
+    assert scenario_from_dict(yaml.safe_load(yaml.safe_dump(tree)), source=s.source) == s
+
+
+def test_sea_sections_round_trip_and_come_from_a_base(tmp_path):
+    (tmp_path / 'sea.yaml').write_text(textwrap.dedent('''\
+        base: formation_etc
+        current: {kind: gauss_markov, speed: 0.2, direction: 1.5, speed_time_constant: 600,
+                  direction_time_constant: 1200, speed_std: 0.05, direction_std: 0.2, seed: 7}
+        plant_model: {a: 0.2}
+        sensor_noise: {odometry: {x: 0.1}, sonar: {dropout: 0.05}, seed: 3}
+        '''))
+    # the physical form over the base's normalized keys replaces them (as in model:)
+    (tmp_path / 'top.yaml').write_text(
+        'base: sea.yaml\nplant_model: {m11: 200, m22: 250, m33: 80, d11: 40, d22: 150, '
+        'd33: 20}\n')
+    s = load_scenario(str(tmp_path / 'top.yaml'))
+    assert (s.current.kind, s.current.speed, s.current.seed) == ('gauss_markov', 0.2, 7)
+    assert s.plant_model.a == pytest.approx(0.2) and s.plant_model.c == pytest.approx(0.8)
+    assert s.sensor_noise.odometry_std[0] == 0.1 and s.sensor_noise.enabled
+    tree = scenario_to_dict(s)
+    again = scenario_from_dict(yaml.safe_load(yaml.safe_dump(tree)), source=s.source)
+    assert again == s and scenario_to_dict(again) == tree
+    # a bad value is reported against the file that gave it, here the base
+    (tmp_path / 'sea.yaml').write_text('base: formation_etc\nsensor_noise: {seed: -1}\n')
+    with pytest.raises(ScenarioError, match=r"sea.yaml \(base of .*top.yaml\): key "
+                                            r"'sensor_noise.seed' = -1: must be an integer"):
+        load_scenario(str(tmp_path / 'top.yaml'))
+
+
+@pytest.mark.parametrize('override, key, why', [
+    ('current={kind: constant, speed: 0.2}', "'current.direction' = <missing>",
+     'required for kind constant'),
+    ('current.speed_std=0.1', "'current.speed_std' = 0.1", 'not used by kind none'),
+    ('plant_model={m11: 200}', "'plant_model.m22' = <missing>", 'needs all of m11'),
+    ('plant_model.scale=-1', "'plant_model.scale' = -1", 'must be > 0'),
+    ('plant_model.kappa=.inf', "'plant_model.kappa' = inf", 'must be finite'),
+    ('sensor_noise.sonar.psi=x', "'sensor_noise.sonar.psi' = 'x'", 'must be a number'),
+    ('sensor_noise=[1]', "'sensor_noise' = [1]", 'must be a mapping'),
+])
+def test_invalid_sea_sections_name_file_key_and_value(override, key, why):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario('formation_etc', [override])
+    text = str(info.value)
+    assert f'formation_etc.yaml (--set {override}): key {key}' in text and why in text
+
+
 def test_missing_follower_offset_in_file(tmp_path):
     tree = scenario_to_dict(load_scenario('formation'))
     del tree['vehicles']['follower_2']['offset']
