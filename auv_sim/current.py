@@ -1,7 +1,9 @@
 """Ocean current in the plant: configuration, a seeded generator and the model with current.
 
-Not wired yet: nothing in the engine, the scenario or the nodes uses this module (issue 10,
-point 2). The controller never sees the current; only the plant integrates it.
+Scenario section ``current:`` (issue 10, point 2); the engine and the plant node step the
+plant with :func:`rk4_plant_step_with_current` and one :meth:`OceanCurrent.step` per step
+(``auv_sim.engine``'s docstring gives the order). The controller never sees the current;
+only the plant integrates it.
 
 Conventions
 -----------
@@ -65,12 +67,11 @@ coordinates moving with the water (``p' = p - v_c^n t``, nu_r) the plant *is* (3
 without current, so :func:`rk4_plant_step_with_current` advances one step with the model's
 own unchanged fast :func:`auv_sim.model.rk4_plant_step`: state to water frame, step, back.
 
-What model.py would need: nothing in its equations (both its right-hand side and its fast
+What model.py needs: nothing in its equations (both its right-hand side and its fast
 RK4 step are reused through the relative state). Only the plumbing: ``Plant.step`` (which
-the plant node calls) has no way to take a current; it would need an optional
-``current=(V_c, beta_c)`` argument that, when given, calls
+the plant node calls) takes an optional ``current=(V_c, beta_c)`` and then calls
 :func:`rk4_plant_step_with_current` instead of ``rk4_plant_step`` (the engine, which inlines
-its own plant loop, would call it directly). With ``kind: none`` neither is called, so the
+its own plant loop, calls it directly). With ``kind: none`` neither is called, so the
 ideal output does not change.
 
 A varying current (``gauss_markov``) is held constant over each step [t_k, t_{k+1}) (one
@@ -80,7 +81,7 @@ far longer than dt, so the neglected ``d nu_c / dt`` of the current itself is sm
 
 Model mismatch (issue 10, point 3; no module of its own)
 --------------------------------------------------------
-Who reads the coefficients today (``scenario.model``, one ``ModelConfig``):
+Who reads the coefficients (``scenario.model``, one ``ModelConfig``):
 
 - the plant, i.e. the truth: ``VehicleParams.from_scenario`` -> ``Plant.from_scenario``
   (the plant node); the engine builds ``Plant.from_scenario`` and takes its local
@@ -89,16 +90,16 @@ Who reads the coefficients today (``scenario.model``, one ``ModelConfig``):
   rho = c / b in (62) and (72)), ``ScheduledReference`` (b, c: the virtual AUV's sway of
   (48)) and ``FollowerGuidance`` (b, c: the virtual structure's vdot_fd of (122)).
 
-A ``plant_model:`` section would give the plant's coefficients: the same keys as
-``model:`` (normalized a, b, c, d, kappa or physical m11 ... d33), each key it omits taken
-from ``model:`` (a physical form needs all six, since each mass enters several
-coefficients), validated like ``model:``, stored as ``Scenario.plant_model`` (None: same as
-``model``). Then only ``VehicleParams.from_scenario`` changes, to read
-``scenario.plant_model or scenario.model``; the engine and the plant node follow through
-``Plant.from_scenario``. Controller, reference and guidance keep reading
+The ``plant_model:`` section (``auv_sim.scenario``) gives the plant's coefficients: the
+same keys as ``model:`` (normalized a, b, c, d, kappa, each key it omits taken from
+``model:``, or all six physical m11 ... d33, since each mass enters several coefficients)
+and ``scale`` (a factor for every coefficient, or a mapping of some to factors, applied
+last), validated like ``model:``, resolved to absolute values at load time and stored as
+``Scenario.plant_model`` (None: same as ``model``). Only ``VehicleParams.from_scenario``
+reads it (``scenario.plant_model or scenario.model``); the engine and the plant node
+follow through ``Plant.from_scenario``. Controller, reference and guidance keep reading
 ``scenario.model``: they never see the plant's values. The actuator limits stay shared
-(``limits:``; the plant saturates). A relative form (``plant_model: {scale: {a: 1.05}}``)
-would be resolved to absolute values at load time, so the summary can print both models.
+(``limits:``; the plant saturates).
 """
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """Sensor noise: odometry (pose and body velocity) and the followers' sonar of the leader.
 
-Not wired yet (issue 10, point 4): nothing in the engine, the scenario or the nodes uses
-this module. Everything here is pure and seeded: every draw comes from a numpy Generator,
+Scenario section ``sensor_noise:`` (issue 10, point 4): the engine and the plant node
+measure through :meth:`SensorNoise.for_vehicle` (the plant node then also publishes the
+true state on ``/<v>/ground_truth``). Everything here is pure and seeded: every draw comes from a numpy Generator,
 in a fixed, documented order, so that the engine and the graph can draw the same numbers.
 
 Noise model
@@ -37,7 +38,6 @@ caller must call ``odometry`` and ``sonar`` in the same order in the engine and 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Mapping
 

@@ -2,10 +2,11 @@
 
 One 10 s formation_etc run with a Gauss-Markov current, a 5 % plant mismatch, noisy
 odometry and sonar (with dropout) and an acoustic link (which must propagate between the
-true positions, ``/<v>/ground_truth``, as the engine does): the graph (real processes, read from its bag) must give
-the engine's record bit for bit (true states from ``/<v>/ground_truth``, commands, events,
-broadcasts, the current from ``/sim/current``), and the odometry the plant published must
-be the true state plus exactly the draws of the vehicle's own odometry stream.
+true positions, ``/<v>/ground_truth``, as the engine does): the graph (real processes,
+read from its bag) must give the engine's record bit for bit (true states from
+``/<v>/ground_truth``, commands, events, broadcasts, deliveries, the current from
+``/sim/current``), and the odometry the plant published must be the true state plus
+exactly the draws of the vehicle's own odometry stream.
 """
 from __future__ import annotations
 

@@ -3,9 +3,9 @@
 Publishes, at each step k (stamp ``k * dt_ns``): ``/clock``; ``/<v>/odom``
 (nav_msgs/Odometry, frame ``world``, child ``<v>/base_link``, pose x, y and yaw quaternion,
 body twist u, v, r); ``/<f>/sonar/leader_pose`` (geometry_msgs/PoseStamped, the leader's
-pose, frame ``world``). With ``sensor_noise:`` on, odometry and sonar carry what the sensors measure
-(:class:`auv_sim.sensors.SensorNoise` streams per vehicle, the engine's) and
-``/<v>/ground_truth`` (Odometry, same layout) the true state of every vehicle; with a
+pose, frame ``world``). With ``sensor_noise:`` on, odometry and sonar carry what the
+sensors measure (the engine's :class:`auv_sim.sensors.SensorNoise` streams per vehicle)
+and ``/<v>/ground_truth`` (Odometry, same layout) every vehicle's true state; with a
 ``current:``, ``/sim/current`` (TwistStamped, frame ``world``: linear x, y = the current's
 world velocity held over [t_k, t_{k+1})), drawn at step k as the engine draws it.
 Then waits for the status of step k of every controller and of
