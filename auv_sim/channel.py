@@ -72,7 +72,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -731,6 +731,23 @@ class AcousticLink:
             payload_bytes=sent * self.config.payload_bytes if wire else 0,
             air_time_bytes=sent * self.config.frame_bytes if wire else 0,
             busy_time=busy if wire else 0.0)
+
+
+def transmissions(config: ChannelConfig, offers, followers: Sequence[str], *, k_end: int,
+                  dt: float) -> list[Transmission]:
+    """The frames a modem sends for the broadcasts ``offers`` (sample steps, in order) of
+    a run that ended at step ``k_end`` (step ``dt`` s).
+
+    A record does not keep them: they are recomputed, since the schedule (half duplex, a
+    queue of one, ``air_time`` per frame) depends on the offer times only, never on the loss
+    draws, the velocities or the positions.
+    """
+    link = AcousticLink(replace(config, loss=LossConfig()), followers)
+    for k in offers:
+        link.offer(int(k), int(k) * dt, (0.0, 0.0, 0.0), (0.0, 0.0))
+    # the queue advances by time: to the end, as the run did
+    link.step(k_end, k_end * dt, {f: (0.0, 0.0) for f in followers})
+    return list(link.transmissions)
 
 
 def channel_record(config: ChannelConfig, c: ChannelCounters) -> dict:

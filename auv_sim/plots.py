@@ -13,12 +13,16 @@
 - ``events_<vehicle>.png`` (actuator trigger on): trigger instants and inter-event intervals
   per channel (Figs. 11, 12);
 - ``communication.png`` (formations): the leader's velocity, what was broadcast, what each
-  follower used, and the broadcast instants and intervals (Fig. 19).
+  follower used, and the broadcast instants and intervals (Fig. 19);
+- ``channel.png`` (acoustic link): broadcasts offered, frames on air, per follower the
+  frames delivered (at their arrival) and lost, the latency of each delivery and the age
+  of the velocity held (:func:`plot_channel`).
 
 The matplotlib Agg backend is used, so no display is needed.
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -249,6 +253,94 @@ def plot_communication(record: RunRecord, path: Path) -> Path:
     return _save(fig, path)
 
 
+def plot_channel(record: RunRecord, path: Path, *, window: float | None = None) -> Path:
+    """Write the timeline figure to ``path`` (PNG).
+
+    Parameters
+    ----------
+    record : RunRecord
+        A formation run with an acoustic channel.
+    path : Path
+    window : float, optional
+        Show only t in [0, window] s on the top panel (default: the whole run).
+    """
+    from auv_sim.channel import transmissions
+    from auv_sim.scenario import scenario_from_dict
+
+    plt = _pyplot()
+    fm = record.formation
+    if fm is None or fm.channel is None:
+        raise ValueError(f'{record.scenario}: no acoustic channel in this run')
+    config = scenario_from_dict(record.meta['scenario']).channel
+    tx = np.array([(x.sample_step, x.start, x.end) for x in transmissions(
+        config, fm.broadcast_steps, list(fm.followers), k_end=record.steps, dt=record.dt)],
+        dtype=float).reshape(-1, 3)
+    dt = record.dt
+    t_end = record.steps * dt
+    ch = fm.channel
+    proc = config.processing_delay
+    names = list(fm.followers)
+    colors = _colors(names)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True,
+                                      gridspec_kw={'height_ratios': [1.4, 1]})
+    offered = fm.broadcast_steps * dt
+    top.vlines(offered, 0.0, 0.6, color='0.55', lw=0.6,
+               label=f"offered by the trigger ({ch['offered']})")
+    if tx.size:
+        top.broken_barh([(s, e - s) for _, s, e in tx], (0.8, 0.6), color='tab:blue',
+                        alpha=0.6)
+        top.plot([], [], color='tab:blue', lw=6, alpha=0.6,
+                 label=f"sent ({ch['sent']}; {ch['air_time']:g} s on air each)")
+    lost_all = 0
+    for i, f in enumerate(names):
+        link = fm.followers[f]
+        y = 1.8 + 0.5 * i
+        got = set(link.received_steps.tolist())
+        top.plot(link.delivery_steps * dt, np.full(link.delivery_steps.size, y), '.',
+                 color=colors[f], ms=5, label=f"{f}: delivered ({ch['delivered'][f]})")
+        missed = np.array([e for k, _s, e in tx if int(k) not in got
+                           and e + proc <= t_end + 1e-9]).reshape(-1)
+        lost_all += missed.size
+        top.plot(missed, np.full(missed.size, y), 'x', color=colors[f], ms=6,
+                 label=f"{f}: lost ({ch['lost'][f]})")
+    top.set_yticks([0.3, 1.1] + [1.8 + 0.5 * i for i in range(len(names))],
+                   ['offered', 'on air'] + names)
+    top.set_ylim(-0.2, 2.2 + 0.5 * len(names))
+    top.legend(loc='upper right', fontsize=7, ncol=2)
+    top.set_title(_title(record, f"acoustic link: {ch.get('modem') or ''} "
+                                 f"{ch['bit_rate']:g} bit/s, {ch['frame_bytes']} B frames, "
+                                 f"loss {ch['loss_model']}"))
+    shown = t_end if window is None or math.isinf(window) else min(window, t_end)
+    y_max = 0.0
+    for f in names:
+        link = fm.followers[f]
+        if link.delivery_steps.size == 0:
+            continue
+        latency = (link.delivery_steps - link.received_steps) * dt
+        bottom.plot(link.delivery_steps * dt, latency, 'o', color=colors[f], ms=3,
+                    label=f'{f}: latency of each delivery')
+        # the held velocity's age: sample time of the newest delivered, at every step
+        arrive = link.delivery_steps
+        newest = np.maximum.accumulate(link.received_steps)
+        k = np.arange(arrive[0], record.steps + 1)
+        age = (k - newest[np.searchsorted(arrive, k, side='right') - 1]) * dt
+        bottom.plot(k * dt, age, '-', color=colors[f], lw=0.7, alpha=0.7,
+                    label=f'{f}: age of the velocity held')
+        seen = k * dt <= shown
+        if seen.any():
+            y_max = max(y_max, float(age[seen].max()))
+    bottom.set_ylabel('s')
+    bottom.set_xlabel('t [s]')
+    bottom.legend(loc='upper right', fontsize=7)
+    top.set_xlim(0.0, shown)
+    if y_max > 0:
+        bottom.set_ylim(0.0, 1.05 * y_max)
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
 def plot_all(record: RunRecord, out_dir) -> list[Path]:
     """Write every figure of a run as PNG into ``out_dir`` (created if needed).
 
@@ -272,4 +364,6 @@ def plot_all(record: RunRecord, out_dir) -> list[Path]:
             paths.append(plot_events(record, name, out / f'events_{name}.png'))
     if record.formation is not None:
         paths.append(plot_communication(record, out / 'communication.png'))
+        if record.formation.channel is not None:
+            paths.append(plot_channel(record, out / 'channel.png', window=150.0))
     return paths

@@ -350,3 +350,47 @@ def test_ideal_values_exact():
 
 def test_preset_sources_named():
     assert all(p['source'] for p in MODEM_PRESETS.values())
+
+
+# -- the modem's schedule, recomputed from the offers ---------------------------------------
+@pytest.mark.parametrize('offers, expected', [
+    # 3.2 s frames (80 bps x 32 B): 0.1 s waits for the first frame's end; 5 s for the second's
+    ([0, 10, 500], [(0, 0.0, 3.2), (10, 3.2, 6.4), (500, 6.4, 9.6)]),
+    # 0.1 s and 0.2 s both wait: the newer replaces the older in the queue of one
+    ([0, 10, 20], [(0, 0.0, 3.2), (20, 3.2, 6.4)]),
+    # the modem is free again at 3.2 s: an offer at 4 s goes out at once
+    ([0, 400], [(0, 0.0, 3.2), (400, 4.0, 7.2)]),
+])
+def test_transmissions_by_hand(offers, expected):
+    from auv_sim.channel import transmissions
+
+    cfg = ChannelConfig.from_mapping({'kind': 'acoustic', 'modem': 'micromodem_rate0',
+                                      'loss': {'model': 'bernoulli', 'p': 0.5}})
+    got = transmissions(cfg, offers, ['f1', 'f2'], k_end=1000, dt=0.01)
+    np.testing.assert_allclose([(x.sample_step, x.start, x.end) for x in got], expected,
+                               rtol=0, atol=1e-12)
+
+
+def test_transmissions_equal_the_runs_own_and_account_for_every_loss():
+    """The schedule recomputed from a record is the one the run's link had (draws and
+    positions do not move it), and sent - delivered - in flight = lost per follower."""
+    from auv_sim.channel import transmissions
+    from auv_sim.engine import run_scenario
+    from auv_sim.scenario import load_scenario
+
+    sc = load_scenario('formation_etc_acoustic', ['duration=60', 'channel.loss.p=0.3'])
+    rec = run_scenario(sc)
+    fm = rec.formation
+    got = transmissions(sc.channel, fm.broadcast_steps, list(fm.followers), k_end=rec.steps,
+                        dt=rec.dt)
+    assert len(got) == fm.channel['sent']
+    for f, link in fm.followers.items():
+        delivered = set(link.received_steps.tolist())
+        assert delivered <= {x.sample_step for x in got}
+        missed = [x for x in got if x.sample_step not in delivered]
+        assert len(missed) == fm.channel['lost'][f] + fm.channel['in_flight'][f]
+        # each delivery arrives after its frame's end + processing delay (+ range / c)
+        ends = {x.sample_step: x.end for x in got}
+        for s, d in zip(link.received_steps, link.delivery_steps):
+            lag = d * rec.dt - ends[int(s)] - sc.channel.processing_delay
+            assert 0.0 <= lag < 0.01 + 100.0 / sc.channel.sound_speed

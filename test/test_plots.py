@@ -33,3 +33,15 @@ def test_formation_figures(tmp_path):
                      'inputs_follower_1.png', 'inputs_follower_2.png', 'communication.png'}
     for p in paths:
         _check_png(p)
+
+
+def test_acoustic_channel_timeline(tmp_path):
+    from auv_sim.engine import run_scenario
+    from auv_sim.scenario import load_scenario
+
+    rec = run_scenario(load_scenario('formation_etc_acoustic', ['duration=40']))
+    paths = plot_all(rec, tmp_path)
+    assert paths[-1].name == 'channel.png'
+    _check_png(paths[-1])
+    ideal = run_scenario(load_scenario('formation_etc', ['duration=5']))
+    assert 'channel.png' not in [p.name for p in plot_all(ideal, tmp_path / 'ideal')]
