@@ -45,3 +45,24 @@ def test_acoustic_channel_timeline(tmp_path):
     _check_png(paths[-1])
     ideal = run_scenario(load_scenario('formation_etc', ['duration=5']))
     assert 'channel.png' not in [p.name for p in plot_all(ideal, tmp_path / 'ideal')]
+
+
+def test_trajectory_draws_the_current(tmp_path, monkeypatch):
+    from matplotlib.quiver import Quiver
+
+    from auv_sim import plots
+    from auv_sim.engine import run_scenario
+    from auv_sim.scenario import load_scenario
+
+    rec = run_scenario(load_scenario('track', ['duration=20', 'current={kind: constant, '
+                                               'speed: 0.2, direction: 1.0}']))
+    axes = []
+    save = plots._save
+    monkeypatch.setattr(plots, '_save', lambda fig, path: (axes.append(fig.axes[0]),
+                                                           save(fig, path))[1])
+    _check_png(plots.plot_trajectory(rec, tmp_path / 'trajectory.png'))
+    # the vehicle's heading arrows, then the current's: 12 of (0.2 cos 1, 0.2 sin 1) m/s
+    current = [c for c in axes[0].collections if isinstance(c, Quiver)][-1]
+    assert current.N == 12
+    np.testing.assert_allclose(current.U, 0.2 * np.cos(1.0), rtol=1e-12)
+    np.testing.assert_allclose(current.V, 0.2 * np.sin(1.0), rtol=1e-12)
