@@ -37,6 +37,8 @@ CONDITIONS = [
     ('ideal link, 0.2 m/s current', 'formation_etc', CURRENT),
     ('80 bps, 10 % loss, 0.2 m/s current', 'formation_etc_acoustic', CURRENT),
     ('formation_etc_sea (80 bps 10 %, current, mismatch, noise)', 'formation_etc_sea', []),
+    ('formation_etc_sea, min_interval = 3.2 s', 'formation_etc_sea', [
+        'communication_trigger.min_interval=3.2']),
     ('80 bps, min_interval = 3.2 s (one frame)', 'formation_etc', MICRO + [
         'communication_trigger.min_interval=3.2']),
     ('80 bps, 10 % loss, min_interval = 3.2 s', 'formation_etc_acoustic', [
