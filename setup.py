@@ -26,6 +26,8 @@ install_requires = ros_wheels + [
     'pandas',
     'dask[distributed]',
     'tqdm',
+    # the batched engine (auv_sim.batch); the nodes and the scalar engine never import it
+    'numba>=0.60',
 ]
 
 node_scripts = {

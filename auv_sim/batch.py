@@ -1,0 +1,608 @@
+"""Batched engine: many scenarios in one compiled loop, metrics only.
+
+:func:`run_batch` runs a list of scenarios and returns, per scenario, the numbers of
+:func:`auv_sim.summary.summarize` of the run the in-process engine
+(:func:`auv_sim.engine.run_scenario`) would make of it, without any time series (a study
+of 10^5 runs holds 10^5 small dicts), optionally with the event steps and final states.
+
+How it stays the engine: the loop below follows the engine's step order
+(docs/design.md: measurement, broadcaster, guidance, controllers, plant) and calls the
+very functions the engine and the ROS nodes call, compiled with numba:
+
+- :func:`auv_control.kernels.control_step` and the trigger rules of
+  :mod:`auv_control.kernels`;
+- :func:`auv_formation.kernels.slot_and_los` and
+  :func:`~auv_formation.kernels.virtual_structure`;
+- :func:`auv_sim.model.saturate` and :func:`auv_sim.model.rk4_plant_step`;
+- :func:`auv_sim.measurement.roundtrip_yaw`.
+
+Every constant comes from the scalar objects themselves (:class:`VehicleController`,
+the triggers, :class:`FollowerGuidance`, :class:`VehicleParams`), and the leader's
+reference is :meth:`ScheduledReference.at_raw` tabulated once per distinct reference. numba
+compiles with ``fastmath`` off (no reassociation, no FMA contraction) and calls the same
+libm, so the states are the scalar engine's to the last bit and the event steps identical
+(``test/test_batch.py`` checks every preset and random sweep points).
+
+The compiled loop is cached on disk (numba ``cache=True``) with a freshness stamp that
+covers every source file it compiles in (not only this one, numba's default), so an edit
+of a kernel recompiles instead of running stale code. First use in a fresh tree compiles
+for a few seconds; later processes load the cache. The ROS nodes never import this
+module (they run the kernels as Python).
+
+Not modelled yet (:class:`BatchUnsupported`, raised before anything runs): an ocean
+current, sensor noise, a non-ideal (acoustic) channel, or any scenario field the batch
+does not know that is not at its default. ``plant_model`` (a plant that differs from the
+controllers' model) is supported.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import sys
+from typing import Sequence
+
+import numpy as np
+
+from auv_control import kernels as ctrl_kernels
+from auv_control.controller import VehicleController
+from auv_control.reference import ScheduledReference
+from auv_formation import kernels as guid_kernels
+from auv_formation.guidance import FollowerGuidance
+from auv_sim import measurement, model
+from auv_sim.model import VehicleParams
+from auv_sim.record import CHANNELS
+from auv_sim.scenario import Scenario, ScenarioError
+from auv_sim.summary import FORMATION_SETTLE_TIME, event_stats
+
+__all__ = ['BatchUnsupported', 'run_batch', 'compile_batch', 'SUPPORTED_FIELDS']
+
+#: Scenario fields the batch models; any other field must be at its default.
+SUPPORTED_FIELDS = frozenset({
+    'name', 'dt', 'duration', 'model', 'limits', 'gains', 'reference', 'vehicles',
+    'actuator_trigger', 'communication_trigger', 'los', 'description', 'source',
+    'record_every', 'plant_model', 'raw'})
+
+#: Runs per compiled call (bounds the per-call arrays; the event flags of
+#: ``keep_events`` take (vehicles x 2 + 1) x (N + 1) bytes a run).
+CHUNK = 256
+
+# trigger kinds as the compiled loop sees them
+_ACT = {'continuous': 0, 'relative': 1, 'periodic': 2}
+_COM = {'continuous': 0, 'joint': 1, 'periodic': 2}
+
+# layout of the per-run integer and float parameter rows
+_I_N, _I_NV, _I_AK, _I_AMIN, _I_APER, _I_CK, _I_CMIN, _I_CPER, _I_REF = range(9)
+_NI = 9
+(_F_DT, _F_A, _F_B, _F_C, _F_D, _F_KAPPA, _F_T1M, _F_T2M, _F_KH, _F_PDT) = range(10)
+_F_AC = 10          # C0, C1, D0, D1
+_F_CA = 14          # A0, A1, A2, B0, B1, B2
+_F_CONSTS = 20      # the 20 constants of control_step
+_NF = 40
+# per run and vehicle float outputs
+(_O_MT1, _O_MT2, _O_MC1, _O_MC2, _O_EX, _O_EY, _O_EP, _O_XD, _O_YD, _O_LSUM, _O_LMAX) = range(11)
+_O_X = 11           # final state, 6
+_NO = 17
+
+
+class BatchUnsupported(ScenarioError):
+    """A scenario uses something the batched engine does not model (bad input: exit 2)."""
+
+
+# --------------------------------------------------------------------------- compiled loop
+
+def _simulate(ints, flts, x0, guid, refs, settle, keep, o_ev, o_com, o_sat, o_f, o_late,
+              o_div, ev_flags, bc_flags):
+    """Every run r of the batch, steps k = 0..N_r in the engine's order.
+
+    Outputs (per run r, vehicle i, channel j): ``o_ev[r, i, j]`` = (count, last, min gap,
+    max gap) of the actuator events; ``o_com[r]`` = (count, last, min gap, max gap,
+    received) of the broadcasts; ``o_sat[r, i, j]`` steps with |tau_hat| > limit;
+    ``o_f[r, i]`` the float metrics (layout ``_O_*``); ``o_late[r]`` steps averaged after
+    the settle time; ``o_div[r]`` = (step, vehicle) of the first non-finite state or
+    (-1, -1); with ``keep``, ``ev_flags[r, i, j, k]`` / ``bc_flags[r, k]`` = 1 at events.
+    """
+    rt = measurement.roundtrip_yaw
+    V = x0.shape[1]
+    for r in range(ints.shape[0]):
+        N = ints[r, _I_N]
+        nv = ints[r, _I_NV]
+        ak, amin, aper = ints[r, _I_AK], ints[r, _I_AMIN], ints[r, _I_APER]
+        ck, cmin, cper = ints[r, _I_CK], ints[r, _I_CMIN], ints[r, _I_CPER]
+        ri = ints[r, _I_REF]
+        f = flts[r]
+        dt = f[_F_DT]
+        a, b, c, d, kappa = f[_F_A], f[_F_B], f[_F_C], f[_F_D], f[_F_KAPPA]
+        t1m, t2m, k_h, pdt = f[_F_T1M], f[_F_T2M], f[_F_KH], f[_F_PDT]
+        C0, C1, D0, D1 = f[_F_AC], f[_F_AC + 1], f[_F_AC + 2], f[_F_AC + 3]
+        A = (f[_F_CA], f[_F_CA + 1], f[_F_CA + 2])
+        B = (f[_F_CA + 3], f[_F_CA + 4], f[_F_CA + 5])
+        q = _F_CONSTS
+        p = (f[q], f[q + 1], f[q + 2], f[q + 3], f[q + 4], f[q + 5], f[q + 6], f[q + 7],
+             f[q + 8], f[q + 9], f[q + 10], f[q + 11], f[q + 12], f[q + 13], f[q + 14],
+             f[q + 15], f[q + 16], f[q + 17], f[q + 18], f[q + 19])
+        st = np.empty((V, 6))
+        aux = np.empty((V, 5))
+        held = np.zeros((V, 2))
+        last = np.full((V, 2), -1, np.int64)
+        h_rd = np.full(V, np.nan)          # r_d of the cached h factor (nan: none yet)
+        h_fac = np.ones(V)
+        v_fd = np.zeros(V)
+        for i in range(nv):
+            for m in range(6):
+                st[i, m] = x0[r, i, m]
+            aux[i, 0], aux[i, 1], aux[i, 2], aux[i, 3], aux[i, 4] = 0.0, 0.0, 1.0, 1.0, 0.0
+        com_last = -1
+        com_held = (0.0, 0.0, 0.0)
+        visible = (0.0, 0.0, 0.0)
+        late_n = 0
+        for k in range(N + 1):
+            late = k * dt >= settle
+            s0 = (st[0, 0], st[0, 1], st[0, 2], st[0, 3], st[0, 4], st[0, 5])
+            ml = (s0[0], s0[1], rt(s0[2]), s0[3], s0[4], s0[5])
+            fired = False
+            if nv > 1:
+                # 2. broadcaster: sampled now, visible from k + 1
+                vel = (ml[3], ml[4], ml[5])
+                if ck == 0:
+                    fired = True
+                elif ck == 1:
+                    fired = ctrl_kernels.joint_fires(k, com_last, vel, com_held, A, B, cmin)
+                else:
+                    fired = ctrl_kernels.periodic_fires(k, com_last, cper)
+                if fired:
+                    com_held = vel
+                    _event(o_com[r], k, com_last)
+                    com_last = k
+                    if k < N:
+                        o_com[r, 4] += 1
+                    if keep:
+                        bc_flags[r, k] = 1
+            for i in range(nv):
+                # 1. measurement; 3. guidance (followers); 4. controllers (the engine
+                # steps the followers before the leader: no vehicle's step reads another's
+                # outputs of step k, so the order does not change a bit)
+                if i == 0:
+                    mi = ml
+                    ref = (refs[ri, k, 0], refs[ri, k, 1], refs[ri, k, 2], refs[ri, k, 3],
+                           refs[ri, k, 4], refs[ri, k, 5], refs[ri, k, 6], refs[ri, k, 7],
+                           refs[ri, k, 8])
+                else:
+                    mi = (st[i, 0], st[i, 1], rt(st[i, 2]), st[i, 3], st[i, 4], st[i, 5])
+                    g = guid[r, i]
+                    x_fd, y_fd, psi_fd, e_x, e_y = guid_kernels.slot_and_los(
+                        ml[0], ml[1], ml[2], mi[0], mi[1], g[0], g[1], g[2], g[3])
+                    u_fd, vdot_fd, udot_fd, v_next = guid_kernels.virtual_structure(
+                        visible[0], visible[1], visible[2], v_fd[i], g[4], g[5], g[6], g[7])
+                    ref = (x_fd, y_fd, rt(psi_fd), u_fd, v_fd[i], visible[2], udot_fd,
+                           vdot_fd, 0.0)
+                    v_fd[i] = v_next
+                    if late:
+                        dist = math.hypot(st[i, 0] - x_fd, st[i, 1] - y_fd)
+                        o_f[r, i, _O_LSUM] += dist
+                        if dist > o_f[r, i, _O_LMAX]:
+                            o_f[r, i, _O_LMAX] = dist
+                r_d = ref[5]
+                if r_d != h_rd[i]:
+                    h_rd[i] = r_d
+                    h_fac[i] = ctrl_kernels.h_decay(k_h, r_d, dt)
+                out = ctrl_kernels.control_step(
+                    mi, ref, (aux[i, 0], aux[i, 1], aux[i, 2], aux[i, 3], aux[i, 4]),
+                    h_fac[i], p)
+                tau1, tau2 = out[0], out[1]
+                aux[i, 0], aux[i, 1], aux[i, 2], aux[i, 3], aux[i, 4] = (
+                    out[6], out[7], out[8], out[9], out[10])
+                # actuator trigger
+                if ak == 0:
+                    f0 = f1 = True
+                elif ak == 1:
+                    f0 = ctrl_kernels.relative_fires(k, last[i, 0], tau1, held[i, 0], C0, D0,
+                                                     amin)
+                    f1 = ctrl_kernels.relative_fires(k, last[i, 1], tau2, held[i, 1], C1, D1,
+                                                     amin)
+                else:
+                    f0 = f1 = ctrl_kernels.periodic_fires(k, last[i, 0], aper)
+                if f0:
+                    held[i, 0] = tau1
+                    _event(o_ev[r, i, 0], k, last[i, 0])
+                    last[i, 0] = k
+                    if keep:
+                        ev_flags[r, i, 0, k] = 1
+                if f1:
+                    held[i, 1] = tau2
+                    _event(o_ev[r, i, 1], k, last[i, 1])
+                    last[i, 1] = k
+                    if keep:
+                        ev_flags[r, i, 1, k] = 1
+                # summary statistics of the step
+                o = o_f[r, i]
+                h1, h2 = abs(held[i, 0]), abs(held[i, 1])
+                if h1 > o[_O_MT1]:
+                    o[_O_MT1] = h1
+                if h2 > o[_O_MT2]:
+                    o[_O_MT2] = h2
+                if abs(tau1) > o[_O_MC1]:
+                    o[_O_MC1] = abs(tau1)
+                if abs(tau2) > o[_O_MC2]:
+                    o[_O_MC2] = abs(tau2)
+                if h1 > t1m:
+                    o_sat[r, i, 0] += 1
+                if h2 > t2m:
+                    o_sat[r, i, 1] += 1
+                if k == N:
+                    o[_O_EX], o[_O_EY], o[_O_EP] = out[2], out[3], out[4]
+                    o[_O_XD], o[_O_YD] = ref[0], ref[1]
+            if fired:
+                visible = com_held
+            if late:
+                late_n += 1
+            if k == N:
+                break
+            # 5. plant: sat(tau_hat_k) held over [t_k, t_{k+1})
+            bad = -1
+            for i in range(nv):
+                x = model.rk4_plant_step(
+                    (st[i, 0], st[i, 1], st[i, 2], st[i, 3], st[i, 4], st[i, 5]),
+                    model.saturate(held[i, 0], t1m), model.saturate(held[i, 1], t2m),
+                    pdt, a, b, c, d, kappa)
+                for m in range(6):
+                    st[i, m] = x[m]
+                    if bad < 0 and not math.isfinite(x[m]):
+                        bad = i
+            if bad >= 0:
+                o_div[r, 0], o_div[r, 1] = k + 1, bad
+                break
+        o_late[r] = late_n
+        for i in range(nv):
+            for m in range(6):
+                o_f[r, i, _O_X + m] = st[i, m]
+
+
+def _event(o, k, last):
+    """Fold an event at step k into (count, last, min gap, max gap); ``last`` the previous
+    event's step (-1: none)."""
+    o[0] += 1
+    o[1] = k
+    if last >= 0:
+        gap = k - last
+        if o[2] < 0 or gap < o[2]:
+            o[2] = gap
+        if gap > o[3]:
+            o[3] = gap
+
+
+#: Modules whose functions or constants the compiled loop contains: their sources make the
+#: cache's freshness stamp.
+_COMPILED_SOURCES = (sys.modules[__name__], ctrl_kernels, guid_kernels, model, measurement)
+_COMPILED = None
+
+
+def _sources_stamp() -> str:
+    h = hashlib.sha256()
+    for mod in _COMPILED_SOURCES:
+        with open(mod.__file__, 'rb') as fh:
+            h.update(fh.read())
+    return h.hexdigest()
+
+
+def _cached_dispatcher(numba, py_func, **options):
+    """``numba.njit(cache=True)`` whose cache is stale when any of
+    :data:`_COMPILED_SOURCES` changes (numba's own stamp covers ``py_func``'s file only:
+    an edited kernel would load the old machine code)."""
+    disp = numba.njit(**options)(py_func)
+    try:
+        from numba.core import caching
+
+        class _Stamped:
+            def get_source_stamp(self):
+                return _sources_stamp()
+
+        locators = [type('Stamped' + cls.__name__, (_Stamped, cls), {})
+                    for cls in (caching.UserProvidedCacheLocator,
+                                caching.InTreeCacheLocator, caching.UserWideCacheLocator)]
+
+        class _Impl(caching.CompileResultCacheImpl):
+            _locator_classes = locators
+
+        class _Cache(caching.FunctionCache):
+            _impl_class = _Impl
+
+        disp._cache = _Cache(py_func)
+    except (ImportError, AttributeError, RuntimeError, OSError):
+        pass            # no (trustworthy) cache: compile in every process
+    return disp
+
+
+def compile_batch():
+    """Compile (or load from the cache) the batched loop; returns the compiled function.
+
+    Called by :func:`run_batch` on first use; call it up front to take the compile time
+    (a few seconds, once per source version) out of a timed section.
+    """
+    global _COMPILED
+    if _COMPILED is None:
+        import numba
+        from numba.extending import register_jitable
+        for fn in (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay, ctrl_kernels.control_step,
+                   ctrl_kernels.relative_fires, ctrl_kernels.joint_fires,
+                   ctrl_kernels.periodic_fires, guid_kernels.slot_and_los,
+                   guid_kernels.virtual_structure, model.saturate, model.rk4_plant_step,
+                   measurement.roundtrip_yaw):
+            register_jitable(fn)
+        register_jitable(_event)
+        _COMPILED = _cached_dispatcher(numba, _simulate, error_model='numpy')
+    return _COMPILED
+
+
+# --------------------------------------------------------------------------- Python side
+
+def _check_supported(sc: Scenario, index: int) -> None:
+    where = f'scenario {index} ({sc.name!r}, {sc.source or "no file"})'
+    for fld in dataclasses.fields(sc):
+        if fld.name in SUPPORTED_FIELDS:
+            continue
+        if fld.default is not dataclasses.MISSING:
+            default = fld.default
+        elif fld.default_factory is not dataclasses.MISSING:
+            default = fld.default_factory()
+        else:
+            default = None
+        value = getattr(sc, fld.name)
+        if value != default:
+            raise BatchUnsupported(
+                f'{where}: key {fld.name!r} = {value!r}: the batched engine does not model '
+                f'it yet (run it with auv_sim.engine.run_scenario or auv-etc sim)')
+    for name, kinds in (('actuator_trigger', _ACT), ('communication_trigger', _COM)):
+        kind = getattr(sc, name).kind
+        if kind not in kinds:
+            raise BatchUnsupported(f'{where}: key {name}.kind = {kind!r}: must be one of '
+                                   f'{sorted(kinds)}')
+    if sc.vehicles[0].is_follower or (len(sc.vehicles) > 1 and not all(
+            v.is_follower for v in sc.vehicles[1:])):
+        raise BatchUnsupported(f'{where}: key vehicles: the first vehicle leads, every other '
+                               f'one must be a follower_<i>, got '
+                               f'{[v.name for v in sc.vehicles]}')
+
+
+def _reference_key(sc: Scenario):
+    # what ScheduledReference.from_scenario reads, and the steps tabulated
+    return (sc.reference, float(sc.dt), float(sc.model.b), float(sc.model.c), sc.steps)
+
+
+#: Reference tables kept (a worker's batches of one study share one).
+_TABLES_KEPT = 4
+_TABLES: dict = {}
+
+
+def _reference_table(sc: Scenario) -> np.ndarray:
+    """The leader's (single AUV's) reference of every step, (1, N + 1, 9): the
+    controller's own :meth:`ScheduledReference.at_raw`, once per distinct reference."""
+    key = _reference_key(sc)
+    try:
+        table = _TABLES.get(key)
+    except TypeError:                       # an unhashable config: no cache
+        key, table = None, None
+    if table is None:
+        ref = ScheduledReference.from_scenario(sc)
+        table = np.array([tuple(ref.at_raw(k)) for k in range(sc.steps + 1)],
+                         dtype=float)[None]
+        if key is not None:
+            if len(_TABLES) >= _TABLES_KEPT:
+                _TABLES.pop(next(iter(_TABLES)))
+            _TABLES[key] = table
+    return table
+
+
+def _pack(sc: Scenario, V: int, ref_index: int):
+    """Parameter rows of one run, every constant taken from the scalar objects."""
+    ctrls = [VehicleController(sc, v.name) for v in sc.vehicles]
+    guids = [FollowerGuidance(sc, v.name) for v in sc.followers]
+    params = VehicleParams.from_scenario(sc)
+    act = ctrls[0].trigger
+    ints = np.zeros(_NI, np.int64)
+    flts = np.zeros(_NF)
+    ints[_I_N], ints[_I_NV] = sc.steps, len(sc.vehicles)
+    ints[_I_AK], ints[_I_AMIN] = _ACT[act.kind], act.min_steps
+    ints[_I_APER] = getattr(act, 'period_steps', 1)
+    ints[_I_REF] = ref_index
+    flts[_F_DT] = ctrls[0].dt
+    flts[_F_A:_F_T2M + 1] = (params.a, params.b, params.c, params.d, params.kappa,
+                             params.tau1_max, params.tau2_max)
+    flts[_F_KH] = ctrls[0].k_h
+    flts[_F_PDT] = float(sc.dt)               # Plant.dt
+    if act.kind == 'relative':
+        flts[_F_AC:_F_AC + 4] = act.C + act.D
+    consts = ctrls[0]._consts
+    if any(c._consts != consts for c in ctrls):
+        raise BatchUnsupported(f'{sc.name}: vehicles with different controller constants')
+    flts[_F_CONSTS:_F_CONSTS + 20] = consts
+    guid = np.zeros((V, 8))
+    if guids:
+        from auv_formation.broadcaster import LeaderBroadcaster
+        com = LeaderBroadcaster(sc).trigger
+        ints[_I_CK], ints[_I_CMIN] = _COM[com.kind], com.min_steps
+        ints[_I_CPER] = getattr(com, 'period_steps', 1)
+        if com.kind == 'joint':
+            flts[_F_CA:_F_CA + 6] = com.C + com.D
+        for i, g in enumerate(guids, start=1):
+            guid[i] = (g.offset[0], g.offset[1], g.k_D1, g.k_D2, g.L2, g.b, g.c, g.dt)
+    x0 = np.zeros((V, 6))
+    for i, v in enumerate(sc.vehicles):
+        x0[i] = v.initial_state
+    return ints, flts, x0, guid
+
+
+def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
+              final_states: bool = False, chunk: int = CHUNK) -> list[dict]:
+    """Run scenarios with the batched engine; per scenario, its summary.
+
+    Parameters
+    ----------
+    scenarios : sequence of auv_sim.scenario.Scenario
+        Any mix of presets, vehicle counts, durations and steps; each is run as
+        :func:`auv_sim.engine.run_scenario` would run it (ideal channel, no current, no
+        sensor noise: see :class:`BatchUnsupported`).
+    keep_events : bool
+        Also return the event steps (``events``, ``broadcast_steps``); costs
+        (vehicles x 2 + 1) x (N + 1) bytes a run while its chunk runs.
+    final_states : bool
+        Also return ``final_state``.
+    chunk : int
+        Runs per compiled call.
+
+    Returns
+    -------
+    list of dict, one per scenario, in order
+        The layout of :func:`auv_sim.summary.summarize` (``scenario``, ``dt``,
+        ``duration``, ``steps``, ``vehicles`` {name: ``final_error`` [m, m, rad],
+        ``final_distance_m``, ``max_abs_tau``, ``max_abs_tau_continuous``,
+        ``saturated_fraction``, ``actuator_updates`` (event-triggered actuators:
+        {``tau_u``/``tau_r``: ``count``, ``max_interval``, ``min_interval``, ``last_time``
+        (s)})}, ``formation`` {follower: ``final_error_m``, ``mean_error_m_after_150s``,
+        ``max_error_m_after_150s``, ``broadcasts_received``}, ``communication``
+        {``leader_velocity``: ``messages``, intervals (s), ``last_time``, ``triggered``,
+        ``bytes`` (None)}), the same numbers (counts and intervals exactly; the mean is
+        summed in another order: equal to about 1e-13 relative), plus on request:
+
+        - ``final_state`` (``final_states``): {name: [x, y, psi, u, v, r]} at step N;
+        - ``events`` (``keep_events``): {name: {channel: int array of steps}} (every
+          vehicle, continuous ones too) and ``broadcast_steps`` (formations).
+
+        A run that diverged is ``{'error': {'type': 'Diverged', 'message': ...},
+        'diverged': {'vehicle', 'step', 'time'}}`` (the first step with a non-finite
+        state, as :class:`auv_sim.engine.Diverged` has it), and no other metrics: the
+        layout :mod:`auv_sim.study.runner` expects of an engine.
+
+    Raises
+    ------
+    BatchUnsupported
+        Before anything runs, naming the scenario and the key.
+    """
+    scenarios = list(scenarios)
+    for i, sc in enumerate(scenarios):
+        if not isinstance(sc, Scenario):
+            raise ScenarioError(f'run_batch: scenario {i} is a {type(sc).__name__}, '
+                                f'not a Scenario')
+        _check_supported(sc, i)
+    if not scenarios:
+        return []
+    if not (isinstance(chunk, int) and chunk >= 1):
+        raise ScenarioError(f'run_batch: chunk must be an int >= 1, got {chunk!r}')
+    sim = compile_batch()
+    # runs that share a reference share its table
+    groups: dict = {}
+    for i, sc in enumerate(scenarios):
+        groups.setdefault(_reference_key(sc), []).append(i)
+    results: list = [None] * len(scenarios)
+    settle = FORMATION_SETTLE_TIME - 1e-9
+    for members in groups.values():
+        table = _reference_table(scenarios[members[0]])
+        for c0 in range(0, len(members), chunk):
+            idx = members[c0:c0 + chunk]
+            batch = [scenarios[i] for i in idx]
+            V = max(len(sc.vehicles) for sc in batch)
+            N = max(sc.steps for sc in batch)
+            packed = [_pack(sc, V, 0) for sc in batch]
+            ints = np.stack([p[0] for p in packed])
+            flts = np.stack([p[1] for p in packed])
+            x0 = np.stack([p[2] for p in packed])
+            guid = np.stack([p[3] for p in packed])
+            n = len(batch)
+            o_ev = np.zeros((n, V, 2, 4), np.int64)
+            o_ev[:, :, :, 1:3] = -1
+            o_ev[:, :, :, 3] = -1
+            o_com = np.zeros((n, 5), np.int64)
+            o_com[:, 1:4] = -1
+            o_sat = np.zeros((n, V, 2), np.int64)
+            o_f = np.zeros((n, V, _NO))
+            o_f[:, :, _O_LMAX] = -np.inf
+            o_late = np.zeros(n, np.int64)
+            o_div = np.full((n, 2), -1, np.int64)
+            shape = (n, V, 2, N + 1) if keep_events else (0, 0, 0, 0)
+            ev_flags = np.zeros(shape, np.uint8)
+            bc_flags = np.zeros((n, N + 1) if keep_events else (0, 0), np.uint8)
+            sim(ints, flts, x0, guid, table, settle, keep_events, o_ev, o_com, o_sat, o_f,
+                o_late, o_div, ev_flags, bc_flags)
+            for j, i in enumerate(idx):
+                results[i] = _result(scenarios[i], j, o_ev, o_com, o_sat, o_f, o_late,
+                                     o_div, ev_flags if keep_events else None, bc_flags,
+                                     final_states)
+    return results
+
+
+#: Runs per call the study runner should hand :func:`run_batch` (its progress granularity:
+#: about 2 s of one core).
+run_batch.batch_size = 64
+
+
+def _stats(o, dt: float) -> dict:
+    """event_stats' dict from (count, last, min gap, max gap)."""
+    count, last, gmin, gmax = (int(x) for x in o)
+    # three steps with the same last step and extreme gaps give event_stats' very numbers
+    steps = ([last - gmax - gmin, last - gmax, last] if count >= 2 else [last] * count)
+    out = event_stats(np.array(steps, dtype=np.int64), dt)
+    out['count'] = count
+    return out
+
+
+def _f(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
+            final_states) -> dict:
+    dt = float(sc.dt)
+    names = [v.name for v in sc.vehicles]
+    followers = [v.name for v in sc.followers]
+    N = sc.steps
+    k_bad, i_bad = int(o_div[j, 0]), int(o_div[j, 1])
+    if k_bad >= 0:
+        return {'error': {'type': 'Diverged', 'message':
+                          f'the run diverged: vehicle {names[i_bad]!r}: its state became '
+                          f'non-finite at step {k_bad} (t = {k_bad * dt:g} s)'},
+                'diverged': {'vehicle': names[i_bad], 'step': k_bad, 'time': k_bad * dt}}
+    out: dict = {'scenario': sc.name, 'dt': dt, 'duration': float(sc.duration), 'steps': N}
+    of = o_f[j]
+    rows = np.float64(N + 1)
+    act_event = sc.actuator_trigger.kind != 'continuous'
+    out['vehicles'] = {}
+    states = {}
+    for i, n in enumerate(names):
+        x = of[i, _O_X:_O_X + 6]
+        entry = {
+            'final_error': [_f(v) for v in of[i, _O_EX:_O_EP + 1]],
+            'final_distance_m': _f(np.hypot(x[0] - of[i, _O_XD], x[1] - of[i, _O_YD])),
+            'max_abs_tau': [_f(of[i, _O_MT1]), _f(of[i, _O_MT2])],
+            'max_abs_tau_continuous': [_f(of[i, _O_MC1]), _f(of[i, _O_MC2])],
+            'saturated_fraction': [_f(o_sat[j, i, 0] / rows), _f(o_sat[j, i, 1] / rows)],
+        }
+        if act_event:
+            entry['actuator_updates'] = {ch: _stats(o_ev[j, i, c], dt)
+                                         for c, ch in enumerate(CHANNELS)}
+        out['vehicles'][n] = entry
+        states[n] = [float(v) for v in x]
+    if followers:
+        late = int(o_late[j])
+        out['formation'] = {}
+        for i, n in enumerate(followers, start=1):
+            x = of[i, _O_X:_O_X + 6]
+            out['formation'][n] = {
+                'final_error_m': _f(np.hypot(x[0] - of[i, _O_XD], x[1] - of[i, _O_YD])),
+                'mean_error_m_after_150s': _f(of[i, _O_LSUM] / late) if late else None,
+                'max_error_m_after_150s': _f(of[i, _O_LMAX]) if late else None,
+                'broadcasts_received': int(o_com[j, 4]),
+            }
+        link = _stats(o_com[j, :4], dt)
+        out['communication'] = {'leader_velocity': {
+            'messages': link['count'], 'max_interval': link['max_interval'],
+            'min_interval': link['min_interval'], 'last_time': link['last_time'],
+            'triggered': sc.communication_trigger.kind != 'continuous', 'bytes': None}}
+    if final_states:
+        out['final_state'] = states
+    if ev_flags is not None:
+        out['events'] = {n: {ch: np.flatnonzero(ev_flags[j, i, c, :N + 1])
+                             for c, ch in enumerate(CHANNELS)} for i, n in enumerate(names)}
+        if followers:
+            out['broadcast_steps'] = np.flatnonzero(bc_flags[j, :N + 1])
+    return out

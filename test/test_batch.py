@@ -1,0 +1,214 @@
+"""Batched engine (auv_sim.batch) against the scalar engine: same event steps, same states,
+same summary; refusals; the compile cache's freshness stamp."""
+import math
+
+import numpy as np
+import pytest
+
+from auv_sim import batch
+from auv_sim.batch import BatchUnsupported, run_batch
+from auv_sim.engine import Diverged, run_scenario
+from auv_sim.record import CHANNELS
+from auv_sim.scenario import AuvEtcError, load_scenario, preset_names
+from auv_sim.summary import summarize
+
+#: What the issue asks of the batch: states within 1e-9 of the scalar engine's.
+STATE_ATOL = 1e-9
+
+#: Every preset the batch models (ideal channel), 20 s, and trigger variants of them.
+CASES = [(p, []) for p in preset_names()
+         if load_scenario(p).channel.kind == 'ideal'] + [
+    ('formation_etc', ['actuator_trigger.kind=relative']),
+    ('formation_etc', ['actuator_trigger.kind=relative', 'actuator_trigger.min_interval=0.05',
+                       'communication_trigger.min_interval=0.1']),
+    ('formation', ['actuator_trigger.kind=periodic', 'communication_trigger.kind=periodic',
+                   'communication_trigger.period=0.5']),
+    ('track_etc', ['actuator_trigger.C=[0.05,0.2]', 'actuator_trigger.D=[0.01,0.001]']),
+    ('formation_etc', ['plant_model.scale=1.05']),
+]
+
+
+def _random_points(n, seed):
+    """Sweep points of formation_etc: both triggers' thresholds, min intervals, periods,
+    initial states and offsets drawn at random."""
+    gen = np.random.default_rng(seed)
+
+    class rng:                        # plain floats and strs (repr of np.float64 is no YAML)
+        @staticmethod
+        def uniform(lo, hi, size=None):
+            x = gen.uniform(lo, hi, size)
+            return float(x) if size is None else [float(v) for v in x]
+
+        @staticmethod
+        def choice(items):
+            return items[int(gen.integers(len(items)))]
+
+    out = []
+    for _ in range(n):
+        C = rng.uniform(0.0, 0.3, 2)
+        D = rng.uniform(0.0, 0.02, 2)
+        A = rng.uniform(0.0, 0.05, 3)
+        B = rng.uniform(0.0, 0.02, 3)
+        x1 = rng.uniform(5, 15, 2)
+        ov = ['duration=30',
+              f'actuator_trigger.kind={rng.choice(["relative", "relative", "periodic"])}',
+              f'actuator_trigger.C=[{C[0]!r},{C[1]!r}]',
+              f'actuator_trigger.D=[{D[0]!r},{D[1]!r}]',
+              f'actuator_trigger.min_interval={rng.choice([0.0, 0.02, 0.1])!r}',
+              f'actuator_trigger.period={rng.uniform(0.02, 0.5)!r}',
+              f'communication_trigger.kind={rng.choice(["joint", "joint", "periodic"])}',
+              f'communication_trigger.A=[{A[0]!r},{A[1]!r},{A[2]!r}]',
+              f'communication_trigger.B=[{B[0]!r},{B[1]!r},{B[2]!r}]',
+              f'communication_trigger.min_interval={rng.choice([0.0, 0.3])!r}',
+              f'communication_trigger.period={rng.uniform(0.1, 3.0)!r}',
+              f'vehicles.follower_1.initial_state=[{x1[0]!r},{x1[1]!r},'
+              f'{rng.uniform(-3, 3)!r},{rng.uniform(0, 1)!r},0.0,0.0]',
+              f'vehicles.leader.initial_state.2={rng.uniform(-3, 3)!r}',
+              f'vehicles.follower_2.offset=[{rng.uniform(-8, 8)!r},{rng.uniform(-8, 8)!r}]']
+        out.append(load_scenario('formation_etc', ov))
+    return out
+
+
+def _compare(scenario, result):
+    """Event steps identical, final states within STATE_ATOL, summaries equal; returns the
+    largest |state difference|."""
+    rec = run_scenario(scenario)
+    worst = 0.0
+    for name, v in rec.vehicles.items():
+        for ch in CHANNELS:
+            steps = (np.arange(scenario.steps + 1) if not v.actuator_trigger else v.events[ch])
+            np.testing.assert_array_equal(result['events'][name][ch], steps,
+                                          err_msg=f'{name} {ch}')
+        np.testing.assert_allclose(result['final_state'][name], v.state[-1], rtol=0,
+                                   atol=STATE_ATOL, err_msg=name)
+        worst = max(worst, float(np.max(np.abs(np.subtract(result['final_state'][name],
+                                                           v.state[-1])))))
+    if rec.formation is not None:
+        np.testing.assert_array_equal(result['broadcast_steps'], rec.formation.broadcast_steps)
+    expected = summarize(rec)
+    got = {k: v for k, v in result.items() if k not in ('events', 'broadcast_steps',
+                                                        'final_state')}
+    assert got.keys() == expected.keys()
+    for key in ('scenario', 'steps', 'dt', 'duration', 'communication'):
+        assert got.get(key) == expected.get(key), key
+    for name, entry in expected['vehicles'].items():
+        assert got['vehicles'][name].get('actuator_updates') == entry.get('actuator_updates')
+        for field, value in entry.items():
+            if field != 'actuator_updates':
+                np.testing.assert_allclose(got['vehicles'][name][field], value, rtol=1e-12,
+                                           atol=1e-12, err_msg=f'{name} {field}')
+    for name, entry in expected.get('formation', {}).items():
+        assert got['formation'][name].keys() == entry.keys()
+        for field, value in entry.items():
+            if value is None:
+                assert got['formation'][name][field] is None
+            else:
+                # the mean after 150 s is summed in another order
+                np.testing.assert_allclose(got['formation'][name][field], value, rtol=1e-12,
+                                           err_msg=f'{name} {field}')
+    return worst
+
+
+def test_every_preset_and_trigger_variant_in_one_batch():
+    scenarios = [load_scenario(p, ov + ['duration=20']) for p, ov in CASES]
+    # one call: single AUVs and formations, different references, mixed in one batch
+    results = run_batch(scenarios, keep_events=True, final_states=True)
+    worst = max(_compare(sc, r) for sc, r in zip(scenarios, results))
+    assert worst <= STATE_ATOL
+
+
+def test_random_sweep_points_match_the_scalar_engine():
+    scenarios = _random_points(12, seed=11)
+    results = run_batch(scenarios, keep_events=True, final_states=True, chunk=5)
+    counts = []
+    for sc, r in zip(scenarios, results):
+        _compare(sc, r)
+        counts.append(r['communication']['leader_velocity']['messages'])
+    assert len(set(counts)) > 6           # the points really differ
+
+
+def test_batch_is_bit_identical_on_formation_etc():
+    # numba compiles the kernels with fastmath off (no FMA contraction, no reassociation)
+    # and calls the same libm: not only within 1e-9, every bit of the state agrees
+    sc = load_scenario('formation_etc', ['duration=60', 'actuator_trigger.kind=relative'])
+    r = run_batch([sc], final_states=True)[0]
+    rec = run_scenario(sc)
+    for name, v in rec.vehicles.items():
+        assert r['final_state'][name] == list(v.state[-1]), name
+
+
+def test_summary_after_the_settle_time():
+    # 160 s: the mean and max formation error after 150 s are there
+    sc = load_scenario('formation_etc', ['duration=160', 'actuator_trigger.kind=relative'])
+    r = run_batch([sc], keep_events=True, final_states=True)[0]
+    _compare(sc, r)
+    assert r['formation']['follower_1']['mean_error_m_after_150s'] is not None
+    assert r['vehicles']['leader']['actuator_updates']['tau_u']['count'] > 10
+
+
+@pytest.mark.parametrize('preset,overrides', [
+    ('track', ['dt=2', 'duration=2000']),                  # RK4 unstable at dt = 2 s
+    ('formation_etc', ['dt=0.3', 'duration=3000']),        # a follower turns NaN
+    ('track', ['gains.k_u=1e308', 'limits.surge_force_limit=1e308']),  # overflow at step 1
+])
+def test_diverged_run_is_an_error_row_at_the_scalar_step(preset, overrides):
+    sc = load_scenario(preset, overrides)
+    with pytest.raises(Diverged) as info:
+        run_scenario(sc)
+    ok = load_scenario('track', ['duration=5'])
+    r, after = run_batch([sc, ok])
+    assert r['error']['type'] == 'Diverged'
+    assert r['diverged'] == {'vehicle': info.value.vehicle, 'step': info.value.step,
+                             'time': info.value.step * sc.dt}
+    assert f"vehicle {info.value.vehicle!r}" in r['error']['message']
+    assert 'error' not in after and after['steps'] == 500     # the batch goes on
+
+
+@pytest.mark.parametrize('overrides,key', [
+    (['current={kind: constant, speed: 0.2, direction: 1.0}'], "'current'"),
+    (['sensor_noise={odometry: {x: 0.1, y: 0.1, psi: 0.01, u: 0.02, v: 0.02, r: 0.002}, '
+      'seed: 3}'], "'sensor_noise'"),
+    (['channel={kind: acoustic, modem: modem_500, loss: {model: bernoulli, p: 0.1}, '
+      'seed: 2}'], "'channel'"),
+])
+def test_refuses_what_it_does_not_model_before_running(overrides, key):
+    good = load_scenario('formation_etc', ['duration=1'])
+    bad = load_scenario('formation_etc', overrides + ['duration=1'])
+    with pytest.raises(BatchUnsupported) as info:
+        run_batch([good, bad])
+    msg = str(info.value)
+    assert isinstance(info.value, AuvEtcError)
+    assert 'scenario 1' in msg and key in msg and 'run_scenario' in msg
+
+
+def test_bad_arguments():
+    with pytest.raises(AuvEtcError, match='not a Scenario'):
+        run_batch(['formation_etc'])
+    with pytest.raises(AuvEtcError, match='chunk'):
+        run_batch([load_scenario('track', ['duration=1'])], chunk=0)
+    assert run_batch([]) == []
+
+
+def test_cache_stamp_covers_every_compiled_source(tmp_path, monkeypatch):
+    # numba's own stamp is the hash of _simulate's file only; ours must change with any
+    # kernel the loop compiles in, else an edited kernel would run stale machine code
+    names = {m.__name__ for m in batch._COMPILED_SOURCES}
+    assert {'auv_control.kernels', 'auv_formation.kernels', 'auv_sim.model',
+            'auv_sim.measurement', 'auv_sim.batch'} <= names
+    sim = batch.compile_batch()
+    assert sim._cache._impl.locator.get_source_stamp() == batch._sources_stamp()
+    fake = tmp_path / 'kernel.py'
+    fake.write_text('x = 1\n')
+    mod = type('M', (), {'__file__': str(fake), '__name__': 'fake'})
+    monkeypatch.setattr(batch, '_COMPILED_SOURCES', batch._COMPILED_SOURCES + (mod,))
+    before = batch._sources_stamp()
+    fake.write_text('x = 2\n')
+    assert batch._sources_stamp() != before
+
+
+def test_full_length_formation_etc_with_both_triggers():
+    # the run the benchmark times: 400 s, 40 000 steps, 3 vehicles
+    sc = load_scenario('formation_etc', ['actuator_trigger.kind=relative'])
+    r = run_batch([sc], keep_events=True, final_states=True)[0]
+    assert _compare(sc, r) == 0.0
+    assert r['formation']['follower_2']['mean_error_m_after_150s'] < 1.0
