@@ -15,7 +15,9 @@ baseline at equal cost, the design point marked (``auv-etc study plot DIR``,
 
 In both: event-triggered runs (``variant == 'point'``) as dots with their Pareto front
 (no other run has both fewer events and a smaller error), the periodic baselines
-(``variant == 'periodic'``) as a curve in order of their cost, the design point
+(``variant == 'periodic'``) likewise with their front, dashed (where a study sweeps more than
+the budget, e.g. both triggers, several periodic runs share a cost: the front is the best
+periodic curve), the design point
 (``point == -1``, the scenario as given: for a preset the thesis's values) as a star and
 its baseline as a cross. Failed runs are left out.
 """
@@ -103,10 +105,12 @@ def _figure(df, x, y, *, xlabel: str, ylabel: str, title: str, path: Path) -> Pa
         ax.step(x[front], y[front], where='post', color='tab:blue', lw=1.5,
                 label='event-triggered Pareto front')
     if per.any():
-        idx = np.flatnonzero(per & ~design)
-        idx = idx[np.argsort(x[idx], kind='stable')]
-        ax.plot(x[idx], y[idx], 'o-', ms=3, lw=1.0, color='tab:orange', alpha=0.8,
-                label='periodic at equal cost')
+        ax.scatter(x[per & ~design], y[per & ~design], s=14, color='tab:orange', alpha=0.6,
+                   label='periodic runs at equal cost')
+        idx = np.flatnonzero(per)
+        front = idx[pareto_front(x[per], y[per])]
+        ax.step(x[front], y[front], where='post', color='tab:orange', lw=1.5, ls='--',
+                label='periodic Pareto front')
     for mask, marker, label in ((et & design, '*', 'design point (event-triggered)'),
                                 (per & design, 'X', 'design point, periodic baseline')):
         if mask.any():
