@@ -186,3 +186,23 @@ def test_cli_sim_acoustic_json(acoustic):
     assert proc.returncode == 0, proc.stderr
     ch = json.loads(proc.stdout)['communication']['channel']
     assert ch == summarize(acoustic)['communication']['channel']
+
+
+def test_sea_presets_say_only_what_differs_from_formation_etc():
+    from auv_sim.scenario import scenario_to_dict
+
+    base = scenario_to_dict(load_scenario('formation_etc'))
+    acoustic = scenario_to_dict(load_scenario('formation_etc_acoustic'))
+    sea = scenario_to_dict(load_scenario('formation_etc_sea'))
+    differ = {k for k in base if acoustic[k] != base[k]}
+    assert differ == {'scenario', 'description', 'channel'}
+    ch = acoustic['channel']
+    assert (ch['kind'], ch['modem'], ch['bit_rate'], ch['frame_bytes']) == (
+        'acoustic', 'micromodem_rate0', 80.0, 32)
+    assert ch['loss'] == {'model': 'bernoulli', 'p': 0.1}
+    assert {k for k in base if sea[k] != acoustic[k]} == {
+        'scenario', 'description', 'current', 'plant_model', 'sensor_noise'}
+    assert sea['current']['kind'] == 'constant' and sea['current']['speed'] == 0.2
+    # 5 % off the controllers' model, coefficient by coefficient
+    for k, f in {'a': 1.05, 'b': 0.95, 'c': 1.05, 'd': 0.95, 'kappa': 1.05}.items():
+        assert sea['plant_model'][k] == pytest.approx(f * base['model'][k], rel=1e-12)

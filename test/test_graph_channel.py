@@ -36,7 +36,7 @@ GILBERT = ('duration=15', 'channel.kind=acoustic', 'channel.modem=modem_5000',
 FOLLOWERS = ('follower_1', 'follower_2')
 
 
-def compare(scenario, bag_dir: Path, summary: dict) -> None:
+def compare(scenario, bag_dir: Path, summary: dict, *, lossy: bool = True) -> None:
     """Graph (the bag read back) == engine, exactly (psi through its quaternion: 1 ulp)."""
     engine = run_scenario(scenario)
     graph = record_from_bag(bag_dir)
@@ -63,7 +63,9 @@ def compare(scenario, bag_dir: Path, summary: dict) -> None:
     assert c['superseded'] > 0 and summary['communication']['channel']['overloaded']
     for f in FOLLOWERS:
         assert c['delivered'][f] + c['lost'][f] + c['in_flight'][f] == c['sent']
-        assert c['lost'][f] > 0
+        assert c['delivered'][f] > 0
+        if lossy:
+            assert c['lost'][f] > 0
     # what crossed each follower's acoustic topic is what the channel delivered to it
     with open_bag(bag_dir) as bag:
         counts = bag.counts()
@@ -83,6 +85,13 @@ def test_graph_channel_matches_engine(tmp_path, overrides, composed):
     logs = {p.stem for p in (out / 'logs').glob('*.log')}
     if not composed:
         assert graph_plan.CHANNEL_NODE in logs
+
+
+@pytest.mark.parametrize('preset', ['formation_etc_acoustic', 'formation_etc_sea'])
+def test_sea_presets_graph_matches_engine(tmp_path, preset):
+    out = tmp_path / 'run'
+    summary = graphrun.run(preset, out, 'duration=10')
+    compare(load_scenario(preset, ['duration=10']), out / 'bag', summary, lossy=False)
 
 
 def test_acoustic_plan_puts_the_channel_between_broadcaster_and_followers():
