@@ -244,37 +244,43 @@ def _ignore_sigint() -> None:
 
 class LocalPool:
     """Batches on ``workers`` spawned processes (a fresh interpreter each: no state forked
-    from the parent, the same on every platform)."""
+    from the parent, the same on every platform). A worker that dies (killed, out of
+    memory) ends the study with :class:`concurrent.futures.process.BrokenProcessPool`
+    instead of a wait for a batch that never comes."""
 
     def __init__(self, workers: int):
+        from concurrent.futures import ProcessPoolExecutor
+
         self.workers = workers
-        ctx = multiprocessing.get_context('spawn')
-        self._pool = ctx.Pool(workers, initializer=_ignore_sigint)
+        self._pool = ProcessPoolExecutor(workers, initializer=_ignore_sigint,
+                                         mp_context=multiprocessing.get_context('spawn'))
         self._done: queue.Queue = queue.Queue()
 
     def submit(self, key, base, tasks, engine) -> None:
-        self._pool.apply_async(
-            run_tasks, (base, tasks, engine),
-            callback=lambda rows: self._done.put((key, rows, None)),
-            error_callback=lambda err: self._done.put((key, None, err)))
+        future = self._pool.submit(run_tasks, base, tasks, engine)
+        future.add_done_callback(lambda f: self._done.put((key, f)))
 
     def next_done(self):
         while True:
             try:
-                key, rows, err = self._done.get(timeout=0.2)
+                key, future = self._done.get(timeout=0.2)
                 break
             except queue.Empty:
                 continue
-        if err is not None:
-            raise err
-        return key, rows
+        return key, future.result()
 
     def close(self, *, abort: bool = False) -> None:
-        if abort:
-            self._pool.terminate()
-        else:
-            self._pool.close()
-        self._pool.join()
+        if not abort:
+            self._pool.shutdown(wait=True)
+            return
+        # Ctrl-C: the workers ignore SIGINT and would finish their batch first; the
+        # parent has what finished, the rest is redone on resume
+        processes = list((getattr(self._pool, '_processes', None) or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            proc.terminate()
+        for proc in processes:
+            proc.join(timeout=5)
 
 
 class DaskPool:

@@ -283,8 +283,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, metavar='DIR',
                    help='study directory: table.parquet, study.yaml, parts while running; '
                    'an existing one of the same study is resumed')
-    where = p.add_mutually_exclusive_group()
-    where.add_argument('--dask', metavar='ADDRESS',
+    p.add_argument('--dask', metavar='ADDRESS',
                        help="Dask scheduler address, or 'local' for a LocalCluster of "
                        '--workers processes')
     p.add_argument('--workers', type=_positive_int, metavar='N',

@@ -61,6 +61,7 @@ class StudyTable:
     def __init__(self, directory):
         self.dir = Path(directory)
         self.parts_dir = self.dir / PARTS
+        self._next_part = None        # number of the next part file (listed once)
 
     @property
     def table_path(self) -> Path:
@@ -81,9 +82,12 @@ class StudyTable:
         if not rows:
             return None
         self.parts_dir.mkdir(parents=True, exist_ok=True)
-        existing = self.part_paths()
-        n = int(_PART_RE.match(existing[-1].name).group(1)) + 1 if existing else 1
-        path = self.parts_dir / f'part-{n:06d}.parquet'
+        if self._next_part is None:
+            existing = self.part_paths()
+            self._next_part = (int(_PART_RE.match(existing[-1].name).group(1)) + 1
+                               if existing else 1)
+        path = self.parts_dir / f'part-{self._next_part:06d}.parquet'
+        self._next_part += 1
         names = list(dict.fromkeys(k for row in rows for k in row))   # every row's keys
         _write_atomic(pa.table({k: [row.get(k) for row in rows] for k in names}), path)
         return path
@@ -136,6 +140,7 @@ class StudyTable:
                 p.unlink()
             if self.parts_dir.is_dir() and not any(self.parts_dir.iterdir()):
                 self.parts_dir.rmdir()
+            self._next_part = None
         if csv:
             tmp = self.dir / (CSV_FILE + '.tmp')
             table.to_pandas().to_csv(tmp, index=False)
