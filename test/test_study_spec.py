@@ -65,6 +65,11 @@ def test_random_points_cross_every_grid_value_with_the_same_draws():
     assert again[0].values != points[0].values
 
 
+def test_no_axes_no_points():
+    study = study_from_args(scenario='formation_etc', sets=['duration=5'], baseline='periodic')
+    assert study.n_points == 0 and generate_points(study) == []
+
+
 def test_int_axis_covers_both_bounds():
     axis = Axis(key='channel.seed', low=3, high=5, scale='int')
     assert axis.draw(np.array([0.0, 0.33, 0.34, 0.66, 0.67, 0.999999])) == [3, 3, 4, 4, 5, 5]

@@ -129,7 +129,9 @@ class Study:
 
     @property
     def n_points(self) -> int:
-        """Swept points (the design point not counted)."""
+        """Swept points (the design point not counted; none without axes)."""
+        if not self.axes:
+            return 0
         n = self.samples if self.random_axes else 1
         for a in self.grid_axes:
             n *= len(a.values)
@@ -360,7 +362,10 @@ class Point:
 
 
 def generate_points(study: Study) -> list[Point]:
-    """The study's points in order (module docstring), the design point not included."""
+    """The study's points in order (module docstring), the design point not included
+    (a study without axes has none: it runs the design point, and its baseline)."""
+    if not study.axes:
+        return []
     grid = study.grid_axes
     rand = study.random_axes
     samples = study.samples if rand else 1

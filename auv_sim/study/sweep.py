@@ -336,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     n = len(prepared.tasks)
     print(f'{PROG}: {n - 1} points + the design point'
-          + (' and their periodic baselines' if study.baseline else '') + f' -> {args.out}',
+          + (', each with its periodic baseline' if study.baseline else '') + f' -> {args.out}',
           file=sys.stderr)
     try:
         result = run_study(prepared, workers=args.workers, dask=args.dask, engine=args.engine,
