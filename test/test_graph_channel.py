@@ -85,6 +85,18 @@ def test_graph_channel_matches_engine(tmp_path, overrides, composed):
     logs = {p.stem for p in (out / 'logs').glob('*.log')}
     if not composed:
         assert graph_plan.CHANNEL_NODE in logs
+        return
+    # auv-etc report of the run folder: the channel block and its timeline figure
+    import json
+    import subprocess
+
+    proc = subprocess.run([sys.executable, '-m', 'auv_sim.cli', 'report', str(out), '--json',
+                           '--plots', str(tmp_path / 'plots')], capture_output=True,
+                          text=True, timeout=300, env=graphrun.env())
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert report['communication']['channel'] == summary['communication']['channel']
+    assert (tmp_path / 'plots' / 'channel.png').stat().st_size > 10_000
 
 
 @pytest.mark.parametrize('preset', ['formation_etc_acoustic', 'formation_etc_sea'])
