@@ -5,7 +5,8 @@
 - ``trajectory.png``: x-y paths of every vehicle with their references (and, in formations,
   the followers' slots (112) and a few snapshots of the formation shape) (Figs. 8, 17);
   with an ocean current (``RunRecord.current``), arrows of the current's world velocity
-  at a dozen instants along the first vehicle's path, scaled to the plot, speed in the key;
+  at a dozen instants along the first vehicle's path, scaled to the plot, speeds in the
+  legend;
 - ``errors.png``: body-frame errors x_e, y_e (m) and psi_e (rad) of (49) over time, and in
   formations the distance of each follower to its slot (Figs. 9, 17);
 - ``inputs_<vehicle>.png``: continuous controller output vs the held command tau_hat,
@@ -123,13 +124,12 @@ def _current_arrows(ax, record: RunRecord) -> None:
     span = float(max(np.ptp(v.state[:, 0]), np.ptp(v.state[:, 1]), 1.0))
     # the fastest current of the run is drawn 1/10 of the path's extent long
     scale = top / (0.1 * span)
-    q = ax.quiver(v.state[rows, 0], v.state[rows, 1], c[rows, 0], c[rows, 1],
-                  color='tab:cyan', angles='xy', scale_units='xy', scale=scale,
-                  width=0.005, alpha=0.9, zorder=5)
-    ax.quiverkey(q, 0.86, 0.04, top, f'current {top:.2f} m/s', labelpos='W',
-                 coordinates='axes', fontproperties={'size': 8})
+    ax.quiver(v.state[rows, 0], v.state[rows, 1], c[rows, 0], c[rows, 1],
+              color='tab:cyan', angles='xy', scale_units='xy', scale=scale,
+              width=0.005, alpha=0.9, zorder=5)
     ax.plot([], [], color='tab:cyan', lw=2,
-            label=f'ocean current (mean {speed.mean():.2f} m/s)')
+            label=f'ocean current (mean {speed.mean():.2f} m/s, longest arrow '
+                  f'{top:.2f} m/s)')
 
 
 def plot_errors(record: RunRecord, path: Path) -> Path:
