@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from concurrent.futures.process import BrokenProcessPool
 import time
 from collections import deque
 from pathlib import Path
@@ -172,7 +173,6 @@ def run_study(prepared: Prepared, *, workers: int | None = None, dask: str | Non
                     task = bl.baseline_task(by_key[key], row)
                     if task is not None:
                         todo.append(task)
-    expected = len(prepared.tasks) * (2 if baseline else 1)
     already = len(done)
     # baselines still to come when every missing point gets one
     total = already + len(todo) + (sum(1 for t in todo if t.variant == POINT) if baseline
@@ -187,7 +187,7 @@ def run_study(prepared: Prepared, *, workers: int | None = None, dask: str | Non
                                         engine_batch_size(ref))
     in_flight = 0
     max_in_flight = 2 * executor.workers
-    bar = _Bar(total=min(total, expected) if baseline else total, done=already, quiet=quiet)
+    bar = _Bar(total=total, done=already, quiet=quiet)
     aborted = True
     try:
         while todo or in_flight:
@@ -346,8 +346,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{PROG}: interrupted; {done} runs are saved in {args.out}: the same command '
               'resumes', file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (AuvEtcError, OSError) as err:
-        print(f'{PROG}: error: {err}', file=sys.stderr)
+    except (AuvEtcError, OSError, BrokenProcessPool) as err:
+        # OSError covers a lost Dask scheduler; BrokenProcessPool a worker killed (memory)
+        print(f'{PROG}: error: {err or type(err).__name__}; the finished runs are saved in '
+              f'{args.out}: the same command resumes', file=sys.stderr)
         return 1
     failed = ', '.join(f'{n} {kind}' for kind, n in sorted(result['failed'].items()))
     print(f"{PROG}: {result['runs']} runs in {result['seconds']:.1f} s; "
