@@ -77,18 +77,36 @@ from functools import cached_property
 
 import numpy as np
 
-from auv_sim.scenario import AuvEtcError
+from auv_sim.scenario import (MISSING, ScenarioError, check_integer, check_mapping,
+                              check_number, key_context)
 
 #: Tolerance of time comparisons (s): ``k * dt`` and sums of air times are not exact floats.
 TIME_EPS = 1e-9
 
 
-class ChannelError(AuvEtcError):
+class ChannelError(ScenarioError):
     """A ``channel:`` section is invalid; the message names the key path and value."""
 
 
-def _fail(where: str, key: str, value, why: str):
-    raise ChannelError(f'{where}: key {key!r} = {value!r}: {why}')
+@dataclass(frozen=True)
+class _Where:
+    """The scenario's key context (file, base or ``--set`` of each key) and the section's
+    key path: the checks of :func:`auv_sim.scenario.key_context`, one way of failing."""
+
+    ctx: object
+    section: str
+
+    @classmethod
+    def of(cls, where: str, source: str | None, ctx) -> '_Where':
+        return cls((ctx or key_context(source)).raising(ChannelError), where)
+
+    def key(self, key: str) -> str:
+        key = key.rstrip('.')
+        return f'{self.section}.{key}' if key and self.section else key or self.section
+
+
+def _fail(where: _Where, key: str, value, why: str):
+    where.ctx.fail(where.key(key), value, why)
 
 
 #: Modem presets: bit rate (bps), frame (bytes), preamble (s) and where the figures come from.
@@ -111,27 +129,19 @@ MODEM_PRESETS: dict[str, dict] = {
 }
 
 
-def _number(where, key, value, *, low=None, high=None, low_open=False, integer=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        _fail(where, key, value, 'must be an integer' if integer else 'must be a number')
-    if integer and not isinstance(value, int):
-        _fail(where, key, value, 'must be an integer')
-    if not math.isfinite(value):
-        _fail(where, key, value, 'must be finite')
-    if low is not None and (value <= low if low_open else value < low):
-        _fail(where, key, value, f'must be {">" if low_open else ">="} {low}')
-    if high is not None and value > high:
-        _fail(where, key, value, f'must be <= {high}')
-    return int(value) if integer else float(value)
+def _number(where: _Where, key, value, *, low=None, high=None, low_open=False,
+            integer=False):
+    if integer:
+        check_integer(where.ctx, where.key(key), value, low=low or 0)
+        if high is not None and value > high:
+            _fail(where, key, value, f'must be <= {high}')
+        return int(value)
+    return check_number(where.ctx, where.key(key), value, low=low, high=high,
+                        low_open=low_open)
 
 
-def _check_keys(where, prefix, mapping, allowed):
-    if not isinstance(mapping, Mapping):
-        _fail(where, prefix.rstrip('.') or '<root>', mapping, 'must be a mapping')
-    for key in mapping:
-        if key not in allowed:
-            _fail(where, f'{prefix}{key}', mapping[key],
-                  f'unknown key (allowed: {", ".join(allowed)})')
+def _check_keys(where: _Where, prefix, mapping, allowed):
+    check_mapping(where.ctx, where.key(prefix), mapping, tuple(allowed))
 
 
 @dataclass(frozen=True)
@@ -196,7 +206,10 @@ class EncodingConfig:
 
     @classmethod
     def from_mapping(cls, mapping: Mapping, *, where: str = 'channel',
-                     prefix: str = 'encoding.') -> EncodingConfig:
+                     prefix: str = 'encoding.', source: str | None = None,
+                     ctx=None) -> EncodingConfig:
+        """Validate an ``encoding:`` mapping (keys of :meth:`ChannelConfig.from_mapping`)."""
+        where = where if isinstance(where, _Where) else _Where.of(where, source, ctx)
         _check_keys(where, prefix, mapping,
                     ('u', 'v', 'r', 'id', 'time_tag_bits', 'time_tag_resolution'))
         kw = {}
@@ -325,7 +338,10 @@ class LossConfig:
 
     @classmethod
     def from_mapping(cls, mapping: Mapping, *, where: str = 'channel',
-                     prefix: str = 'loss.') -> LossConfig:
+                     prefix: str = 'loss.', source: str | None = None,
+                     ctx=None) -> LossConfig:
+        """Validate a ``loss:`` mapping (keys of :meth:`ChannelConfig.from_mapping`)."""
+        where = where if isinstance(where, _Where) else _Where.of(where, source, ctx)
         _check_keys(where, prefix, mapping, ('model', *dict.fromkeys(
             k for keys in _LOSS_KEYS.values() for k in keys)))
         model = mapping.get('model', 'none')
@@ -336,11 +352,11 @@ class LossConfig:
             if key != 'model' and key not in _LOSS_KEYS[model]:
                 _fail(where, prefix + key, mapping[key], f'not a parameter of model {model!r}')
         if model == 'bernoulli' and 'p' not in mapping:
-            _fail(where, prefix + 'p', '<missing>', 'required by model bernoulli')
+            _fail(where, prefix + 'p', MISSING, 'required by model bernoulli')
         if model == 'gilbert_elliott':
             for key in ('p_good_to_bad', 'p_bad_to_good'):
                 if key not in mapping:
-                    _fail(where, prefix + key, '<missing>', 'required by model gilbert_elliott')
+                    _fail(where, prefix + key, MISSING, 'required by model gilbert_elliott')
         for key in _LOSS_KEYS[model]:
             if key in mapping:
                 kw[key] = _number(where, prefix + key, mapping[key], low=0, high=1)
@@ -405,9 +421,28 @@ class ChannelConfig:
     seed: int = 0
 
     @classmethod
-    def from_mapping(cls, mapping: Mapping, *, where: str = 'channel') -> ChannelConfig:
-        """Validate every key of ``mapping``; raise :class:`ChannelError` naming
-        ``where``, the key path and the value."""
+    def from_mapping(cls, mapping: Mapping | None, *, where: str = 'channel',
+                     source: str | None = None, ctx=None) -> ChannelConfig:
+        """Validate every key of a ``channel:`` mapping.
+
+        Parameters
+        ----------
+        mapping : mapping or None
+            None: the ideal link.
+        where : str
+            Key path of the section in messages (``channel`` -> ``channel.loss.p``).
+        source : str, optional
+            File (or ``--set``) the section came from, to start each message with.
+        ctx : optional
+            The scenario's key context (:func:`auv_sim.scenario.key_context`), which names
+            the file, base or ``--set`` of each key; replaces ``source``.
+
+        Raises
+        ------
+        ChannelError
+            Naming the origin, the key path and the value.
+        """
+        where = _Where.of(where, source, ctx)
         if mapping is None:
             mapping = {}
         _check_keys(where, '', mapping, _TOP_KEYS)

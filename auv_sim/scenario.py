@@ -693,27 +693,9 @@ def _default_channel():
     return ChannelConfig()
 
 
-#: ``where`` given to ChannelConfig.from_mapping, so that its message can be re-addressed.
-_CHANNEL_WHERE = '\x00channel'
-_CHANNEL_MSG_RE = re.compile(r"\x00channel: key '([^']*)' = (.*)$", re.DOTALL)
-
-
 def _channel(ctx: _Ctx, tree):
-    from auv_sim.channel import ChannelConfig, ChannelError
-    if tree is None:
-        return ChannelConfig()
-    if not isinstance(tree, dict):
-        ctx.fail('channel', tree, 'must be a mapping')
-    try:
-        return ChannelConfig.from_mapping(tree, where=_CHANNEL_WHERE)
-    except ChannelError as err:
-        # its message says "<where>: key 'loss.p' = 0.5: why": name the file (or --set)
-        # the key came from and the key's full path, as every other section does
-        m = _CHANNEL_MSG_RE.match(str(err))
-        if m is None:
-            raise ScenarioError(f'{ctx.origin("channel")}: channel: {err}') from err
-        key = 'channel' if m.group(1) == '<root>' else f'channel.{m.group(1)}'
-        raise ScenarioError(f'{ctx.origin(key)}: key {key!r} = {m.group(2)}') from err
+    from auv_sim.channel import ChannelConfig
+    return ChannelConfig.from_mapping(tree, ctx=ctx)
 
 
 def _default_current():

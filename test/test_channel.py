@@ -117,7 +117,7 @@ def test_defaults():
     ({'modem': 'modem_9600'}, "'modem'", "'modem_9600'"),
     ({'seed': -1}, "'seed'", '-1'),
     ({'loss': {'model': 'bernoulli', 'p': 1.5}}, "'loss.p'", '1.5'),
-    ({'loss': {'model': 'bernoulli'}}, "'loss.p'", "'<missing>'"),
+    ({'loss': {'model': 'bernoulli'}}, "'loss.p'", '<missing>'),
     ({'loss': {'model': 'bernoulli', 'p': 0.1, 'loss_bad': 1}}, "'loss.loss_bad'", '1'),
     ({'loss': {'model': 'burst'}}, "'loss.model'", "'burst'"),
     ({'encoding': {'u': {'min': -3, 'max': 3, 'resolution': 0.007}}}, "'encoding.u.min'",
@@ -128,9 +128,9 @@ def test_defaults():
 ])
 def test_bad_input_names_key_and_value(mapping, key, value):
     with pytest.raises(ChannelError) as info:
-        ChannelConfig.from_mapping({'kind': 'acoustic', **mapping}, where='s.yaml: channel')
+        ChannelConfig.from_mapping({'kind': 'acoustic', **mapping}, source='s.yaml')
     msg = str(info.value)
-    assert msg.startswith('s.yaml: channel: key ' + key), msg
+    assert msg.startswith("s.yaml: key 'channel." + key[1:]), msg
     assert f'= {value}:' in msg, msg
     assert isinstance(info.value, AuvEtcError)
 
