@@ -40,9 +40,14 @@ import dataclasses
 import hashlib
 import math
 import sys
+import threading
 from typing import Sequence
 
+# imported here, not on first use: without numba, importing this module fails, which is
+# how a caller (auv_sim.study.runner's 'auto' engine) tells that the batch is not there
+import numba
 import numpy as np
+from numba.extending import register_jitable
 
 from auv_control import kernels as ctrl_kernels
 from auv_control.controller import VehicleController
@@ -55,7 +60,8 @@ from auv_sim.record import CHANNELS
 from auv_sim.scenario import Scenario, ScenarioError
 from auv_sim.summary import FORMATION_SETTLE_TIME, event_stats
 
-__all__ = ['BatchUnsupported', 'run_batch', 'compile_batch', 'SUPPORTED_FIELDS']
+__all__ = ['BatchUnsupported', 'check_supported', 'compile_batch', 'run_batch',
+           'SUPPORTED_FIELDS']
 
 #: Scenario fields the batch models; any other field must be at its default.
 SUPPORTED_FIELDS = frozenset({
@@ -275,6 +281,7 @@ def _event(o, k, last):
 #: cache's freshness stamp.
 _COMPILED_SOURCES = (sys.modules[__name__], ctrl_kernels, guid_kernels, model, measurement)
 _COMPILED = None
+_COMPILE_LOCK = threading.Lock()
 
 
 def _sources_stamp() -> str:
@@ -285,7 +292,7 @@ def _sources_stamp() -> str:
     return h.hexdigest()
 
 
-def _cached_dispatcher(numba, py_func, **options):
+def _cached_dispatcher(py_func, **options):
     """``numba.njit(cache=True)`` whose cache is stale when any of
     :data:`_COMPILED_SOURCES` changes (numba's own stamp covers ``py_func``'s file only:
     an edited kernel would load the old machine code)."""
@@ -320,23 +327,58 @@ def compile_batch():
     (a few seconds, once per source version) out of a timed section.
     """
     global _COMPILED
-    if _COMPILED is None:
-        import numba
-        from numba.extending import register_jitable
-        for fn in (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay, ctrl_kernels.control_step,
-                   ctrl_kernels.relative_fires, ctrl_kernels.joint_fires,
-                   ctrl_kernels.periodic_fires, guid_kernels.slot_and_los,
-                   guid_kernels.virtual_structure, model.saturate, model.rk4_plant_step,
-                   measurement.roundtrip_yaw):
-            register_jitable(fn)
-        register_jitable(_event)
-        _COMPILED = _cached_dispatcher(numba, _simulate, error_model='numpy')
+    with _COMPILE_LOCK:                    # a Dask worker may run batches in threads
+        if _COMPILED is None:
+            # the plain functions become callable from compiled code (they stay plain
+            # Python functions for every other caller)
+            for fn in (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay,
+                       ctrl_kernels.control_step, ctrl_kernels.relative_fires,
+                       ctrl_kernels.joint_fires, ctrl_kernels.periodic_fires,
+                       guid_kernels.slot_and_los, guid_kernels.virtual_structure,
+                       model.saturate, model.rk4_plant_step, measurement.roundtrip_yaw,
+                       _event):
+                register_jitable(fn)
+            sim = _cached_dispatcher(_simulate, error_model='numpy')
+            # compile (or load) now, under the lock, with the types run_batch passes
+            _warm_up(sim)
+            _COMPILED = sim
     return _COMPILED
+
+
+def _outputs(n: int, V: int, N: int, keep: bool) -> tuple:
+    """The output arrays of :func:`_simulate` for n runs (initial values)."""
+    o_ev = np.zeros((n, V, 2, 4), np.int64)
+    o_ev[:, :, :, 1:] = -1                 # (count, last, min gap, max gap)
+    o_com = np.zeros((n, 5), np.int64)
+    o_com[:, 1:4] = -1
+    o_sat = np.zeros((n, V, 2), np.int64)
+    o_f = np.zeros((n, V, _NO))
+    o_f[:, :, _O_LMAX] = -np.inf
+    o_late = np.zeros(n, np.int64)
+    o_div = np.full((n, 2), -1, np.int64)
+    ev_flags = np.zeros((n, V, 2, N + 1) if keep else (0, 0, 0, 0), np.uint8)
+    bc_flags = np.zeros((n, N + 1) if keep else (0, 0), np.uint8)
+    return o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags
+
+
+def _warm_up(sim) -> None:
+    """Compile ``sim`` for the argument types :func:`run_batch` passes (no run)."""
+    sim(np.zeros((0, _NI), np.int64), np.zeros((0, _NF)), np.zeros((0, 1, 6)),
+        np.zeros((0, 1, 8)), np.zeros((1, 1, 9)), 0.0, False, *_outputs(0, 1, 0, False))
 
 
 # --------------------------------------------------------------------------- Python side
 
-def _check_supported(sc: Scenario, index: int) -> None:
+def check_supported(sc: Scenario, *, index: int = 0) -> None:
+    """Raise :class:`BatchUnsupported` when the batch cannot run ``sc`` exactly as the
+    scalar engine would (a caller may then run it with the scalar engine instead).
+
+    Parameters
+    ----------
+    sc : Scenario
+    index : int
+        Its position in the caller's list, for the message.
+    """
     where = f'scenario {index} ({sc.name!r}, {sc.source or "no file"})'
     for fld in dataclasses.fields(sc):
         if fld.name in SUPPORTED_FIELDS:
@@ -483,7 +525,7 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
         if not isinstance(sc, Scenario):
             raise ScenarioError(f'run_batch: scenario {i} is a {type(sc).__name__}, '
                                 f'not a Scenario')
-        _check_supported(sc, i)
+        check_supported(sc, index=i)
     if not scenarios:
         return []
     if not (isinstance(chunk, int) and chunk >= 1):
@@ -507,22 +549,9 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
             flts = np.stack([p[1] for p in packed])
             x0 = np.stack([p[2] for p in packed])
             guid = np.stack([p[3] for p in packed])
-            n = len(batch)
-            o_ev = np.zeros((n, V, 2, 4), np.int64)
-            o_ev[:, :, :, 1:3] = -1
-            o_ev[:, :, :, 3] = -1
-            o_com = np.zeros((n, 5), np.int64)
-            o_com[:, 1:4] = -1
-            o_sat = np.zeros((n, V, 2), np.int64)
-            o_f = np.zeros((n, V, _NO))
-            o_f[:, :, _O_LMAX] = -np.inf
-            o_late = np.zeros(n, np.int64)
-            o_div = np.full((n, 2), -1, np.int64)
-            shape = (n, V, 2, N + 1) if keep_events else (0, 0, 0, 0)
-            ev_flags = np.zeros(shape, np.uint8)
-            bc_flags = np.zeros((n, N + 1) if keep_events else (0, 0), np.uint8)
-            sim(ints, flts, x0, guid, table, settle, keep_events, o_ev, o_com, o_sat, o_f,
-                o_late, o_div, ev_flags, bc_flags)
+            outs = _outputs(len(batch), V, N, keep_events)
+            o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags = outs
+            sim(ints, flts, x0, guid, table, settle, bool(keep_events), *outs)
             for j, i in enumerate(idx):
                 results[i] = _result(scenarios[i], j, o_ev, o_com, o_sat, o_f, o_late,
                                      o_div, ev_flags if keep_events else None, bc_flags,
