@@ -55,7 +55,7 @@ from auv_sim.current import OceanCurrent, rk4_plant_step_with_current, world_vel
 from auv_sim.measurement import roundtrip_yaw
 from auv_sim.model import Plant, rk4_plant_step
 from auv_sim.record import (CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord,
-                            estimate_record_bytes, recorded_steps)
+                            estimate_record_bytes, recorded_steps, slot_from_pose)
 from auv_sim.scenario import AuvEtcError, ScenarioError, scenario_to_dict
 from auv_sim.sensors import SensorNoise
 from auv_sim.summary import StepStats
@@ -347,8 +347,10 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
         stats.add(t=np.arange(k0, k1, dtype=float) * dt,
                   tau_held={n: bo[i][:m, 2:4] for i, n in enumerate(names)},
                   tau_continuous={n: bo[i][:m, 0:2] for i, n in enumerate(names)},
-                  distance={f: np.hypot(*(bs[i][:m, :2] - bp[i][:m, :2]).T)
-                            for i, f in enumerate(followers, start=1)})
+                  # noisy sensors: to the true slot, as the record's (FollowerLink.slot)
+                  distance={f: np.hypot(*(bs[i][:m, :2] - (
+                      slot_from_pose(bs[0][:m], scenario.followers[i - 1].offset) if noisy
+                      else bp[i][:m, :2])).T) for i, f in enumerate(followers, start=1)})
         first = -k0 % every
         rows = list(range(first, m, every))
         if last < k1 and last % every:
@@ -558,11 +560,18 @@ def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
             events=events,
             actuator_trigger=trig.is_event_triggered)
     formation_record = None
+
+    def slot_of(j):
+        # noisy sensors: the true slot (the guidance's own is the follower's reference)
+        if scenario.sensor_noise.enabled:
+            return slot_from_pose(arr_state[0], scenario.followers[j].offset)
+        return np.ascontiguousarray(arr_pose[j + 1][:, 0:2])
+
     if formation:
         bsteps = upto(broadcaster.trigger.event_steps(0))
         channel_counts = None
         if channel is None:
-            links = {f: FollowerLink(slot=np.ascontiguousarray(arr_pose[j + 1][:, 0:2]),
+            links = {f: FollowerLink(slot=slot_of(j),
                                      leader_velocity_used=arr_used.copy(),
                                      received_steps=upto(np.asarray(received, dtype=int)))
                      for j, f in enumerate(followers)}
@@ -577,7 +586,7 @@ def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
                 values = np.array([(0.0, 0.0, 0.0)] + [c[1] for c in held_changes[f]],
                                   dtype=float)
                 used = values[np.searchsorted(ch_steps, row_steps, side='right')]
-                links[f] = FollowerLink(slot=np.ascontiguousarray(arr_pose[j + 1][:, 0:2]),
+                links[f] = FollowerLink(slot=slot_of(j),
                                         leader_velocity_used=used,
                                         received_steps=np.ascontiguousarray(dl[:, 1]),
                                         delivery_steps=np.ascontiguousarray(dl[:, 0]))

@@ -64,6 +64,9 @@ class FollowerLink:
     ----------
     slot : ndarray, shape (N+1, 2)
         Desired follower position (112) at t_k (m): leader position plus the rotated offset.
+        With noisy sensors (``sensor_noise:``) the true slot, from the leader's true pose
+        (:func:`slot_from_pose`), so that the formation error is the vehicles' own; the
+        guidance's slot, from its noisy sonar, is then the follower's ``reference[:, :2]``.
     leader_velocity_used : ndarray, shape (N+1, 3)
         (u_l_hat, v_l_hat, r_l_hat) the guidance used at step k.
     received_steps : ndarray of int, shape (M,)
@@ -138,6 +141,26 @@ class RunRecord:
     def row_steps(self) -> np.ndarray:
         """Step index k of every row of the time series, shape (rows,), int64."""
         return recorded_steps(self.steps, self.record_every)
+
+
+def slot_from_pose(pose, offset) -> np.ndarray:
+    """The slot (112) of a follower behind leader poses: ``(x, y) + R(psi) (L_x, L_y)``.
+
+    Parameters
+    ----------
+    pose : array_like, shape (n, >= 3)
+        Leader rows (x m, y m, psi rad, ...).
+    offset : (L_x, L_y)
+        The follower's offset in the leader frame, m.
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+    """
+    pose = np.asarray(pose, dtype=float)
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    lx, ly = offset
+    return np.column_stack([pose[:, 0] + c * lx - s * ly, pose[:, 1] + s * lx + c * ly])
 
 
 def recorded_steps(n_steps: int, record_every: int) -> np.ndarray:

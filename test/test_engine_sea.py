@@ -13,8 +13,10 @@ from auv_sim.current import OceanCurrent, rk4_plant_step_with_current, world_vel
 from auv_sim.engine import run_scenario
 from auv_sim.measurement import roundtrip_yaw
 from auv_sim.model import rk4_plant_step, saturate
+from auv_sim.record import slot_from_pose
 from auv_sim.scenario import load_scenario
 from auv_sim.sensors import SensorNoise
+from auv_sim.summary import summarize
 
 ROOT = Path(__file__).resolve().parents[1]
 EXE = Path(sys.executable).parent / 'auv-etc'
@@ -195,11 +197,17 @@ def test_sonar_noise_and_dropout_hold_the_last_measured_pose(follower, index):
     assert record.meta['sonar_dropouts'][follower] == sonar.sonar_dropouts == (~fresh).sum()
     assert 0.2 * 1000 < sonar.sonar_dropouts < 0.4 * 1000         # p = 0.3 of 1000 steps
     offset = scenario.followers[index - 1].offset
-    slot = record.formation.followers[follower].slot
+    # the guidance's slot (its reference) is the one of the held, measured pose
+    slot = record.vehicles[follower].reference[:, :2]
     np.testing.assert_allclose(slot, _slots(held, offset), rtol=0, atol=1e-12)
     # held: the slot does not move at a dropped step (the leader does)
     dropped = np.flatnonzero(~fresh)
     np.testing.assert_array_equal(slot[dropped], slot[dropped - 1])
+    # the record's slot is the true one, from the leader's true pose
+    true = record.formation.followers[follower].slot
+    np.testing.assert_allclose(true, _slots(record.vehicles['leader'].state[:, :3], offset),
+                               rtol=0, atol=1e-12)
+    assert np.abs(true - slot).max() > 0.5                       # sonar sigma 0.5 m
 
 
 def test_dropout_of_every_sample_holds_the_first():
@@ -208,10 +216,28 @@ def test_dropout_of_every_sample_holds_the_first():
     assert record.meta['sonar_dropouts'] == {'follower_1': 500, 'follower_2': 500}
     lead0 = record.vehicles['leader'].state[0, :3].copy()
     lead0[2] = roundtrip_yaw(lead0[2])
-    for f, link in record.formation.followers.items():
+    for f in record.formation.followers:
         offset = scenario.followers[int(f[-1]) - 1].offset
-        np.testing.assert_allclose(link.slot, np.tile(_slots(lead0[None], offset), (501, 1)),
+        np.testing.assert_allclose(record.vehicles[f].reference[:, :2],
+                                   np.tile(_slots(lead0[None], offset), (501, 1)),
                                    rtol=0, atol=1e-12)
+
+
+def test_formation_error_under_noise_is_to_the_true_slot_decimated_or_not():
+    over = ['duration=160', ODOMETRY, SONAR]
+    full = run_scenario(load_scenario('formation_etc', over))
+    every = run_scenario(load_scenario('formation_etc', over + ['record_every=9']))
+    sf, se = summarize(full)['formation'], summarize(every)['formation']
+    for f, link in full.formation.followers.items():
+        offset = load_scenario('formation_etc').followers[int(f[-1]) - 1].offset
+        np.testing.assert_array_equal(link.slot,
+                                      slot_from_pose(full.vehicles['leader'].state, offset))
+        dist = np.hypot(*(full.vehicles[f].state[:, :2] - link.slot).T)
+        assert sf[f]['mean_error_m_after_150s'] == pytest.approx(dist[15000:].mean(),
+                                                                 rel=1e-12)
+        # the decimated run's statistics over every step are the same numbers
+        for key in ('mean_error_m_after_150s', 'max_error_m_after_150s', 'final_error_m'):
+            assert se[f][key] == pytest.approx(sf[f][key], rel=1e-12), key
 
 
 @pytest.mark.parametrize('override,key,value', [

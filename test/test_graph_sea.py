@@ -57,7 +57,9 @@ def test_graph_equals_engine_in_a_current_with_mismatch_and_noise(tmp_path):
     for f, link in ef.followers.items():
         np.testing.assert_array_equal(gf.followers[f].leader_velocity_used,
                                       link.leader_velocity_used)
-        np.testing.assert_array_equal(gf.followers[f].slot, link.slot)
+        # the true slot, from the leader's psi (through the quaternion in the bag)
+        np.testing.assert_allclose(gf.followers[f].slot, link.slot, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(graph.vehicles[f].reference, engine.vehicles[f].reference)
         np.testing.assert_array_equal(gf.followers[f].delivery_steps, link.delivery_steps)
         np.testing.assert_array_equal(gf.followers[f].received_steps, link.received_steps)
     assert gf.channel == ef.channel and ef.channel['delivered']['follower_1'] > 5

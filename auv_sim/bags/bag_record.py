@@ -34,7 +34,8 @@ import numpy as np
 from auv_sim.bags import cdr
 
 from auv_sim import graph_plan
-from auv_sim.record import CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord
+from auv_sim.record import (CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord,
+                            slot_from_pose)
 from auv_sim.scenario import AuvEtcError
 
 SCENARIO_FILE = 'scenario.json'
@@ -324,6 +325,9 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
                 g = graph_plan.plan_node_name('guidance', f.name)
                 gst, last = _status_rows(msgs, path, graph_plan.status_topic(g), n_rows, g)
                 gs = np.array(gst, dtype=float)
+                # noisy sensors: the true slot, from the leader's true state (as the engine)
+                slot = (slot_from_pose(vehicles[scenario.leader.name].state, f.offset)
+                        if scenario.sensor_noise.enabled else gs[:, 5:7])
                 got = int(last[1])
                 received[f.name] = got
                 if sea:
@@ -333,12 +337,12 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
                     samples = np.asarray([(r[0] + dt_ns // 2) // dt_ns for _, r in
                                           msgs.get(topic, ())], dtype=int)[:got]
                     followers[f.name] = FollowerLink(
-                        slot=gs[:, 5:7], leader_velocity_used=gs[:, 2:5],
+                        slot=slot, leader_velocity_used=gs[:, 2:5],
                         received_steps=samples,
                         delivery_steps=np.searchsorted(count, np.arange(1, got + 1)))
                     continue
                 followers[f.name] = FollowerLink(
-                    slot=gs[:, 5:7], leader_velocity_used=gs[:, 2:5],
+                    slot=slot, leader_velocity_used=gs[:, 2:5],
                     received_steps=np.asarray([s for s in steps[:got] if s < n], dtype=int))
             topic_bytes = bag.topic_bytes().get(lv)
             channel = _channel_counts(scenario, clast, layout) if sea else None
