@@ -87,7 +87,26 @@ def test_auto_engine_is_the_batched_one_when_installed():
         has = callable(getattr(batch, 'run_batch', None))
     except ImportError:
         has = False
-    assert engine_ref('auto') == (ENGINES['batch'] if has else ENGINES['scalar'])
+    assert engine_ref('auto') == (ENGINES['auto'] if has else ENGINES['scalar'])
+
+
+def test_auto_engine_runs_what_the_batch_cannot_on_the_scalar_engine():
+    pytest.importorskip('auv_sim.batch')
+    base = BaseTree.of(study_from_args(scenario='formation_etc', sets=SETS))
+    tasks = [_task(0, ['communication_trigger.A.0=0.02']),
+             _task(1, ['channel.kind=acoustic']),           # the batch does not model it
+             _task(2, ['dt=2', 'duration=10'])]
+    auto = run_tasks(base, tasks, ENGINES['auto'])
+    scalar = run_tasks(base, tasks, ENGINES['scalar'])
+    assert [r['error_type'] for r in auto] == [None, None, 'Diverged']
+    assert auto[1] == scalar[1]                   # the acoustic run: the scalar engine's row
+    assert auto[1]['communication.channel.kind'] == 'acoustic'
+    assert set(auto[0]) == set(scalar[0])
+    for key, value in scalar[0].items():       # the batch: the same counts, means to 1e-13
+        if isinstance(value, float):
+            assert auto[0][key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
+        else:
+            assert auto[0][key] == value, key
 
 
 def test_same_table_in_process_on_two_processes_and_on_a_two_worker_dask_cluster(tmp_path):

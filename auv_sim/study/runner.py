@@ -8,9 +8,10 @@ An engine is a function ``run_batch(scenarios) -> list[dict]``: for each
 run that failed. An engine may also raise for the whole batch: the batch is then rerun one
 scenario at a time, so the failure becomes the row of the scenario that caused it. It is
 named by ``'module:function'`` (importable on every worker) or by a name of
-:data:`ENGINES`; ``'auto'`` takes the batched engine (:mod:`auv_sim.batch`, ``run_batch``)
-when it is installed, else the scalar one. ``run_batch.batch_size`` (optional) is the
-batch size the engine wants.
+:data:`ENGINES`; ``'auto'`` (:func:`run_auto`) takes the batched engine
+(:mod:`auv_sim.batch`, ``run_batch``) when it is installed, for the scenarios it models,
+and the scalar one for the rest (and everything when it is not installed).
+``run_batch.batch_size`` (optional) is the batch size the engine wants.
 
 Only the rows (flat dicts of numbers and strings, :func:`flatten`) leave a worker: no time
 series is kept beyond the run that made it.
@@ -38,6 +39,7 @@ from auv_sim.study.spec import DESIGN_POINT, BaseTree
 ENGINES = {
     'scalar': 'auv_sim.study.runner:run_scalar',
     'batch': 'auv_sim.batch:run_batch',
+    'auto': 'auv_sim.study.runner:run_auto',
 }
 #: Batch size of an engine that does not say (``run_batch.batch_size``).
 DEFAULT_BATCH = 64
@@ -84,6 +86,26 @@ def run_scalar(scenarios) -> list[dict]:
 run_scalar.batch_size = 16
 
 
+def run_auto(scenarios) -> list[dict]:
+    """The batched engine for the scenarios it models (``auv_sim.batch.check_supported``),
+    the scalar one for the others (a current, sensor noise, an acoustic channel), in order.
+    """
+    from auv_sim import batch
+
+    out: list = [None] * len(scenarios)
+    fast, slow = [], []
+    for i, scenario in enumerate(scenarios):
+        try:
+            batch.check_supported(scenario, index=i)
+            fast.append(i)
+        except batch.BatchUnsupported:
+            slow.append(i)
+    for engine, index in ((batch.run_batch, fast), (run_scalar, slow)):
+        for i, result in zip(index, _call_engine(engine, [scenarios[i] for i in index])):
+            out[i] = result
+    return out
+
+
 def error_result(err: BaseException) -> dict:
     return {'error': {'type': type(err).__name__, 'message': str(err)}}
 
@@ -109,7 +131,7 @@ def engine_ref(name: str) -> str:
     if name == 'auto':
         try:
             _import_engine(ENGINES['batch'])
-            return ENGINES['batch']
+            return ENGINES['auto']
         except EngineError:
             return ENGINES['scalar']
     ref = ENGINES.get(name, name)
@@ -118,7 +140,10 @@ def engine_ref(name: str) -> str:
 
 
 def engine_batch_size(ref: str) -> int:
-    size = getattr(_import_engine(ref), 'batch_size', DEFAULT_BATCH)
+    fn = _import_engine(ref)
+    if fn is run_auto:
+        fn = _import_engine(ENGINES['batch'])
+    size = getattr(fn, 'batch_size', DEFAULT_BATCH)
     return max(1, int(size))
 
 
