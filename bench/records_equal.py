@@ -1,0 +1,91 @@
+"""Are the scalar engine's records of two commits identical to the last bit?
+
+Usage: ``python bench/records_equal.py REV_A [REV_B] [--duration S]`` (REV_B: the work
+tree's HEAD). Each revision is cloned into a temporary directory and runs every preset
+with an ideal channel, plus trigger variants (relative actuator trigger in a formation,
+min intervals, periodic triggers, other thresholds), for S seconds (default 20) with
+``auv_sim.engine.run_scenario``; then every array of the records (states, references,
+errors, commands, event steps, broadcasts, slots, leader velocity used) is compared byte
+for byte. Exit 0 when all are equal, 1 otherwise (the differing arrays are listed).
+
+This is how a refactoring of the equations (issue 11: one copy in auv_control.kernels and
+auv_formation.kernels) is shown not to change a single output.
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+SNAPSHOT = r'''
+import sys, numpy as np
+from auv_sim.engine import run_scenario
+from auv_sim.scenario import load_scenario, preset_names
+duration = sys.argv[2]
+cases = [(p, []) for p in preset_names()
+         if getattr(load_scenario(p), 'channel', None) is None
+         or load_scenario(p).channel.kind == 'ideal'] + [
+    ('formation_etc', ['actuator_trigger.kind=relative']),
+    ('formation_etc', ['actuator_trigger.kind=relative', 'actuator_trigger.min_interval=0.05',
+                       'communication_trigger.min_interval=0.1']),
+    ('formation', ['actuator_trigger.kind=periodic', 'communication_trigger.kind=periodic',
+                   'communication_trigger.period=0.5']),
+    ('track_etc', ['actuator_trigger.C=[0.05,0.2]', 'actuator_trigger.D=[0.01,0.001]']),
+]
+out = {}
+for p, ov in cases:
+    tag = p + ' ' + ' '.join(ov)
+    rec = run_scenario(load_scenario(p, ov + ['duration=' + duration]))
+    for n, v in rec.vehicles.items():
+        for f in ('state', 'reference', 'error', 'tau_continuous', 'tau_held'):
+            out[f'{tag}/{n}/{f}'] = getattr(v, f)
+        for ch, e in v.events.items():
+            out[f'{tag}/{n}/events/{ch}'] = e
+    if rec.formation is not None:
+        out[f'{tag}/broadcast_steps'] = rec.formation.broadcast_steps
+        out[f'{tag}/broadcast_values'] = rec.formation.broadcast_values
+        for f, link in rec.formation.followers.items():
+            out[f'{tag}/{f}/leader_velocity_used'] = link.leader_velocity_used
+            out[f'{tag}/{f}/slot'] = link.slot
+np.savez(sys.argv[1], **out)
+'''
+
+
+def snapshot(rev: str, tmp: Path, duration: str) -> Path:
+    src = tmp / rev.replace('/', '_')
+    subprocess.run(['git', 'clone', '--quiet', str(ROOT), str(src)], check=True)
+    subprocess.run(['git', '-C', str(src), 'checkout', '--quiet', rev], check=True)
+    out = tmp / f'{src.name}.npz'
+    subprocess.run([sys.executable, '-c', SNAPSHOT, str(out), duration], cwd=src,
+                   env={'PYTHONPATH': str(src), 'PATH': '/usr/bin:/bin'}, check=True)
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('rev_a')
+    ap.add_argument('rev_b', nargs='?', default='HEAD')
+    ap.add_argument('--duration', default='20')
+    args = ap.parse_args()
+    import numpy as np
+
+    with tempfile.TemporaryDirectory() as tmp:
+        a = np.load(snapshot(args.rev_a, Path(tmp), args.duration))
+        b = np.load(snapshot(args.rev_b, Path(tmp), args.duration))
+        keys = sorted(set(a.files) | set(b.files))
+        differ = [k for k in keys if k not in a.files or k not in b.files
+                  or a[k].shape != b[k].shape or a[k].tobytes() != b[k].tobytes()]
+        values = sum(a[k].size for k in a.files)
+    print(f'{args.rev_a} vs {args.rev_b}: {len(keys)} arrays, {values} values, '
+          f'{len(differ)} differ')
+    for k in differ:
+        print('  differs:', k)
+    return 1 if differ else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
