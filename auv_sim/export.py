@@ -13,14 +13,16 @@ Two formats, chosen by the file suffix:
     ``duration`` (0-d arrays), ``scenario`` (0-d string array); ``k`` (rows,) the step of
     every row and ``record_every`` (0-d): a run decimated with ``--record-every n`` keeps
     the rows of steps 0, n, 2n, ... and N, while the event step arrays stay complete (those
-    of a channel without trigger, an event at every step, are kept at the rows' steps).
+    of a channel without trigger, an event at every step, are kept at the rows' steps);
+    with an ocean current (``current:``), ``current`` (rows, 2: its world velocity c_x,
+    c_y in m/s over [t_k, t_{k+1})).
 ``.csv``
     One row per step k, a header line naming every column: ``k, t``, then per vehicle
     ``<name>.x, .y, .psi, .u, .v, .r, .x_d, .y_d, .psi_d, .x_e, .y_e, .psi_e,
     .tau1_continuous, .tau2_continuous, .tau1_held, .tau2_held, .tau_u_event,
     .tau_r_event`` (events 0/1: an event since the previous row); formations add
     ``leader.broadcast`` (0/1) and per follower ``.slot_x, .slot_y, .u_l_used, .v_l_used,
-    .r_l_used``.
+    .r_l_used``; an ocean current adds ``current.c_x, current.c_y`` (m/s).
 """
 from __future__ import annotations
 
@@ -91,6 +93,8 @@ def save_npz(record: RunRecord, path: Path, summary: dict | None = None) -> Path
             arrays[f'{name}.slot'] = np.asarray(link.slot)
             arrays[f'{name}.leader_velocity_used'] = np.asarray(link.leader_velocity_used)
             arrays[f'{name}.received_steps'] = np.asarray(link.received_steps, dtype=np.int64)
+    if record.current is not None:
+        arrays['current'] = np.asarray(record.current, dtype=float)
     with open(path, 'wb') as fh:
         np.savez_compressed(fh, **arrays)
     return path
@@ -127,6 +131,10 @@ def save_csv(record: RunRecord, path: Path) -> Path:
             for i, label in enumerate(('u_l_used', 'v_l_used', 'r_l_used')):
                 names.append(f'{name}.{label}')
                 cols.append(np.asarray(link.leader_velocity_used, dtype=float)[:, i])
+    if record.current is not None:
+        for i, label in enumerate(('c_x', 'c_y')):
+            names.append(f'current.{label}')
+            cols.append(np.asarray(record.current, dtype=float)[:, i])
     table = np.column_stack(cols)
     fmt = ['%d', '%.10g'] + ['%.17g'] * (len(names) - 2)
     for i, label in enumerate(names):

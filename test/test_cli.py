@@ -67,6 +67,26 @@ def test_sim_csv(tmp_path):
     assert float(rows[1][2]) == 15.0 and rows[1][rows[0].index('auv.tau_u_event')] == '1'
 
 
+def test_sim_out_holds_the_current(tmp_path):
+    from auv_sim.current import world_velocity
+
+    cur = 'current={kind: constant, speed: 0.2, direction: 0.5}'
+    for suffix in ('npz', 'csv'):
+        out = tmp_path / f'run.{suffix}'
+        p = run('sim', 'track', '--set', 'duration=0.3', '--set', cur, '--out', str(out))
+        assert p.returncode == 0, p.stderr
+        if suffix == 'npz':
+            got = np.load(out)['current']
+        else:
+            rows = list(csv.reader(out.open()))
+            i = rows[0].index('current.c_x')
+            assert rows[0][i + 1] == 'current.c_y'
+            got = np.array([[float(r[i]), float(r[i + 1])] for r in rows[1:]])
+        np.testing.assert_array_equal(got, np.tile(world_velocity(0.2, 0.5), (31, 1)))
+    p = run('sim', 'track', '--set', 'duration=0.3', '--out', str(tmp_path / 'calm.npz'))
+    assert 'current' not in np.load(tmp_path / 'calm.npz').files
+
+
 @pytest.mark.parametrize('args, needle', [
     (('sim', 'track', '--set', 'dt=-0.01'), "key 'dt' = -0.01: must be > 0"),
     (('sim', 'formation_etc', '--set', 'vehicles.follower_1.offset=[1]'),
