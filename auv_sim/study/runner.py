@@ -346,9 +346,17 @@ class DaskPool:
             self._cluster.close()
 
 
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def make_executor(*, workers: int | None = None, dask: str | None = None):
     """The executor for ``--workers`` / ``--dask`` (``workers`` default: all cores)."""
-    n = workers or os.cpu_count() or 1
+    n = workers or available_cores()
     if dask:
         return DaskPool(dask, workers=n)
     if n == 1:
