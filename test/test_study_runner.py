@@ -109,21 +109,25 @@ def test_auto_engine_runs_what_the_batch_cannot_on_the_scalar_engine():
             assert auto[0][key] == value, key
 
 
-def test_same_table_in_process_on_two_processes_and_on_a_two_worker_dask_cluster(tmp_path):
+def test_same_table_in_process_on_two_processes_and_on_two_worker_dask_clusters(tmp_path):
     study = study_from_args(scenario='formation_etc', sets=SETS + ['duration=10'],
                             grid=['communication_trigger.A.0=0.005,0.02', 'dt=0.01,2'],
                             random=['vehicles.follower_1.initial_state.0=5:15'], samples=3,
                             seed=1, baseline='periodic')
+    from distributed import LocalCluster
+
     tables = {}
-    for name, kw in (('one', dict(workers=1)), ('two', dict(workers=2)),
-                     ('dask', dict(workers=2, dask='local'))):
-        result = run_study(prepare(study, tmp_path / name), engine='scalar', quiet=True,
-                           batch_size=3, **kw)
-        assert result['runs'] == 13 + 7        # 12 points + design; baselines of 7 that ran
-        assert result['failed'] == {'Diverged': 6}
-        tables[name] = read_table(tmp_path / name)
-    pd.testing.assert_frame_equal(tables['one'], tables['two'])
-    pd.testing.assert_frame_equal(tables['one'], tables['dask'])
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=':0') as cluster:
+        for name, kw in (('one', dict(workers=1)), ('two', dict(workers=2)),
+                         ('dask', dict(workers=2, dask='local')),
+                         ('address', dict(dask=cluster.scheduler_address))):
+            result = run_study(prepare(study, tmp_path / name), engine='scalar', quiet=True,
+                               batch_size=3, **kw)
+            assert result['runs'] == 13 + 7    # 12 points + design; baselines of 7 that ran
+            assert result['failed'] == {'Diverged': 6}
+            tables[name] = read_table(tmp_path / name)
+    for name in ('two', 'dask', 'address'):
+        pd.testing.assert_frame_equal(tables['one'], tables[name])
     t = tables['one']
     assert list(t['point']) == [-1, -1] + [p for i in range(12)
                                            for p in ([i, i] if i % 6 < 3 else [i])]

@@ -319,7 +319,8 @@ class DaskPool:
         self._cluster = None
         if address == 'local':
             self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                         processes=processes, dashboard_address=None)
+                                         processes=processes, dashboard_address=':0')
+            # ':0': any free port (None still takes 8787, and warns when it is taken)
             self._client = Client(self._cluster)
         else:
             self._client = Client(address)
