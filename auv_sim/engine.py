@@ -50,7 +50,7 @@ import numpy as np
 from auv_control.controller import VehicleController
 from auv_formation.broadcaster import LeaderBroadcaster
 from auv_formation.guidance import FollowerGuidance
-from auv_sim.channel import AcousticLink
+from auv_sim.channel import AcousticLink, channel_record
 from auv_sim.current import OceanCurrent, rk4_plant_step_with_current, world_velocity
 from auv_sim.measurement import roundtrip_yaw
 from auv_sim.model import Plant, rk4_plant_step
@@ -590,7 +590,7 @@ def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
                                         leader_velocity_used=used,
                                         received_steps=np.ascontiguousarray(dl[:, 1]),
                                         delivery_steps=np.ascontiguousarray(dl[:, 0]))
-            channel_counts = channel_record(link, k_end * dt)
+            channel_counts = channel_record(link.config, link.counters(k_end * dt))
         formation_record = FormationRecord(
             channel=channel_counts,
             broadcast_steps=bsteps,
@@ -615,22 +615,6 @@ def _record(scenario, controllers, broadcaster, followers, k_end, every, stats,
     return RunRecord(scenario=scenario.name, dt=dt, duration=k_end * dt if k_end < N
                      else scenario.duration, vehicles=vehicles, formation=formation_record,
                      meta=meta, record_every=every, step_stats=stats, current=current_arr)
-
-
-def channel_record(link: AcousticLink, t: float) -> dict:
-    """The counters of ``link`` as of time ``t`` (s), plus its configuration figures, as
-    plain types (``FormationRecord.channel``)."""
-    c = link.counters(t)
-    cfg = link.config
-    return {'kind': cfg.kind, 'modem': cfg.modem, 'bit_rate': float(cfg.bit_rate),
-            'frame_bytes': int(cfg.frame_bytes), 'air_time': float(cfg.air_time),
-            'message_bytes': int(cfg.payload_bytes), 'loss_model': cfg.loss.model,
-            'seed': int(cfg.seed), 'offered': c.offered, 'sent': c.sent,
-            'superseded': c.superseded, 'queued': c.queued,
-            'delivered': dict(c.delivered), 'lost': dict(c.lost),
-            'lost_range': dict(c.lost_range), 'in_flight': dict(c.in_flight),
-            'payload_bytes': int(c.payload_bytes), 'air_time_bytes': int(c.air_time_bytes),
-            'busy_time': float(c.busy_time)}
 
 
 def _fill(out: np.ndarray, rows, r0: int, m: int, width: int) -> None:
