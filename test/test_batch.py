@@ -212,3 +212,16 @@ def test_full_length_formation_etc_with_both_triggers():
     r = run_batch([sc], keep_events=True, final_states=True)[0]
     assert _compare(sc, r) == 0.0
     assert r['formation']['follower_2']['mean_error_m_after_150s'] < 1.0
+
+
+def test_nodes_and_scalar_engine_never_import_numba():
+    # each graph node is its own process: none may pay numba's import or a JIT compile
+    import subprocess
+    import sys
+
+    code = ('import sys, auv_control.controller_node, auv_formation.guidance_node, '
+            'auv_formation.broadcaster_node, auv_sim.graph.plant_node, auv_sim.engine; '
+            'print(sorted(m for m in sys.modules if m.split(".")[0] in ("numba", "llvmlite")))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == '[]'
