@@ -29,6 +29,11 @@ of a kernel recompiles instead of running stale code. First use in a fresh tree 
 for a few seconds; later processes load the cache. The ROS nodes never import this
 module (they run the kernels as Python).
 
+Speed (``bench/bench_batch.py``): about 23 ms of one core a formation_etc-sized run
+(3 vehicles, 40 000 steps, both triggers), some 40 times the scalar engine; the loop is
+bound by the libm calls (sin, cos, tanh, atan, atan2: ~66 a step) that bit-exactness
+forbids to vectorize or share.
+
 Not modelled yet (:class:`BatchUnsupported`, raised before anything runs): an ocean
 current, sensor noise, a non-ideal (acoustic) channel, or any scenario field the batch
 does not know that is not at its default. ``plant_model`` (a plant that differs from the
