@@ -53,7 +53,7 @@ from auv_formation.guidance import FollowerGuidance
 from auv_sim.channel import AcousticLink, channel_record
 from auv_sim.current import OceanCurrent, rk4_plant_step_with_current, world_velocity
 from auv_sim.measurement import roundtrip_yaw
-from auv_sim.model import Plant, rk4_plant_step
+from auv_sim.model import Plant, rk4_plant_step, saturate
 from auv_sim.record import (CHANNELS, FollowerLink, FormationRecord, RunRecord, VehicleRecord,
                             estimate_record_bytes, recorded_steps, slot_from_pose)
 from auv_sim.scenario import AuvEtcError, ScenarioError, scenario_to_dict
@@ -245,6 +245,7 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     t1m, t2m = p.tau1_max, p.tau2_max
     pdt = plant.dt
     rk4 = rk4_plant_step
+    sat = saturate
     states = [plant.states[n] for n in names]
     rt = roundtrip_yaw
     leader_at = controllers[0].reference.at_raw
@@ -448,17 +449,13 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                     if ocean is None:
                         for i in vrange:
                             o = rec_out[i][j]
-                            t1, t2 = o[2], o[3]
-                            t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
-                            t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+                            t1, t2 = sat(o[2], t1m), sat(o[3], t2m)
                             states[i] = rk4(states[i], t1, t2, pdt, a_, b_, c_, d_, kappa_)
                     else:
                         V_c, beta_c = cur
                         for i in vrange:
                             o = rec_out[i][j]
-                            t1, t2 = o[2], o[3]
-                            t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
-                            t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+                            t1, t2 = sat(o[2], t1m), sat(o[3], t2m)
                             states[i] = rk4c(states[i], t1, t2, pdt, a_, b_, c_, d_, kappa_,
                                              V_c, beta_c)
                     if progress is not None and k % PROGRESS_EVERY == 0:

@@ -379,15 +379,13 @@ class Plant:
             V_c, beta_c = current
             for name in self._names:
                 t1, t2 = tau_hat[name]
-                t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
-                t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+                t1, t2 = saturate(t1, t1m), saturate(t2, t2m)
                 states[name] = rk4_plant_step_with_current(states[name], t1, t2, dt, a, b, c,
                                                            d, kappa, V_c, beta_c)
             self.k += 1
             return
         for name in self._names:
             t1, t2 = tau_hat[name]
-            t1 = t1m if t1 > t1m else (-t1m if t1 < -t1m else t1)
-            t2 = t2m if t2 > t2m else (-t2m if t2 < -t2m else t2)
+            t1, t2 = saturate(t1, t1m), saturate(t2, t2m)
             states[name] = step(states[name], t1, t2, dt, a, b, c, d, kappa)
         self.k += 1
