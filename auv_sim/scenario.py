@@ -1001,13 +1001,55 @@ def _merged_tree(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
     path = resolve_preset(name_or_path)
     source = str(path)
     tree, origins = _merge_layers(_layers(path))
+    _override(tree, origins, source, overrides, '--set')
+    return tree, source, origins
+
+
+def _override(tree: dict, origins: dict, source: str, overrides, label: str) -> None:
     for item in overrides:
         try:
             key, value = apply_override(tree, item)
         except ScenarioError as err:
-            raise ScenarioError(f'{source}: {err}') from err
-        _set_origin(origins, key, value, f'{source} (--set {item})')
-    return tree, source, origins
+            raise ScenarioError(f'{source}: {err}' if label == '--set' else
+                                f'{source}: {label}: {err}') from err
+        _set_origin(origins, key, value, f'{source} ({label} {item})')
+
+
+@dataclass(frozen=True)
+class MergedTree:
+    """A scenario file merged over its bases, not validated yet, with the origin of every
+    key: what many scenarios that differ in a few keys start from (a sweep's points). It is
+    plain data, so it can be shipped to another process or machine, which then needs
+    neither the files nor to read them again."""
+
+    tree: dict
+    source: str
+    origins: dict
+
+    @classmethod
+    def load(cls, name_or_path: str, overrides=()) -> 'MergedTree':
+        """Merge a preset or file over its bases, with ``--set`` overrides applied.
+
+        Raises
+        ------
+        ScenarioError
+            As :func:`load_scenario` does, before validation.
+        """
+        return cls(*_merged_tree(name_or_path, overrides))
+
+    def scenario(self, overrides=(), *, label: str = '--set') -> Scenario:
+        """The validated scenario with ``overrides`` (``key=value``) applied; errors name
+        ``label`` and the override a bad value came from."""
+        tree = copy.deepcopy(self.tree)
+        origins = dict(self.origins)
+        _override(tree, origins, self.source, overrides, label)
+        return scenario_from_dict(tree, source=self.source, _origins=origins)
+
+
+def load_yaml(text: str):
+    """YAML as scenario files are read (safe loader; duplicate keys refused, YAML 1.2
+    floats such as ``1e-3``)."""
+    return _yaml_load(text)
 
 
 # --------------------------------------------------------------------------- public API

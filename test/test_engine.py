@@ -324,7 +324,7 @@ def test_diverged_run_names_the_first_non_finite_step(overrides, expected_step):
     err = info.value
     assert (err.vehicle, err.step) == ('auv', step)
     assert err.time == pytest.approx(step * sc.dt)
-    assert f"vehicle 'auv'" in str(err) and f'at step {step} ' in str(err)
+    assert "vehicle 'auv'" in str(err) and f'at step {step} ' in str(err)
     rec = err.record.vehicles['auv']
     # what was computed so far: the finite rows, as stepped by hand
     np.testing.assert_array_equal(rec.state, np.array(states)[:len(rec.state)])

@@ -16,7 +16,7 @@ import pytest
 import bagfactory as bf
 from auv_sim.bags.bag import open_bag
 from auv_sim.graph.ros_env import lease_domain
-from rosproc import REPO, wait_for
+from rosproc import REPO
 
 AUV_ETC = str(Path(sys.executable).with_name('auv-etc'))
 

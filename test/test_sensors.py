@@ -63,6 +63,7 @@ def test_odometry_and_sonar_exact_numbers_and_draw_order_one_generator():
     cfg = SensorNoiseConfig(ODO, SON, 0.25, 0)
     sensors = SensorNoise(cfg, np.random.default_rng(5))
     twin = np.random.default_rng(5)
+    held = None
     for _ in range(20):
         eta, nu = sensors.odometry(ETA, NU)
         w = twin.standard_normal(6)

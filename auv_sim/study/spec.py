@@ -37,7 +37,6 @@ YAML study file (what ``study.yaml`` beside a table holds; ``auv-etc sweep --stu
 """
 from __future__ import annotations
 
-import copy
 import itertools
 import json
 import math
@@ -47,8 +46,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from auv_sim.scenario import (AuvEtcError, ScenarioError, _merged_tree, _set_origin,
-                              _yaml_load, apply_override, scenario_from_dict)
+from auv_sim.scenario import AuvEtcError, MergedTree, load_yaml
 
 
 class StudyError(AuvEtcError):
@@ -180,7 +178,7 @@ def override_text(key: str, value) -> str:
 
 def _yaml_value(text: str, what: str):
     try:
-        return _yaml_load(text)
+        return load_yaml(text)
     except yaml.YAMLError as err:
         raise StudyError(f'{what}: {text!r} is not valid YAML') from err
 
@@ -334,7 +332,7 @@ def load_study(path) -> Study:
     """Read a YAML study file; a relative ``scenario`` path is relative to its folder."""
     path = Path(path)
     try:
-        tree = _yaml_load(path.read_text(encoding='utf-8'))
+        tree = load_yaml(path.read_text(encoding='utf-8'))
     except OSError as err:
         raise StudyError(f'{path}: cannot read study file: {err}') from err
     except yaml.YAMLError as err:
@@ -391,19 +389,14 @@ def design_point() -> Point:
 # ----------------------------------------------------------------------------- scenarios
 
 @dataclass(frozen=True)
-class BaseTree:
+class BaseTree(MergedTree):
     """The study's scenario merged over its bases with the study's ``set`` applied, not
     validated: what every point starts from (shipped to workers, so a remote worker needs
     neither the scenario file nor to re-read it)."""
 
-    tree: dict
-    source: str
-    origins: dict
-
     @classmethod
     def of(cls, study: Study) -> 'BaseTree':
-        tree, source, origins = _merged_tree(study.scenario_path(), study.set_overrides())
-        return cls(tree=tree, source=source, origins=origins)
+        return cls.load(study.scenario_path(), study.set_overrides())
 
     def scenario(self, overrides, *, label: str = 'sweep'):
         """The validated scenario with ``overrides`` (``key=value`` strings) applied.
@@ -413,12 +406,4 @@ class BaseTree:
         ScenarioError
             The override or the resulting scenario is invalid (names key and value).
         """
-        tree = copy.deepcopy(self.tree)
-        origins = dict(self.origins)
-        for item in overrides:
-            try:
-                key, value = apply_override(tree, item)
-            except ScenarioError as err:
-                raise ScenarioError(f'{self.source}: {label}: {err}') from err
-            _set_origin(origins, key, value, f'{self.source} ({label} {item})')
-        return scenario_from_dict(tree, source=self.source, _origins=origins)
+        return super().scenario(overrides, label=label)
