@@ -7,16 +7,14 @@ Every number in the "ours" column is computed here by the in-process engine, nev
 from __future__ import annotations
 
 import argparse
-import re
-from pathlib import Path
 
 import numpy as np
 
 from auv_sim.engine import run_scenario
 from auv_sim.scenario import load_scenario
 
-README = Path(__file__).resolve().parents[1] / 'README.md'
-BEGIN, END = '<!-- reproduce:begin -->', '<!-- reproduce:end -->'
+from readme_block import write_block  # bench/, beside this script
+
 
 
 def _longest(steps, dt):
@@ -59,12 +57,8 @@ def table(dts) -> str:
     return '\n'.join(lines)
 
 
-def write_readme(text: str, readme: Path = README) -> None:
-    body = readme.read_text()
-    pattern = re.compile(re.escape(BEGIN) + '.*?' + re.escape(END), re.S)
-    if not pattern.search(body):
-        raise SystemExit(f'{readme}: no {BEGIN} ... {END} block')
-    readme.write_text(pattern.sub(lambda _m: f'{BEGIN}\n{text}\n{END}', body))
+def write_readme(text: str) -> None:
+    write_block(text, 'reproduce')
 
 
 def main() -> None:

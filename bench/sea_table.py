@@ -9,18 +9,16 @@ the same to the last bit), never typed; ``--write-readme`` replaces the block be
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 from auv_sim.engine import run_scenario
 from auv_sim.scenario import load_scenario
 from auv_sim.summary import summarize
 
-README = Path(__file__).resolve().parents[1] / 'README.md'
-BEGIN, END = '<!-- sea:begin -->', '<!-- sea:end -->'
+from readme_block import write_block  # bench/, beside this script
+
 MICRO = ['channel.kind=acoustic', 'channel.modem=micromodem_rate0']
 #: A 0.2 m/s current flowing to +y (beta_c = pi/2): across the first 100 s of the path.
 CURRENT = ['current.kind=constant', 'current.speed=0.2', 'current.direction=1.5707963267948966']
@@ -84,12 +82,8 @@ def table(rows) -> str:
     return '\n'.join(lines)
 
 
-def write_readme(text: str, readme: Path = README) -> None:
-    body = readme.read_text()
-    pattern = re.compile(re.escape(BEGIN) + '.*?' + re.escape(END), re.S)
-    if not pattern.search(body):
-        raise SystemExit(f'{readme}: no {BEGIN} ... {END} block')
-    readme.write_text(pattern.sub(lambda _m: f'{BEGIN}\n{text}\n{END}', body))
+def write_readme(text: str) -> None:
+    write_block(text, 'sea')
 
 
 def main(argv=None) -> int:
