@@ -34,10 +34,19 @@ Speed (``bench/bench_batch.py``): about 23 ms of one core a formation_etc-sized 
 bound by the libm calls (sin, cos, tanh, atan, atan2: ~66 a step) that bit-exactness
 forbids to vectorize or share.
 
-Not modelled yet (:class:`BatchUnsupported`, raised before anything runs): an ocean
-current, sensor noise, a non-ideal (acoustic) channel, or any scenario field the batch
-does not know that is not at its default. ``plant_model`` (a plant that differs from the
-controllers' model) is supported.
+The sea (issue 10): ``plant_model``, ``current:`` (the plant steps with
+:func:`auv_sim.current.rk4_plant_step_with_current`; a gauss_markov current's (V_c, beta_c)
+of every step tabulated before the run from :class:`OceanCurrent`'s own generator and
+:func:`~auv_sim.current.gauss_markov_update`) and ``sensor_noise:`` (every vehicle's
+odometry and every follower's sonar draws tabulated from the streams of
+:meth:`SensorNoise.for_vehicle`, applied with :func:`auv_sim.sensors.perturb` and
+:func:`~auv_sim.sensors.sonar_lost`; numba's ``Generator`` draws numpy's very numbers).
+Those tables take 10 x vehicles x (N + 1) doubles a noisy run: runs are grouped into
+compiled calls whose tables fit :data:`TABLE_BUDGET`.
+
+Not modelled yet (:class:`BatchUnsupported`, raised before anything runs): a non-ideal
+(acoustic) channel, or any scenario field the batch does not know that is not at its
+default.
 """
 from __future__ import annotations
 
@@ -59,7 +68,8 @@ from auv_control.controller import VehicleController
 from auv_control.reference import ScheduledReference
 from auv_formation import kernels as guid_kernels
 from auv_formation.guidance import FollowerGuidance
-from auv_sim import measurement, model
+from auv_sim import current, measurement, model, sensors
+from auv_sim.current import OceanCurrent
 from auv_sim.model import VehicleParams
 from auv_sim.record import CHANNELS
 from auv_sim.scenario import Scenario, ScenarioError
@@ -72,7 +82,7 @@ __all__ = ['BatchUnsupported', 'check_supported', 'compile_batch', 'run_batch',
 SUPPORTED_FIELDS = frozenset({
     'name', 'dt', 'duration', 'model', 'limits', 'gains', 'reference', 'vehicles',
     'actuator_trigger', 'communication_trigger', 'los', 'description', 'source',
-    'record_every', 'plant_model', 'raw'})
+    'record_every', 'plant_model', 'raw', 'current', 'sensor_noise'})
 
 #: Runs per compiled call (bounds the per-call arrays; the event flags of
 #: ``keep_events`` take (vehicles x 2 + 1) x (N + 1) bytes a run).
@@ -84,16 +94,23 @@ _COM = {'continuous': 0, 'joint': 1, 'periodic': 2}
 
 # layout of the per-run integer and float parameter rows
 _I_N, _I_NV, _I_AK, _I_AMIN, _I_APER, _I_CK, _I_CMIN, _I_CPER, _I_REF = range(9)
-_NI = 9
+_I_CUR = 9          # current: 0 none, 1 constant (_F_VC, _F_BC), 2 its table row
+_I_NOISE = 10       # sensor noise: 0 off, 1 on
+_I_CROW, _I_NROW = 11, 12   # the run's row of the current's / the noise draws' tables
+_NI = 13
 (_F_DT, _F_A, _F_B, _F_C, _F_D, _F_KAPPA, _F_T1M, _F_T2M, _F_KH, _F_PDT) = range(10)
 _F_AC = 10          # C0, C1, D0, D1
 _F_CA = 14          # A0, A1, A2, B0, B1, B2
 _F_CONSTS = 20      # the 20 constants of control_step
-_NF = 40
+_F_VC, _F_BC = 40, 41   # constant current (V_c m/s, beta_c rad)
+_F_ODO = 42         # odometry sigmas (x, y, psi, u, v, r)
+_F_SON = 48         # sonar sigmas (x, y, psi), then the dropout probability
+_NF = 52
 # per run and vehicle float outputs
 (_O_MT1, _O_MT2, _O_MC1, _O_MC2, _O_EX, _O_EY, _O_EP, _O_XD, _O_YD, _O_LSUM, _O_LMAX) = range(11)
 _O_X = 11           # final state, 6
-_NO = 17
+_O_SX, _O_SY = 17, 18   # a follower's slot (112) at step N: behind the leader's true pose
+_NO = 19
 
 
 class BatchUnsupported(ScenarioError):
@@ -102,9 +119,14 @@ class BatchUnsupported(ScenarioError):
 
 # --------------------------------------------------------------------------- compiled loop
 
-def _simulate(ints, flts, x0, guid, refs, settle, keep, o_ev, o_com, o_sat, o_f, o_late,
-              o_div, ev_flags, bc_flags):
+def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, settle, keep, o_ev, o_com,
+              o_sat, o_f, o_late, o_div, ev_flags, bc_flags):
     """Every run r of the batch, steps k = 0..N_r in the engine's order.
+
+    The sea (auv_sim.engine's docstring): ``cur_tab[ints[r, _I_CROW], k]`` = (V_c, beta_c)
+    of step k (a varying current); ``odo_w[ints[r, _I_NROW], i, k]`` vehicle i's six
+    odometry draws of step k, ``son_w[.., i, k]`` follower i's three sonar normals and its
+    dropout uniform (the very draws of :class:`auv_sim.sensors.SensorNoise`).
 
     Outputs (per run r, vehicle i, channel j): ``o_ev[r, i, j]`` = (count, last, min gap,
     max gap) of the actuator events; ``o_com[r]`` = (count, last, min gap, max gap,
@@ -114,6 +136,7 @@ def _simulate(ints, flts, x0, guid, refs, settle, keep, o_ev, o_com, o_sat, o_f,
     (-1, -1); with ``keep``, ``ev_flags[r, i, j, k]`` / ``bc_flags[r, k]`` = 1 at events.
     """
     rt = measurement.roundtrip_yaw
+    pert = sensors.perturb
     V = x0.shape[1]
     for r in range(ints.shape[0]):
         N = ints[r, _I_N]
@@ -121,7 +144,13 @@ def _simulate(ints, flts, x0, guid, refs, settle, keep, o_ev, o_com, o_sat, o_f,
         ak, amin, aper = ints[r, _I_AK], ints[r, _I_AMIN], ints[r, _I_APER]
         ck, cmin, cper = ints[r, _I_CK], ints[r, _I_CMIN], ints[r, _I_CPER]
         ri = ints[r, _I_REF]
+        curk, crow = ints[r, _I_CUR], ints[r, _I_CROW]
+        noisy, nrow = ints[r, _I_NOISE] == 1, ints[r, _I_NROW]
         f = flts[r]
+        so = (f[_F_ODO], f[_F_ODO + 1], f[_F_ODO + 2], f[_F_ODO + 3], f[_F_ODO + 4],
+              f[_F_ODO + 5])
+        ss = (f[_F_SON], f[_F_SON + 1], f[_F_SON + 2])
+        p_drop = f[_F_SON + 3]
         dt = f[_F_DT]
         a, b, c, d, kappa = f[_F_A], f[_F_B], f[_F_C], f[_F_D], f[_F_KAPPA]
         t1m, t2m, k_h, pdt = f[_F_T1M], f[_F_T2M], f[_F_KH], f[_F_PDT]
@@ -139,6 +168,7 @@ def _simulate(ints, flts, x0, guid, refs, settle, keep, o_ev, o_com, o_sat, o_f,
         h_rd = np.full(V, np.nan)          # r_d of the cached h factor (nan: none yet)
         h_fac = np.ones(V)
         v_fd = np.zeros(V)
+        son_held = np.zeros((V, 3))        # the sonar's last measurement (before rt)
         for i in range(nv):
             for m in range(6):
                 st[i, m] = x0[r, i, m]
@@ -150,7 +180,13 @@ def _simulate(ints, flts, x0, guid, refs, settle, keep, o_ev, o_com, o_sat, o_f,
         for k in range(N + 1):
             late = k * dt >= settle
             s0 = (st[0, 0], st[0, 1], st[0, 2], st[0, 3], st[0, 4], st[0, 5])
-            ml = (s0[0], s0[1], rt(s0[2]), s0[3], s0[4], s0[5])
+            if noisy:
+                w = odo_w[nrow, 0, k]
+                ml = (pert(s0[0], so[0], w[0]), pert(s0[1], so[1], w[1]),
+                      rt(pert(s0[2], so[2], w[2])), pert(s0[3], so[3], w[3]),
+                      pert(s0[4], so[4], w[4]), pert(s0[5], so[5], w[5]))
+            else:
+                ml = (s0[0], s0[1], rt(s0[2]), s0[3], s0[4], s0[5])
             fired = False
             if nv > 1:
                 # 2. broadcaster: sampled now, visible from k + 1
@@ -179,17 +215,42 @@ def _simulate(ints, flts, x0, guid, refs, settle, keep, o_ev, o_com, o_sat, o_f,
                            refs[ri, k, 4], refs[ri, k, 5], refs[ri, k, 6], refs[ri, k, 7],
                            refs[ri, k, 8])
                 else:
-                    mi = (st[i, 0], st[i, 1], rt(st[i, 2]), st[i, 3], st[i, 4], st[i, 5])
                     g = guid[r, i]
+                    if noisy:
+                        w = odo_w[nrow, i, k]
+                        mi = (pert(st[i, 0], so[0], w[0]), pert(st[i, 1], so[1], w[1]),
+                              rt(pert(st[i, 2], so[2], w[2])), pert(st[i, 3], so[3], w[3]),
+                              pert(st[i, 4], so[4], w[4]), pert(st[i, 5], so[5], w[5]))
+                        # the sonar of the leader's true pose; a lost sample (never the
+                        # first) holds the last measurement
+                        w = son_w[nrow, i, k]
+                        if k == 0 or not sensors.sonar_lost(w[3], p_drop):
+                            son_held[i, 0] = pert(s0[0], ss[0], w[0])
+                            son_held[i, 1] = pert(s0[1], ss[1], w[1])
+                            son_held[i, 2] = pert(s0[2], ss[2], w[2])
+                        sx, sy, spsi = son_held[i, 0], son_held[i, 1], rt(son_held[i, 2])
+                    else:
+                        mi = (st[i, 0], st[i, 1], rt(st[i, 2]), st[i, 3], st[i, 4], st[i, 5])
+                        sx, sy, spsi = ml[0], ml[1], ml[2]
                     x_fd, y_fd, psi_fd, e_x, e_y = guid_kernels.slot_and_los(
-                        ml[0], ml[1], ml[2], mi[0], mi[1], g[0], g[1], g[2], g[3])
+                        sx, sy, spsi, mi[0], mi[1], g[0], g[1], g[2], g[3])
                     u_fd, vdot_fd, udot_fd, v_next = guid_kernels.virtual_structure(
                         visible[0], visible[1], visible[2], v_fd[i], g[4], g[5], g[6], g[7])
                     ref = (x_fd, y_fd, rt(psi_fd), u_fd, v_fd[i], visible[2], udot_fd,
                            vdot_fd, 0.0)
                     v_fd[i] = v_next
+                    # the formation error: to the guidance's slot, or with noisy sensors
+                    # to the true one (auv_sim.record.slot_from_pose)
+                    if noisy:
+                        cp, sp = math.cos(s0[2]), math.sin(s0[2])
+                        tx = s0[0] + cp * g[0] - sp * g[1]
+                        ty = s0[1] + sp * g[0] + cp * g[1]
+                    else:
+                        tx, ty = x_fd, y_fd
+                    if k == N:
+                        o_f[r, i, _O_SX], o_f[r, i, _O_SY] = tx, ty
                     if late:
-                        dist = math.hypot(st[i, 0] - x_fd, st[i, 1] - y_fd)
+                        dist = math.hypot(st[i, 0] - tx, st[i, 1] - ty)
                         o_f[r, i, _O_LSUM] += dist
                         if dist > o_f[r, i, _O_LMAX]:
                             o_f[r, i, _O_LMAX] = dist
@@ -251,11 +312,19 @@ def _simulate(ints, flts, x0, guid, refs, settle, keep, o_ev, o_com, o_sat, o_f,
                 break
             # 5. plant: sat(tau_hat_k) held over [t_k, t_{k+1})
             bad = -1
+            V_c = beta_c = 0.0
+            if curk == 1:
+                V_c, beta_c = f[_F_VC], f[_F_BC]
+            elif curk == 2:
+                V_c, beta_c = cur_tab[crow, k, 0], cur_tab[crow, k, 1]
             for i in range(nv):
-                x = model.rk4_plant_step(
-                    (st[i, 0], st[i, 1], st[i, 2], st[i, 3], st[i, 4], st[i, 5]),
-                    model.saturate(held[i, 0], t1m), model.saturate(held[i, 1], t2m),
-                    pdt, a, b, c, d, kappa)
+                xi = (st[i, 0], st[i, 1], st[i, 2], st[i, 3], st[i, 4], st[i, 5])
+                t1, t2 = model.saturate(held[i, 0], t1m), model.saturate(held[i, 1], t2m)
+                if curk == 0:
+                    x = model.rk4_plant_step(xi, t1, t2, pdt, a, b, c, d, kappa)
+                else:
+                    x = current.rk4_plant_step_with_current(xi, t1, t2, pdt, a, b, c, d,
+                                                            kappa, V_c, beta_c)
                 for m in range(6):
                     st[i, m] = x[m]
                     if bad < 0 and not math.isfinite(x[m]):
@@ -267,6 +336,39 @@ def _simulate(ints, flts, x0, guid, refs, settle, keep, o_ev, o_com, o_sat, o_f,
         for i in range(nv):
             for m in range(6):
                 o_f[r, i, _O_X + m] = st[i, m]
+
+
+def _fill_current(rng, first_step, x0, y0, c, out):
+    """``out[k]`` = (V_c, beta_c) of :meth:`OceanCurrent.step` calls ``first_step + k``
+    (gauss_markov): its two standard normals a call, the module's update; ``c`` = speed,
+    direction, their stds, a and q of both (as the OceanCurrent computed them). Returns
+    the last deviations."""
+    for k in range(out.shape[0]):
+        w_speed = rng.standard_normal()
+        w_direction = rng.standard_normal()
+        x0, y0 = current.gauss_markov_update(first_step + k == 0, x0, y0, w_speed,
+                                             w_direction, c[2], c[3], c[4], c[5], c[6],
+                                             c[7])
+        out[k, 0], out[k, 1] = current.gauss_markov_current(c[0], c[1], x0, y0)
+    return x0, y0
+
+
+def _fill_normals(rng, out):
+    """``out[k, :]`` = the k-th call's ``rng.standard_normal(m)`` (m = out.shape[1]):
+    :meth:`SensorNoise.odometry`'s draws."""
+    for k in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[k, j] = rng.standard_normal()
+
+
+def _fill_sonar(rng, out):
+    """``out[k]`` = the k-th :meth:`SensorNoise.sonar` call's draws: ``standard_normal(3)``
+    then ``random()``."""
+    for k in range(out.shape[0]):
+        out[k, 0] = rng.standard_normal()
+        out[k, 1] = rng.standard_normal()
+        out[k, 2] = rng.standard_normal()
+        out[k, 3] = rng.random()
 
 
 def _event(o, k, last):
@@ -284,8 +386,10 @@ def _event(o, k, last):
 
 #: Modules whose functions or constants the compiled loop contains: their sources make the
 #: cache's freshness stamp.
-_COMPILED_SOURCES = (sys.modules[__name__], ctrl_kernels, guid_kernels, model, measurement)
+_COMPILED_SOURCES = (sys.modules[__name__], ctrl_kernels, guid_kernels, model, measurement,
+                     current, sensors)
 _COMPILED = None
+_FILLERS = None
 _COMPILE_LOCK = threading.Lock()
 
 
@@ -341,6 +445,9 @@ def compile_batch():
                        ctrl_kernels.joint_fires, ctrl_kernels.periodic_fires,
                        guid_kernels.slot_and_los, guid_kernels.virtual_structure,
                        model.saturate, model.rk4_plant_step, measurement.roundtrip_yaw,
+                       current.body_velocity, current.world_velocity,
+                       current.rk4_plant_step_with_current, current.gauss_markov_update,
+                       current.gauss_markov_current, sensors.perturb, sensors.sonar_lost,
                        _event):
                 register_jitable(fn)
             sim = _cached_dispatcher(_simulate, error_model='numpy')
@@ -348,6 +455,16 @@ def compile_batch():
             _warm_up(sim)
             _COMPILED = sim
     return _COMPILED
+
+
+def _fillers():
+    """The compiled draw fillers (compiled on first use: only runs at sea need them)."""
+    global _FILLERS
+    with _COMPILE_LOCK:
+        if _FILLERS is None:
+            _FILLERS = tuple(_cached_dispatcher(fn, error_model='numpy')
+                             for fn in (_fill_current, _fill_normals, _fill_sonar))
+    return _FILLERS
 
 
 def _outputs(n: int, V: int, N: int, keep: bool) -> tuple:
@@ -369,7 +486,44 @@ def _outputs(n: int, V: int, N: int, keep: bool) -> tuple:
 def _warm_up(sim) -> None:
     """Compile ``sim`` for the argument types :func:`run_batch` passes (no run)."""
     sim(np.zeros((0, _NI), np.int64), np.zeros((0, _NF)), np.zeros((0, 1, 6)),
-        np.zeros((0, 1, 8)), np.zeros((1, 1, 9)), 0.0, False, *_outputs(0, 1, 0, False))
+        np.zeros((0, 1, 8)), np.zeros((1, 1, 9)), *_sea_tables(0, 1, 0, 0), 0.0, False,
+        *_outputs(0, 1, 0, False))
+
+
+def _sea_tables(n_cur: int, V: int, N: int, n_noise: int) -> tuple:
+    """Tables (uninitialised) of n_cur varying currents and of n_noise runs' noise draws."""
+    return (np.empty((n_cur, N + 1, 2)), np.empty((n_noise, V, N + 1, 6)),
+            np.empty((n_noise, V, N + 1, 4)))
+
+
+def _table_doubles(sc: Scenario) -> int:
+    """Doubles of the current's and the noise draws' tables a run needs."""
+    n = 0
+    if sc.current.kind == 'gauss_markov':
+        n += 2 * (sc.steps + 1)
+    if sc.sensor_noise.enabled:
+        n += 10 * len(sc.vehicles) * (sc.steps + 1)
+    return n
+
+
+def _fill_sea(sc: Scenario, tables, crow: int, nrow: int) -> None:
+    """Fill run sc's rows of the tables with the draws the scalar engine makes: the very
+    generators of :class:`OceanCurrent` and :meth:`SensorNoise.for_vehicle`."""
+    cur_tab, odo_w, son_w = tables
+    fill_current, fill_normals, fill_sonar = _fillers()
+    N = sc.steps
+    if sc.current.kind == 'gauss_markov':
+        oc = OceanCurrent(sc.current, sc.dt)
+        cfg = sc.current
+        consts = np.array([cfg.speed, cfg.direction, cfg.speed_std, cfg.direction_std,
+                           oc.a_speed, oc.a_direction, oc.q_speed, oc.q_direction], float)
+        fill_current(oc.rng, 0, 0.0, 0.0, consts, cur_tab[crow, :N + 1])
+    if sc.sensor_noise.enabled:
+        for i in range(len(sc.vehicles)):
+            noise = sensors.SensorNoise.for_vehicle(sc.sensor_noise, i)
+            fill_normals(noise.rng, odo_w[nrow, i, :N + 1])
+            if i > 0:
+                fill_sonar(noise.sonar_rng, son_w[nrow, i, :N + 1])
 
 
 # --------------------------------------------------------------------------- Python side
@@ -473,6 +627,17 @@ def _pack(sc: Scenario, V: int, ref_index: int):
             flts[_F_CA:_F_CA + 6] = com.C + com.D
         for i, g in enumerate(guids, start=1):
             guid[i] = (g.offset[0], g.offset[1], g.k_D1, g.k_D2, g.L2, g.b, g.c, g.dt)
+    if sc.current.kind == 'constant':
+        ints[_I_CUR] = 1
+        flts[_F_VC], flts[_F_BC] = OceanCurrent(sc.current, sc.dt).step()
+    elif sc.current.kind == 'gauss_markov':
+        ints[_I_CUR] = 2
+    if sc.sensor_noise.enabled:
+        ints[_I_NOISE] = 1
+        noise = sensors.SensorNoise(sc.sensor_noise)
+        flts[_F_ODO:_F_ODO + 6] = noise._odo
+        flts[_F_SON:_F_SON + 3] = noise._son
+        flts[_F_SON + 3] = noise._p
     x0 = np.zeros((V, 6))
     for i, v in enumerate(sc.vehicles):
         x0[i] = v.initial_state
@@ -544,8 +709,7 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
     settle = FORMATION_SETTLE_TIME - 1e-9
     for members in groups.values():
         table = _reference_table(scenarios[members[0]])
-        for c0 in range(0, len(members), chunk):
-            idx = members[c0:c0 + chunk]
+        for idx in _calls(scenarios, members, chunk):
             batch = [scenarios[i] for i in idx]
             V = max(len(sc.vehicles) for sc in batch)
             N = max(sc.steps for sc in batch)
@@ -554,14 +718,44 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
             flts = np.stack([p[1] for p in packed])
             x0 = np.stack([p[2] for p in packed])
             guid = np.stack([p[3] for p in packed])
+            varying = [j for j, sc in enumerate(batch) if sc.current.kind == 'gauss_markov']
+            noisy = [j for j, sc in enumerate(batch) if sc.sensor_noise.enabled]
+            tables = _sea_tables(len(varying), V, N if varying or noisy else 0, len(noisy))
+            for crow, j in enumerate(varying):
+                ints[j, _I_CROW] = crow
+            for nrow, j in enumerate(noisy):
+                ints[j, _I_NROW] = nrow
+            for j, sc in enumerate(batch):
+                _fill_sea(sc, tables, ints[j, _I_CROW], ints[j, _I_NROW])
             outs = _outputs(len(batch), V, N, keep_events)
             o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags = outs
-            sim(ints, flts, x0, guid, table, settle, bool(keep_events), *outs)
+            sim(ints, flts, x0, guid, table, *tables, settle, bool(keep_events), *outs)
+            del tables
             for j, i in enumerate(idx):
                 results[i] = _result(scenarios[i], j, o_ev, o_com, o_sat, o_f, o_late,
                                      o_div, ev_flags if keep_events else None, bc_flags,
                                      final_states)
     return results
+
+
+#: Doubles the current's and the noise draws' tables of one compiled call may take (32 MB:
+#: three 400 s runs of three noisy vehicles; a run needs 10 x vehicles x (N + 1)).
+TABLE_BUDGET = 1 << 22
+
+
+def _calls(scenarios, members, chunk):
+    """The runs ``members`` in calls of at most ``chunk`` runs whose tables fit
+    :data:`TABLE_BUDGET` (a run over it alone)."""
+    call, used = [], 0
+    for i in members:
+        need = _table_doubles(scenarios[i])
+        if call and (len(call) >= chunk or used + need > TABLE_BUDGET):
+            yield call
+            call, used = [], 0
+        call.append(i)
+        used += need
+    if call:
+        yield call
 
 
 #: Runs per call the study runner should hand :func:`run_batch` (its progress granularity:
@@ -622,7 +816,7 @@ def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
         for i, n in enumerate(followers, start=1):
             x = of[i, _O_X:_O_X + 6]
             out['formation'][n] = {
-                'final_error_m': _f(np.hypot(x[0] - of[i, _O_XD], x[1] - of[i, _O_YD])),
+                'final_error_m': _f(np.hypot(x[0] - of[i, _O_SX], x[1] - of[i, _O_SY])),
                 'mean_error_m_after_150s': _f(of[i, _O_LSUM] / late) if late else None,
                 'max_error_m_after_150s': _f(of[i, _O_LMAX]) if late else None,
                 'broadcasts_received': int(o_com[j, 4]),

@@ -304,17 +304,33 @@ class OceanCurrent:
             self.k += 1
             return self._value
         w_speed, w_direction = self.rng.standard_normal(2)
-        if self.k == 0:
-            x = cfg.speed_std * float(w_speed)
-            y = cfg.direction_std * float(w_direction)
-        else:
-            x0, y0 = self.deviation
-            x = self.a_speed * x0 + self.q_speed * float(w_speed)
-            y = self.a_direction * y0 + self.q_direction * float(w_direction)
+        x0, y0 = self.deviation
+        x, y = gauss_markov_update(self.k == 0, x0, y0, float(w_speed), float(w_direction),
+                                   cfg.speed_std, cfg.direction_std, self.a_speed,
+                                   self.a_direction, self.q_speed, self.q_direction)
         self.deviation = (x, y)
         self.k += 1
-        speed = cfg.speed + x
-        return (speed if speed > 0.0 else 0.0), cfg.direction + y
+        return gauss_markov_current(cfg.speed, cfg.direction, x, y)
+
+
+def gauss_markov_update(first: bool, x0: float, y0: float, w_speed: float,
+                        w_direction: float, speed_std: float, direction_std: float,
+                        a_speed: float, a_direction: float, q_speed: float,
+                        q_direction: float) -> tuple[float, float]:
+    """The deviations (x, y) of one :meth:`OceanCurrent.step` from the previous ones
+    (x0, y0) and the call's two standard normal draws: the stationary start at the first
+    call, the exact recursion after (constants as :class:`OceanCurrent` computes them).
+    A plain scalar function: the batched engine (``auv_sim.batch``) compiles this one."""
+    if first:
+        return speed_std * w_speed, direction_std * w_direction
+    return a_speed * x0 + q_speed * w_speed, a_direction * y0 + q_direction * w_direction
+
+
+def gauss_markov_current(speed: float, direction: float, x: float, y: float
+                         ) -> tuple[float, float]:
+    """(V_c, beta_c) from the means and the deviations: the speed floored at 0."""
+    v = speed + x
+    return (v if v > 0.0 else 0.0), direction + y
 
 
 def world_velocity(V_c: float, beta_c: float) -> tuple[float, float]:

@@ -145,6 +145,19 @@ class SensorNoiseConfig:
                 'sonar': sonar, 'seed': self.seed}
 
 
+def perturb(value: float, sigma: float, w: float) -> float:
+    """One channel's measurement: ``value + sigma w``, or ``value`` itself (bit for bit)
+    when sigma is 0. A plain scalar function: the batched engine (``auv_sim.batch``)
+    compiles this very one."""
+    return value if sigma == 0.0 else value + sigma * w
+
+
+def sonar_lost(u: float, p: float) -> bool:
+    """Whether a sonar sample is lost: its dropout uniform ``u < p`` (the first sample is
+    kept whatever this says). Plain, compiled by ``auv_sim.batch`` too."""
+    return u < p
+
+
 def stream_rng(seed: int, vehicle_index: int, stream: int) -> np.random.Generator:
     """The generator of one vehicle's stream: 0 odometry, 1 sonar.
 
@@ -223,12 +236,8 @@ class SensorNoise:
         s = self._odo
         x, y, psi = eta
         u, v, r = nu
-        return ((x if s[0] == 0.0 else x + s[0] * w[0],
-                 y if s[1] == 0.0 else y + s[1] * w[1],
-                 psi if s[2] == 0.0 else psi + s[2] * w[2]),
-                (u if s[3] == 0.0 else u + s[3] * w[3],
-                 v if s[4] == 0.0 else v + s[4] * w[4],
-                 r if s[5] == 0.0 else r + s[5] * w[5]))
+        return ((perturb(x, s[0], w[0]), perturb(y, s[1], w[1]), perturb(psi, s[2], w[2])),
+                (perturb(u, s[3], w[3]), perturb(v, s[4], w[4]), perturb(r, s[5], w[5])))
 
     def sonar(self, leader_pose) -> tuple[float, float, float]:
         """The follower's sonar of the leader at one step: ``standard_normal(3)``, then
@@ -246,7 +255,7 @@ class SensorNoise:
             (``sonar_fresh`` says which). The first call always measures.
         """
         w = self.sonar_rng.standard_normal(3).tolist()
-        lost = self.sonar_rng.random() < self._p
+        lost = sonar_lost(self.sonar_rng.random(), self._p)
         self.sonar_samples += 1
         if lost and self._held is not None:
             self.sonar_dropouts += 1
@@ -254,8 +263,7 @@ class SensorNoise:
             return self._held
         s = self._son
         x, y, psi = leader_pose
-        self._held = (x if s[0] == 0.0 else x + s[0] * w[0],
-                      y if s[1] == 0.0 else y + s[1] * w[1],
-                      psi if s[2] == 0.0 else psi + s[2] * w[2])
+        self._held = (perturb(x, s[0], w[0]), perturb(y, s[1], w[1]),
+                      perturb(psi, s[2], w[2]))
         self.sonar_fresh = True
         return self._held

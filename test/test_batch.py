@@ -31,6 +31,11 @@ CASES = [(p, []) for p in preset_names()
 def _random_points(n, seed):
     """Sweep points of formation_etc: both triggers' thresholds, min intervals, periods,
     initial states and offsets drawn at random."""
+    return [load_scenario('formation_etc', ov) for ov in _random_overrides(n, seed)]
+
+
+def _random_overrides(n, seed):
+    """The overrides of :func:`_random_points`."""
     gen = np.random.default_rng(seed)
 
     class rng:                        # plain floats and strs (repr of np.float64 is no YAML)
@@ -65,7 +70,7 @@ def _random_points(n, seed):
               f'{rng.uniform(-3, 3)!r},{rng.uniform(0, 1)!r},0.0,0.0]',
               f'vehicles.leader.initial_state.2={rng.uniform(-3, 3)!r}',
               f'vehicles.follower_2.offset=[{rng.uniform(-8, 8)!r},{rng.uniform(-8, 8)!r}]']
-        out.append(load_scenario('formation_etc', ov))
+        out.append(ov)
     return out
 
 
@@ -137,6 +142,69 @@ def test_batch_is_bit_identical_on_formation_etc():
         assert r['final_state'][name] == list(v.state[-1]), name
 
 
+CURRENT_GM = ('current={kind: gauss_markov, speed: 0.2, direction: 1.0, '
+              'speed_time_constant: 60.0, direction_time_constant: 100.0, speed_std: 0.1, '
+              'direction_std: 0.3, seed: 4}')
+NOISE = ('sensor_noise={odometry: {x: 0.1, y: 0.1, psi: 0.01, u: 0.02, v: 0.02, r: 0.002}, '
+         'sonar: {x: 0.5, y: 0.5, psi: 0.02, dropout: 0.3}, seed: 3}')
+
+
+@pytest.mark.parametrize('preset,overrides', [
+    ('formation_etc', ['current={kind: constant, speed: 0.2, direction: 1.0}']),
+    ('formation_etc', [CURRENT_GM]),
+    ('formation_etc', [NOISE]),
+    # the sea of formation_etc_sea with the ideal link; one noisy channel only, the others
+    # returned bit for bit
+    ('formation_etc', ['plant_model.scale=1.05',
+                       'current={kind: constant, speed: 0.2, direction: 1.5707963267948966}',
+                       'sensor_noise={odometry: {x: 0.1, psi: 0.01}, sonar: {y: 0.5, '
+                       'dropout: 0.05}, seed: 2}']),
+    ('track_etc', [NOISE]),
+    ('track_etc', [CURRENT_GM]),
+])
+def test_current_and_sensor_noise_bit_for_bit(preset, overrides):
+    # the current's and the sensors' draws come from the scalar engine's own generators
+    # (OceanCurrent, SensorNoise.for_vehicle streams), the arithmetic from the same plain
+    # functions: not only within 1e-9, every bit of the state agrees
+    sc = load_scenario(preset, overrides + ['duration=30', 'actuator_trigger.kind=relative'])
+    r = run_batch([sc], keep_events=True, final_states=True)[0]
+    assert _compare(sc, r) == 0.0
+
+
+def test_noise_and_current_runs_split_into_calls_within_the_table_budget(monkeypatch):
+    # a budget of one 10 s noisy run: every noisy run gets a call of its own, the ideal ones
+    # share one; the results are those of the scalar engine whatever the split
+    sea = [load_scenario('formation_etc', [NOISE, f'sensor_noise.seed={s}', CURRENT_GM,
+                                           'duration=10']) for s in (1, 2, 3)]
+    ideal = [load_scenario('formation_etc', ['duration=10'])]
+    runs = [sea[0], ideal[0], sea[1], sea[2]]
+    monkeypatch.setattr(batch, 'TABLE_BUDGET', batch._table_doubles(sea[0]))
+    calls = list(batch._calls(runs, range(4), 256))
+    assert calls == [[0, 1], [2], [3]]
+    results = run_batch(runs, keep_events=True, final_states=True)
+    for sc, r in zip(runs, results):
+        assert _compare(sc, r) == 0.0
+    drops = [r['broadcast_steps'].size for r in results]
+    assert len(set(drops[i] for i in (0, 2, 3))) > 1          # the seeds really differ
+
+
+def test_random_sweep_points_at_sea_match_the_scalar_engine():
+    # the sweep points of test_random_sweep_points_match_the_scalar_engine, each in a
+    # current and with noisy sensors of its own seeds
+    gen = np.random.default_rng(5)
+    scenarios = []
+    for ov in _random_overrides(6, seed=23):
+        speed, direction = float(gen.uniform(0, 0.4)), float(gen.uniform(-3, 3))
+        kind = (f'current={{kind: constant, speed: {speed!r}, direction: {direction!r}}}'
+                if gen.random() < 0.5 else
+                CURRENT_GM.replace('seed: 4', f'seed: {int(gen.integers(100))}'))
+        noise = NOISE.replace('seed: 3', f'seed: {int(gen.integers(100))}')
+        scenarios.append(load_scenario('formation_etc', ov + [kind, noise]))
+    results = run_batch(scenarios, keep_events=True, final_states=True, chunk=4)
+    for sc, r in zip(scenarios, results):
+        assert _compare(sc, r) == 0.0
+
+
 def test_summary_after_the_settle_time():
     # 160 s: the mean and max formation error after 150 s are there
     sc = load_scenario('formation_etc', ['duration=160', 'actuator_trigger.kind=relative'])
@@ -165,9 +233,6 @@ def test_diverged_run_is_an_error_row_at_the_scalar_step(preset, overrides):
 
 
 @pytest.mark.parametrize('overrides,key', [
-    (['current={kind: constant, speed: 0.2, direction: 1.0}'], "'current'"),
-    (['sensor_noise={odometry: {x: 0.1, y: 0.1, psi: 0.01, u: 0.02, v: 0.02, r: 0.002}, '
-      'seed: 3}'], "'sensor_noise'"),
     (['channel={kind: acoustic, modem: modem_500, loss: {model: bernoulli, p: 0.1}, '
       'seed: 2}'], "'channel'"),
 ])
