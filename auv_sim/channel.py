@@ -162,13 +162,24 @@ class FieldBounds:
         return round((self.max - self.min) / self.resolution) + 1
 
     def _index(self, value: float) -> int:
-        inv = 1.0 / self.resolution
-        clamped = min(max(float(value), self.min), self.max)
-        return math.floor(clamped * inv + 0.5) - math.floor(self.min * inv + 0.5)
+        return dccl_index(float(value), self.min, self.max, self.resolution)
 
     def _value(self, index: int) -> float:
-        inv = 1.0 / self.resolution
-        return (index + math.floor(self.min * inv + 0.5)) / inv
+        return dccl_value(index, self.min, self.resolution)
+
+
+def dccl_index(value: float, fmin: float, fmax: float, resolution: float) -> int:
+    """The encoded index of a bounded field: clamped to [fmin, fmax], rounded half up
+    (DCCL 4) at ``resolution``. A plain scalar function (``auv_sim.batch`` compiles it)."""
+    inv = 1.0 / resolution
+    clamped = min(max(value, fmin), fmax)
+    return math.floor(clamped * inv + 0.5) - math.floor(fmin * inv + 0.5)
+
+
+def dccl_value(index: int, fmin: float, resolution: float) -> float:
+    """The value an index decodes to (inverse of :func:`dccl_index` on the grid)."""
+    inv = 1.0 / resolution
+    return (index + math.floor(fmin * inv + 0.5)) / inv
 
 
 @dataclass(frozen=True)
@@ -566,22 +577,228 @@ class ChannelCounters:
     busy_time: float
 
 
+# -- the link's state machine: plain scalar functions on flat state ---------------------------
+# AcousticLink keeps its state in Python lists and calls these; auv_sim.batch compiles the
+# very same functions with numba on numpy arrays. Only indexing by one int, no slices, no
+# objects: the code reads the same in both.
+
+#: Integer state: offered, superseded, frames sent, first frame with a follower still
+#: waiting, sample step of the queued broadcast (-1: none), number of followers.
+LI_OFFERED, LI_SUPERSEDED, LI_SENT, LI_OPEN, LI_QSTEP, LI_NF = range(6)
+LI_SIZE = 6
+#: Float state: modem busy until (s); the queued broadcast's sample time, raw velocity
+#: (u, v, r) and leader position (x, y, z).
+LF_BUSY, LF_QT, LF_QU, LF_QV, LF_QR, LF_QX, LF_QY, LF_QZ = range(8)
+LF_SIZE = 8
+#: A frame's row: sample time, leader position (x, y, z) at the offer, start and end of
+#: transmission (s), raw velocity (u, v, r); its sample step is in the int list ``fs``.
+FR_T, FR_X, FR_Y, FR_Z, FR_START, FR_END, FR_U, FR_V, FR_R = range(9)
+FR_SIZE = 9
+#: Constants: air time (s), sound speed (m/s), processing delay (s), max range (m), loss
+#: model (:data:`LOSS_CODES`), p, p_good_to_bad, p_bad_to_good, loss_good, loss_bad.
+LC_AIR, LC_C, LC_PROC, LC_RANGE, LC_LOSS, LC_P, LC_PGB, LC_PBG, LC_LG, LC_LB = range(10)
+LC_SIZE = 10
+LOSS_CODES = {'none': 0, 'bernoulli': 1, 'gilbert_elliott': 2}
+#: ``pend[j * nf + i]``: follower i and frame j: resolved, on its way, on its way and lost
+#: by the draw.
+P_DONE, P_WAY, P_WAY_LOST = 0, 1, 2
+#: What :func:`link_resolve` reports: ``ev[3n:3n+3]`` = (frame, follower, what),
+#: ``evf[2n:2n+2]`` = (arrival time s, range m).
+E_DELIVERED, E_LOST, E_LOST_RANGE = 0, 1, 2
+#: Counters per follower i: ``cnt[3 i + ...]``.
+C_DELIVERED, C_LOST, C_LOST_RANGE = 0, 1, 2
+
+
+def link_constants(config: 'ChannelConfig') -> list:
+    """The :data:`LC_SIZE` constants of a configuration."""
+    loss = config.loss
+    return [float(config.air_time), float(config.sound_speed),
+            float(config.processing_delay), float(config.max_range),
+            float(LOSS_CODES[loss.model]), float(loss.p), float(loss.p_good_to_bad),
+            float(loss.p_bad_to_good), float(loss.loss_good), float(loss.loss_bad)]
+
+
+def draws_per_frame(loss_code: int, n_followers: int) -> int:
+    """Uniform doubles drawn when a frame starts: none, one or two per follower."""
+    return 0 if loss_code == 0 else n_followers if loss_code == 1 else 2 * n_followers
+
+
+def link_range(dx: float, dy: float, dz: float) -> float:
+    """Distance (m) of a leader-follower difference; the same bits in Python and compiled
+    (libm's hypot and CPython's differ in the last bit now and then)."""
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+def link_start(si, sf, fs, fr, pend, ge, u, c, step, sample_time, vu, vv, vr, x, y, z,
+               start):
+    """Frame ``si[LI_SENT]`` starts at ``start`` (s): the modem is busy for its air time, and
+    each follower's loss is decided from the frame's uniforms ``u[j w : (j + 1) w]``
+    (:func:`draws_per_frame`; Bernoulli: ``u < p``; Gilbert-Elliott: the state moves where
+    ``u[2 i] <`` its transition probability, then the loss where ``u[2 i + 1] <`` the new
+    state's)."""
+    j = si[LI_SENT]
+    nf = si[LI_NF]
+    end = start + c[LC_AIR]
+    sf[LF_BUSY] = end
+    fs[j] = step
+    b = j * FR_SIZE
+    fr[b + FR_T] = sample_time
+    fr[b + FR_X] = x
+    fr[b + FR_Y] = y
+    fr[b + FR_Z] = z
+    fr[b + FR_START] = start
+    fr[b + FR_END] = end
+    fr[b + FR_U] = vu
+    fr[b + FR_V] = vv
+    fr[b + FR_R] = vr
+    model = c[LC_LOSS]
+    for i in range(nf):
+        lost = False
+        if model == 1.0:
+            lost = u[j * nf + i] < c[LC_P]
+        elif model == 2.0:
+            m = 2 * (j * nf + i)
+            bad = ge[i] == 1
+            if u[m] < (c[LC_PBG] if bad else c[LC_PGB]):
+                bad = not bad
+            ge[i] = 1 if bad else 0
+            lost = u[m + 1] < (c[LC_LB] if bad else c[LC_LG])
+        pend[j * nf + i] = P_WAY_LOST if lost else P_WAY
+    si[LI_SENT] = j + 1
+
+
+def link_advance(si, sf, fs, fr, pend, ge, u, c, t):
+    """At time t (s): the queued broadcast starts when the modem freed (at its busy-until
+    time, not at t)."""
+    if si[LI_QSTEP] >= 0 and sf[LF_BUSY] <= t + TIME_EPS:
+        step = si[LI_QSTEP]
+        si[LI_QSTEP] = -1
+        link_start(si, sf, fs, fr, pend, ge, u, c, step, sf[LF_QT], sf[LF_QU], sf[LF_QV],
+                   sf[LF_QR], sf[LF_QX], sf[LF_QY], sf[LF_QZ], sf[LF_BUSY])
+
+
+def link_offer(si, sf, fs, fr, pend, ge, u, c, k, t, vu, vv, vr, x, y, z):
+    """The trigger offers velocity (vu, vv, vr) at step k (time t, s), the leader at
+    (x, y, z): 0 sent now, 1 queued, 2 replaced the queued one (superseded)."""
+    si[LI_OFFERED] += 1
+    link_advance(si, sf, fs, fr, pend, ge, u, c, t)
+    if sf[LF_BUSY] <= t + TIME_EPS:
+        link_start(si, sf, fs, fr, pend, ge, u, c, k, t, vu, vv, vr, x, y, z, t)
+        return 0
+    code = 1
+    if si[LI_QSTEP] >= 0:
+        si[LI_SUPERSEDED] += 1
+        code = 2
+    si[LI_QSTEP] = k
+    sf[LF_QT] = t
+    sf[LF_QU] = vu
+    sf[LF_QV] = vv
+    sf[LF_QR] = vr
+    sf[LF_QX] = x
+    sf[LF_QY] = y
+    sf[LF_QZ] = z
+    return code
+
+
+def link_resolve(si, fr, pend, cnt, c, t, fx, fy, fz, ev, evf):
+    """At time t (s), follower i at (fx[i], fy[i], fz[i]): every frame whose last bit plus
+    processing has reached a follower (``t >= end + range / c + processing_delay``, to
+    TIME_EPS) is resolved for it: lost beyond max_range, lost by its draw, or delivered.
+    Writes the events in frame then follower order into ``ev``/``evf``; returns their
+    number."""
+    nf = si[LI_NF]
+    n = 0
+    for j in range(si[LI_OPEN], si[LI_SENT]):
+        b = j * FR_SIZE
+        waiting = False
+        for i in range(nf):
+            p = pend[j * nf + i]
+            if p == P_DONE:
+                continue
+            rng_m = link_range(fr[b + FR_X] - fx[i], fr[b + FR_Y] - fy[i],
+                               fr[b + FR_Z] - fz[i])
+            arrival = fr[b + FR_END] + rng_m / c[LC_C] + c[LC_PROC]
+            if t + TIME_EPS < arrival:
+                waiting = True
+                continue
+            pend[j * nf + i] = P_DONE
+            if rng_m > c[LC_RANGE]:
+                cnt[3 * i + C_LOST] += 1
+                cnt[3 * i + C_LOST_RANGE] += 1
+                what = E_LOST_RANGE
+            elif p == P_WAY_LOST:
+                cnt[3 * i + C_LOST] += 1
+                what = E_LOST
+            else:
+                cnt[3 * i + C_DELIVERED] += 1
+                what = E_DELIVERED
+            ev[3 * n] = j
+            ev[3 * n + 1] = i
+            ev[3 * n + 2] = what
+            evf[2 * n] = arrival
+            evf[2 * n + 1] = rng_m
+            n += 1
+        if not waiting and j == si[LI_OPEN]:
+            si[LI_OPEN] = j + 1
+    return n
+
+
+def link_in_flight(si, pend, i):
+    """Frames still on their way to follower i."""
+    nf = si[LI_NF]
+    n = 0
+    for j in range(si[LI_OPEN], si[LI_SENT]):
+        if pend[j * nf + i] != P_DONE:
+            n += 1
+    return n
+
+
+def link_busy_time(fr, sent, t):
+    """Time on air (s) of the first ``sent`` frames up to time t, summed in frame order."""
+    busy = 0.0
+    for j in range(sent):
+        b = j * FR_SIZE
+        busy += max(0.0, min(fr[b + FR_END], t) - fr[b + FR_START])
+    return busy
+
+
+def link_counters(config: 'ChannelConfig', followers: Sequence[str], si, cnt, in_flight,
+                  busy: float) -> 'ChannelCounters':
+    """:class:`ChannelCounters` of a link's state (``followers`` in sorted order,
+    ``in_flight`` a count per follower, ``busy`` from :func:`link_busy_time`)."""
+    wire = config.kind != 'ideal'
+    sent = int(si[LI_SENT])
+    return ChannelCounters(
+        offered=int(si[LI_OFFERED]), sent=sent, superseded=int(si[LI_SUPERSEDED]),
+        queued=int(si[LI_QSTEP] >= 0),
+        delivered={n: int(cnt[3 * i + C_DELIVERED]) for i, n in enumerate(followers)},
+        lost={n: int(cnt[3 * i + C_LOST]) for i, n in enumerate(followers)},
+        lost_range={n: int(cnt[3 * i + C_LOST_RANGE]) for i, n in enumerate(followers)},
+        in_flight={n: int(x) for n, x in zip(followers, in_flight)},
+        payload_bytes=sent * config.payload_bytes if wire else 0,
+        air_time_bytes=sent * config.frame_bytes if wire else 0,
+        busy_time=float(busy) if wire else 0.0)
+
+
+class _Draws:
+    """The loss uniforms as :func:`link_start` indexes them, drawn from the generator when
+    a frame first asks for one: ``rng.random(w)`` at the frame's start, as documented."""
+
+    def __init__(self, rng: np.random.Generator, w: int):
+        self.rng, self.w, self.buf = rng, w, []
+
+    def __getitem__(self, index: int) -> float:
+        while index >= len(self.buf):
+            self.buf.extend(self.rng.random(self.w).tolist())
+        return self.buf[index]
+
+
 @dataclass
 class _Broadcast:
     sample_step: int
     sample_time: float
     velocity: np.ndarray
     leader_position: np.ndarray
-
-
-@dataclass
-class _InFlight:
-    broadcast: _Broadcast
-    start: float
-    end: float
-    frame: bytes
-    received: np.ndarray
-    pending: dict   # follower -> lost by draw (bool), removed when resolved
 
 
 class AcousticLink:
@@ -598,6 +815,10 @@ class AcousticLink:
     Per step k (time t) the caller calls :meth:`offer` if the trigger fired and :meth:`step`
     with the followers' positions, in either order: nothing offered at step k is delivered
     before step k + 1.
+
+    The acoustic link's timing, queue and losses are the plain functions above
+    (:func:`link_offer`, :func:`link_advance`, :func:`link_resolve`) on flat state; this
+    class feeds them, encodes the frames and reports.
     """
 
     def __init__(self, config: ChannelConfig, followers: Sequence[str], *,
@@ -608,19 +829,65 @@ class AcousticLink:
         self.followers = tuple(sorted(followers))
         self.rng = np.random.default_rng(config.seed) if rng is None else rng
         self._ideal = config.kind == 'ideal'
-        self._busy_until = -math.inf
-        self._queued: _Broadcast | None = None
-        self._in_flight: list[_InFlight] = []
+        nf = len(self.followers)
+        self._si = [0] * LI_SIZE
+        self._si[LI_QSTEP] = -1
+        self._si[LI_NF] = nf
+        self._sf = [0.0] * LF_SIZE
+        self._sf[LF_BUSY] = -math.inf
+        self._c = link_constants(config)
+        self._fs, self._fr, self._pend = [], [], []
+        self._ge = [0] * nf                    # Gilbert-Elliott state per link (1: bad)
+        self._cnt = [0] * (3 * nf)
+        self._u = _Draws(self.rng, draws_per_frame(LOSS_CODES[config.loss.model], nf))
+        self._dims: list[int] = []             # leader position's dimension per frame
+        self._queued_dim = 0
+        self._received: list[np.ndarray] = []  # each frame's decoded velocity
         self._ideal_pending: list[_Broadcast] = []
-        self._bad = dict.fromkeys(self.followers, False)   # Gilbert-Elliott state per link
         self._held_sample_time = dict.fromkeys(self.followers, math.nan)
-        self.offered = 0
-        self.superseded = 0
         self.transmissions: list[Transmission] = []
         self.losses: list[Loss] = []
-        self.delivered = dict.fromkeys(self.followers, 0)
-        self.lost = dict.fromkeys(self.followers, 0)
-        self.lost_range = dict.fromkeys(self.followers, 0)
+
+    @property
+    def offered(self) -> int:
+        return self._si[LI_OFFERED]
+
+    @property
+    def superseded(self) -> int:
+        return self._si[LI_SUPERSEDED]
+
+    @property
+    def delivered(self) -> dict:
+        return {n: self._cnt[3 * i + C_DELIVERED] for i, n in enumerate(self.followers)}
+
+    @property
+    def lost(self) -> dict:
+        return {n: self._cnt[3 * i + C_LOST] for i, n in enumerate(self.followers)}
+
+    @property
+    def lost_range(self) -> dict:
+        return {n: self._cnt[3 * i + C_LOST_RANGE] for i, n in enumerate(self.followers)}
+
+    def _room(self, frames: int) -> None:
+        """Room in the frame lists for ``frames`` more frames."""
+        need = self._si[LI_SENT] + frames - len(self._fs)
+        if need > 0:
+            self._fs.extend([0] * need)
+            self._fr.extend([0.0] * (need * FR_SIZE))
+            self._pend.extend([P_DONE] * (need * self._si[LI_NF]))
+
+    def _started(self, before: int) -> None:
+        """Frames ``before`` .. sent - 1 have started: encode them, record them."""
+        enc = self.config.encoding
+        for j in range(before, self._si[LI_SENT]):
+            b = j * FR_SIZE
+            sample_time = self._fr[b + FR_T]
+            frame = enc.encode(self._fr[b + FR_U:b + FR_R + 1], sample_time)
+            # every follower decodes the same frame: decode once
+            self._received.append(enc.decode(frame).velocity)
+            self.transmissions.append(Transmission(self._fs[j], sample_time,
+                                                   self._fr[b + FR_START],
+                                                   self._fr[b + FR_END]))
 
     # -- sending ---------------------------------------------------------------------------
     def offer(self, k: int, t: float, velocity, leader_position) -> str:
@@ -631,53 +898,29 @@ class AcousticLink:
         took the queue's place; the old one is superseded).
         """
         b = _Broadcast(int(k), float(t), _velocity(velocity), _position(leader_position))
-        self.offered += 1
         if self._ideal:
+            self._si[LI_OFFERED] += 1
+            self._si[LI_SENT] += 1
             self._ideal_pending.append(b)
             self.transmissions.append(Transmission(b.sample_step, b.sample_time, b.sample_time,
                                                    b.sample_time))
             return 'sent'
-        self._advance(b.sample_time)
-        if self._busy_until <= b.sample_time + TIME_EPS:
-            self._start(b, b.sample_time)
-            return 'sent'
-        if self._queued is not None:
-            self.superseded += 1
-            self._queued = b
-            return 'replaced'
-        self._queued = b
-        return 'queued'
-
-    def _advance(self, t: float) -> None:
-        if self._queued is not None and self._busy_until <= t + TIME_EPS:
-            b, self._queued = self._queued, None
-            self._start(b, self._busy_until)
-
-    def _start(self, b: _Broadcast, start: float) -> None:
-        cfg = self.config
-        end = start + cfg.air_time
-        self._busy_until = end
-        n = len(self.followers)
-        model = cfg.loss.model
-        if model == 'bernoulli':
-            lost = self.rng.random(n) < cfg.loss.p
-        elif model == 'gilbert_elliott':
-            u = self.rng.random((n, 2))
-            lost = np.zeros(n, dtype=bool)
-            for i, name in enumerate(self.followers):
-                bad = self._bad[name]
-                if u[i, 0] < (cfg.loss.p_bad_to_good if bad else cfg.loss.p_good_to_bad):
-                    bad = not bad
-                self._bad[name] = bad
-                lost[i] = u[i, 1] < (cfg.loss.loss_bad if bad else cfg.loss.loss_good)
+        p = b.leader_position.tolist() + [0.0]
+        vu, vv, vr = b.velocity.tolist()
+        self._room(2)                # the queued one and this one may both start
+        before = self._si[LI_SENT]
+        queued_dim = self._queued_dim if self._si[LI_QSTEP] >= 0 else 0
+        code = link_offer(self._si, self._sf, self._fs, self._fr, self._pend, self._ge,
+                          self._u, self._c, b.sample_step, b.sample_time, vu, vv, vr, p[0],
+                          p[1], p[2])
+        started = self._si[LI_SENT] - before
+        if code == 0:
+            self._dims += [queued_dim] * (started - 1) + [len(b.leader_position)]
         else:
-            lost = np.zeros(n, dtype=bool)
-        frame = cfg.encoding.encode(b.velocity, b.sample_time)
-        # every follower decodes the same frame: decode once
-        received = cfg.encoding.decode(frame).velocity
-        self._in_flight.append(_InFlight(b, start, end, frame, received,
-                                         dict(zip(self.followers, lost.tolist()))))
-        self.transmissions.append(Transmission(b.sample_step, b.sample_time, start, end))
+            self._dims += [queued_dim] * started
+            self._queued_dim = len(b.leader_position)
+        self._started(before)
+        return ('sent', 'queued', 'replaced')[code]
 
     # -- receiving -------------------------------------------------------------------------
     def step(self, k: int, t: float, follower_positions: Mapping | None = None
@@ -694,52 +937,60 @@ class AcousticLink:
                 if b.sample_step >= k:
                     keep.append(b)
                     continue
-                for name in self.followers:
+                for i, name in enumerate(self.followers):
                     out.append(Delivery(name, k, b.sample_step, b.velocity.copy(),
                                         b.sample_time, b.sample_time, float(t), math.nan))
-                    self._receive(name, b)
+                    self._cnt[3 * i + C_DELIVERED] += 1
+                    self._receive(name, b.sample_time)
             self._ideal_pending = keep
             return out
-        self._advance(t)
-        if not self._in_flight:
+        si = self._si
+        self._room(1)
+        before = si[LI_SENT]
+        link_advance(si, self._sf, self._fs, self._fr, self._pend, self._ge, self._u, self._c,
+                     float(t))
+        if si[LI_SENT] > before:
+            self._dims.append(self._queued_dim)
+            self._started(before)
+        if si[LI_OPEN] == si[LI_SENT]:
             return out
         if follower_positions is None or any(n not in follower_positions
                                              for n in self.followers):
             raise ValueError(f'step {k}: positions needed for every follower '
                              f'{self.followers}, got {follower_positions!r}')
-        pos = {n: tuple(_position(follower_positions[n]).tolist()) for n in self.followers}
-        cfg = self.config
-        for flight in self._in_flight:
-            b = flight.broadcast
-            p_l = tuple(b.leader_position.tolist())
-            for name in list(flight.pending):
-                if len(pos[name]) != len(p_l):
-                    raise ValueError(f'step {k}: follower {name!r} position {pos[name]} and '
-                                     f'leader position {p_l} differ in dimension')
-                rng_m = math.dist(p_l, pos[name])
-                arrival = flight.end + rng_m / cfg.sound_speed + cfg.processing_delay
-                if t + TIME_EPS < arrival:
-                    continue
-                lost_by_draw = flight.pending.pop(name)
-                if rng_m > cfg.max_range:
-                    self.lost[name] += 1
-                    self.lost_range[name] += 1
-                    self.losses.append(Loss(name, k, b.sample_step, 'range'))
-                elif lost_by_draw:
-                    self.lost[name] += 1
-                    self.losses.append(Loss(name, k, b.sample_step, 'random'))
-                else:
-                    out.append(Delivery(name, k, b.sample_step, flight.received.copy(),
-                                        b.sample_time, flight.start, arrival, rng_m))
-                    self._receive(name, b)
-        self._in_flight = [f for f in self._in_flight if f.pending]
+        pos = [_position(follower_positions[n]).tolist() for n in self.followers]
+        for j in range(si[LI_OPEN], si[LI_SENT]):
+            b = j * FR_SIZE
+            for i, name in enumerate(self.followers):
+                if self._pend[j * si[LI_NF] + i] != P_DONE and len(pos[i]) != self._dims[j]:
+                    p_l = tuple(self._fr[b + FR_X:b + FR_X + self._dims[j]])
+                    raise ValueError(f'step {k}: follower {name!r} position {tuple(pos[i])} '
+                                     f'and leader position {p_l} differ in dimension')
+        fx, fy, fz = ([p[m] if m < len(p) else 0.0 for p in pos] for m in range(3))
+        nf = si[LI_NF]
+        ev = [0] * (3 * nf * (si[LI_SENT] - si[LI_OPEN]))
+        evf = [0.0] * (2 * nf * (si[LI_SENT] - si[LI_OPEN]))
+        n = link_resolve(si, self._fr, self._pend, self._cnt, self._c, float(t), fx, fy, fz,
+                         ev, evf)
+        for e in range(n):
+            j, i, what = ev[3 * e:3 * e + 3]
+            name, sample_step = self.followers[i], self._fs[j]
+            sample_time = self._fr[j * FR_SIZE + FR_T]
+            if what == E_LOST_RANGE:
+                self.losses.append(Loss(name, k, sample_step, 'range'))
+            elif what == E_LOST:
+                self.losses.append(Loss(name, k, sample_step, 'random'))
+            else:
+                out.append(Delivery(name, k, sample_step, self._received[j].copy(),
+                                    sample_time, self._fr[j * FR_SIZE + FR_START],
+                                    evf[2 * e], evf[2 * e + 1]))
+                self._receive(name, sample_time)
         return out
 
-    def _receive(self, name: str, b: _Broadcast) -> None:
-        self.delivered[name] += 1
+    def _receive(self, name: str, sample_time: float) -> None:
         held = self._held_sample_time[name]
-        if math.isnan(held) or b.sample_time > held:
-            self._held_sample_time[name] = b.sample_time
+        if math.isnan(held) or sample_time > held:
+            self._held_sample_time[name] = sample_time
 
     # -- reporting -------------------------------------------------------------------------
     def held_age(self, t: float) -> dict[str, float]:
@@ -749,23 +1000,15 @@ class AcousticLink:
 
     def counters(self, t: float) -> ChannelCounters:
         """Counts as of the last :meth:`offer` / :meth:`step`; busy time up to ``t`` (s)."""
-        sent = len(self.transmissions)
-        busy = sum(max(0.0, min(x.end, t) - x.start) for x in self.transmissions)
-        in_flight = dict.fromkeys(self.followers, 0)
-        for f in self._in_flight:
-            for name in f.pending:
-                in_flight[name] += 1
-        for b in self._ideal_pending:
-            for name in self.followers:
-                in_flight[name] += 1
-        wire = not self._ideal
-        return ChannelCounters(
-            offered=self.offered, sent=sent, superseded=self.superseded,
-            queued=int(self._queued is not None), delivered=dict(self.delivered),
-            lost=dict(self.lost), lost_range=dict(self.lost_range), in_flight=in_flight,
-            payload_bytes=sent * self.config.payload_bytes if wire else 0,
-            air_time_bytes=sent * self.config.frame_bytes if wire else 0,
-            busy_time=busy if wire else 0.0)
+        if self._ideal:
+            in_flight = [len(self._ideal_pending)] * len(self.followers)
+            busy = 0.0
+        else:
+            in_flight = [link_in_flight(self._si, self._pend, i)
+                         for i in range(len(self.followers))]
+            busy = link_busy_time(self._fr, self._si[LI_SENT], t)
+        return link_counters(self.config, self.followers, self._si, self._cnt, in_flight,
+                             busy)
 
 
 def transmissions(config: ChannelConfig, offers, followers: Sequence[str], *, k_end: int,
