@@ -44,9 +44,17 @@ odometry and every follower's sonar draws tabulated from the streams of
 Those tables take 10 x vehicles x (N + 1) doubles a noisy run: runs are grouped into
 compiled calls whose tables fit :data:`TABLE_BUDGET`.
 
-Not modelled yet (:class:`BatchUnsupported`, raised before anything runs): a non-ideal
-(acoustic) channel, or any scenario field the batch does not know that is not at its
-default.
+The acoustic channel (``channel.kind: acoustic``): the link's timing, half-duplex queue
+of one and losses are :mod:`auv_sim.channel`'s own plain functions (``link_offer``,
+``link_advance``, ``link_resolve``: those :class:`AcousticLink` calls), compiled, on the
+run's flat state; the loss uniforms those of ``default_rng(channel.seed)`` in frame order
+(``draws_per_frame`` a frame), the quantisation ``dccl_index``/``dccl_value``. A run's
+summary has the channel block of :func:`auv_sim.summary.channel_summary` itself (on the
+link's counters through ``channel.link_counters``).
+
+Refused (:class:`BatchUnsupported`, raised before anything runs): any scenario field the
+batch does not know (:data:`SUPPORTED_FIELDS`) that is not at its default, and trigger
+kinds it does not know. Today every field of a scenario is modelled.
 """
 from __future__ import annotations
 
@@ -68,7 +76,7 @@ from auv_control.controller import VehicleController
 from auv_control.reference import ScheduledReference
 from auv_formation import kernels as guid_kernels
 from auv_formation.guidance import FollowerGuidance
-from auv_sim import current, measurement, model, sensors
+from auv_sim import channel, current, measurement, model, sensors
 from auv_sim.current import OceanCurrent
 from auv_sim.model import VehicleParams
 from auv_sim.record import CHANNELS
@@ -82,7 +90,7 @@ __all__ = ['BatchUnsupported', 'check_supported', 'compile_batch', 'run_batch',
 SUPPORTED_FIELDS = frozenset({
     'name', 'dt', 'duration', 'model', 'limits', 'gains', 'reference', 'vehicles',
     'actuator_trigger', 'communication_trigger', 'los', 'description', 'source',
-    'record_every', 'plant_model', 'raw', 'current', 'sensor_noise'})
+    'record_every', 'plant_model', 'raw', 'current', 'sensor_noise', 'channel'})
 
 #: Runs per compiled call (bounds the per-call arrays; the event flags of
 #: ``keep_events`` take (vehicles x 2 + 1) x (N + 1) bytes a run).
@@ -97,7 +105,10 @@ _I_N, _I_NV, _I_AK, _I_AMIN, _I_APER, _I_CK, _I_CMIN, _I_CPER, _I_REF = range(9)
 _I_CUR = 9          # current: 0 none, 1 constant (_F_VC, _F_BC), 2 its table row
 _I_NOISE = 10       # sensor noise: 0 off, 1 on
 _I_CROW, _I_NROW = 11, 12   # the run's row of the current's / the noise draws' tables
-_NI = 13
+_I_CH = 13          # leader-velocity link: 0 ideal, 1 acoustic (auv_sim.channel's kernel)
+_I_LCAP = 14        # frames the acoustic link can send in the run (bound)
+_I_AROW = 15        # the run's row of the loss draws' and the deliveries' tables
+_NI = 16
 (_F_DT, _F_A, _F_B, _F_C, _F_D, _F_KAPPA, _F_T1M, _F_T2M, _F_KH, _F_PDT) = range(10)
 _F_AC = 10          # C0, C1, D0, D1
 _F_CA = 14          # A0, A1, A2, B0, B1, B2
@@ -105,7 +116,9 @@ _F_CONSTS = 20      # the 20 constants of control_step
 _F_VC, _F_BC = 40, 41   # constant current (V_c m/s, beta_c rad)
 _F_ODO = 42         # odometry sigmas (x, y, psi, u, v, r)
 _F_SON = 48         # sonar sigmas (x, y, psi), then the dropout probability
-_NF = 52
+_F_LC = 52          # the link's constants (channel.link_constants)
+_F_ENC = 62         # u, v, r field bounds (min, max, resolution each)
+_NF = 71
 # per run and vehicle float outputs
 (_O_MT1, _O_MT2, _O_MC1, _O_MC2, _O_EX, _O_EY, _O_EP, _O_XD, _O_YD, _O_LSUM, _O_LMAX) = range(11)
 _O_X = 11           # final state, 6
@@ -119,14 +132,23 @@ class BatchUnsupported(ScenarioError):
 
 # --------------------------------------------------------------------------- compiled loop
 
-def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, settle, keep, o_ev, o_com,
-              o_sat, o_f, o_late, o_div, ev_flags, bc_flags):
+def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, fmap, u_tab, settle, keep,
+              o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags, o_dl, o_ndl,
+              o_link, o_lcnt, o_lfl, o_busy):
     """Every run r of the batch, steps k = 0..N_r in the engine's order.
 
     The sea (auv_sim.engine's docstring): ``cur_tab[ints[r, _I_CROW], k]`` = (V_c, beta_c)
     of step k (a varying current); ``odo_w[ints[r, _I_NROW], i, k]`` vehicle i's six
     odometry draws of step k, ``son_w[.., i, k]`` follower i's three sonar normals and its
     dropout uniform (the very draws of :class:`auv_sim.sensors.SensorNoise`).
+
+    The acoustic link (``ints[r, _I_CH] == 1``): :func:`auv_sim.channel.link_offer`,
+    ``link_advance`` and ``link_resolve`` on the run's own state, the frames' loss
+    uniforms ``u_tab[ints[r, _I_AROW]]``, ``fmap[r, s]`` the vehicle of the s-th follower
+    in name order (the link's). Outputs: ``o_dl[row, i, n]`` = (delivery step, sample
+    step) of follower i's n-th delivery, ``o_ndl[r, i]`` their number, ``o_link[r]`` the
+    link's integer state, ``o_lcnt[r]`` its counters, ``o_lfl[r, s]`` frames in flight,
+    ``o_busy[r]`` its time on air up to t_N.
 
     Outputs (per run r, vehicle i, channel j): ``o_ev[r, i, j]`` = (count, last, min gap,
     max gap) of the actuator events; ``o_com[r]`` = (count, last, min gap, max gap,
@@ -169,6 +191,28 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, settle, keep, o
         h_fac = np.ones(V)
         v_fd = np.zeros(V)
         son_held = np.zeros((V, 3))        # the sonar's last measurement (before rt)
+        # the acoustic link: its state, as AcousticLink keeps it (empty on an ideal link)
+        acoustic = ints[r, _I_CH] == 1 and nv > 1
+        cap, arow = ints[r, _I_LCAP], ints[r, _I_AROW]
+        nf = nv - 1 if acoustic else 0
+        si = np.zeros(channel.LI_SIZE, np.int64)
+        si[channel.LI_QSTEP] = -1
+        si[channel.LI_NF] = nf
+        sf = np.zeros(channel.LF_SIZE)
+        sf[channel.LF_BUSY] = -np.inf
+        fs = np.zeros(cap, np.int64)
+        fr = np.zeros(cap * channel.FR_SIZE)
+        pend = np.zeros(cap * nf, np.int64)
+        ge = np.zeros(nf, np.int64)
+        cnt = np.zeros(3 * nf, np.int64)
+        ev = np.zeros(3 * nf * cap, np.int64)
+        evf = np.zeros(2 * nf * cap)
+        fx, fy, fz = np.zeros(nf), np.zeros(nf), np.zeros(nf)
+        lc = f[_F_LC:_F_LC + channel.LC_SIZE]
+        u_r = u_tab[arow] if acoustic else u_tab[0:0].ravel()
+        enc = f[_F_ENC:_F_ENC + 9]
+        hv = np.zeros((V, 3))              # the velocity each follower holds
+        h_sample = np.full(V, -1, np.int64)    # its sample step
         for i in range(nv):
             for m in range(6):
                 st[i, m] = x0[r, i, m]
@@ -205,6 +249,37 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, settle, keep, o
                         o_com[r, 4] += 1
                     if keep:
                         bc_flags[r, k] = 1
+                if acoustic:
+                    # offered now from the leader's true position; delivered when it
+                    # arrives at a follower's true position (auv_sim.engine)
+                    t_k = k * pdt
+                    if si[channel.LI_SENT] + 2 > cap:
+                        raise RuntimeError('batch: acoustic link frame bound exceeded')
+                    if fired:
+                        channel.link_offer(si, sf, fs, fr, pend, ge, u_r, lc, k, t_k, vel[0],
+                                           vel[1], vel[2], s0[0], s0[1], 0.0)
+                    channel.link_advance(si, sf, fs, fr, pend, ge, u_r, lc, t_k)
+                    if si[channel.LI_OPEN] < si[channel.LI_SENT]:
+                        for sj in range(nf):
+                            fx[sj] = st[fmap[r, sj], 0]
+                            fy[sj] = st[fmap[r, sj], 1]
+                        n_ev = channel.link_resolve(si, fr, pend, cnt, lc, t_k, fx, fy, fz,
+                                                    ev, evf)
+                        for e in range(n_ev):
+                            if ev[3 * e + 2] != channel.E_DELIVERED:
+                                continue
+                            j, fi = ev[3 * e], fmap[r, ev[3 * e + 1]]
+                            nd = o_ndl[r, fi]
+                            o_dl[arow, fi, nd, 0], o_dl[arow, fi, nd, 1] = k, fs[j]
+                            o_ndl[r, fi] = nd + 1
+                            if fs[j] > h_sample[fi]:
+                                h_sample[fi] = fs[j]
+                                b0 = j * channel.FR_SIZE
+                                for m in range(3):
+                                    hv[fi, m] = channel.dccl_value(channel.dccl_index(
+                                        fr[b0 + channel.FR_U + m], enc[3 * m],
+                                        enc[3 * m + 1], enc[3 * m + 2]), enc[3 * m],
+                                        enc[3 * m + 2])
             for i in range(nv):
                 # 1. measurement; 3. guidance (followers); 4. controllers (the engine
                 # steps the followers before the leader: no vehicle's step reads another's
@@ -234,9 +309,13 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, settle, keep, o
                         sx, sy, spsi = ml[0], ml[1], ml[2]
                     x_fd, y_fd, psi_fd, e_x, e_y = guid_kernels.slot_and_los(
                         sx, sy, spsi, mi[0], mi[1], g[0], g[1], g[2], g[3])
+                    if acoustic:
+                        lv = (hv[i, 0], hv[i, 1], hv[i, 2])
+                    else:
+                        lv = visible
                     u_fd, vdot_fd, udot_fd, v_next = guid_kernels.virtual_structure(
-                        visible[0], visible[1], visible[2], v_fd[i], g[4], g[5], g[6], g[7])
-                    ref = (x_fd, y_fd, rt(psi_fd), u_fd, v_fd[i], visible[2], udot_fd,
+                        lv[0], lv[1], lv[2], v_fd[i], g[4], g[5], g[6], g[7])
+                    ref = (x_fd, y_fd, rt(psi_fd), u_fd, v_fd[i], lv[2], udot_fd,
                            vdot_fd, 0.0)
                     v_fd[i] = v_next
                     # the formation error: to the guidance's slot, or with noisy sensors
@@ -336,6 +415,14 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, settle, keep, o
         for i in range(nv):
             for m in range(6):
                 o_f[r, i, _O_X + m] = st[i, m]
+        if acoustic:
+            for m in range(channel.LI_SIZE):
+                o_link[r, m] = si[m]
+            for m in range(3 * nf):
+                o_lcnt[r, m] = cnt[m]
+            for sj in range(nf):
+                o_lfl[r, sj] = channel.link_in_flight(si, pend, sj)
+            o_busy[r] = channel.link_busy_time(fr, si[channel.LI_SENT], N * pdt)
 
 
 def _fill_current(rng, first_step, x0, y0, c, out):
@@ -387,7 +474,7 @@ def _event(o, k, last):
 #: Modules whose functions or constants the compiled loop contains: their sources make the
 #: cache's freshness stamp.
 _COMPILED_SOURCES = (sys.modules[__name__], ctrl_kernels, guid_kernels, model, measurement,
-                     current, sensors)
+                     current, sensors, channel)
 _COMPILED = None
 _FILLERS = None
 _COMPILE_LOCK = threading.Lock()
@@ -448,6 +535,9 @@ def compile_batch():
                        current.body_velocity, current.world_velocity,
                        current.rk4_plant_step_with_current, current.gauss_markov_update,
                        current.gauss_markov_current, sensors.perturb, sensors.sonar_lost,
+                       channel.link_range, channel.link_start, channel.link_advance,
+                       channel.link_offer, channel.link_resolve, channel.link_in_flight,
+                       channel.link_busy_time, channel.dccl_index, channel.dccl_value,
                        _event):
                 register_jitable(fn)
             sim = _cached_dispatcher(_simulate, error_model='numpy')
@@ -483,11 +573,41 @@ def _outputs(n: int, V: int, N: int, keep: bool) -> tuple:
     return o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags
 
 
+def _link_outputs(n: int, V: int, n_acoustic: int, cap: int) -> tuple:
+    """The acoustic link's output arrays of :func:`_simulate` (n runs, n_acoustic of them
+    on an acoustic link that sends at most cap frames)."""
+    return (np.zeros((n_acoustic, V, cap, 2), np.int64), np.zeros((n, V), np.int64),
+            np.zeros((n, channel.LI_SIZE), np.int64), np.zeros((n, 3 * V), np.int64),
+            np.zeros((n, V), np.int64), np.zeros(n))
+
+
 def _warm_up(sim) -> None:
     """Compile ``sim`` for the argument types :func:`run_batch` passes (no run)."""
     sim(np.zeros((0, _NI), np.int64), np.zeros((0, _NF)), np.zeros((0, 1, 6)),
-        np.zeros((0, 1, 8)), np.zeros((1, 1, 9)), *_sea_tables(0, 1, 0, 0), 0.0, False,
-        *_outputs(0, 1, 0, False))
+        np.zeros((0, 1, 8)), np.zeros((1, 1, 9)), *_sea_tables(0, 1, 0, 0),
+        np.zeros((0, 1), np.int64), np.zeros((0, 0)), 0.0, False,
+        *_outputs(0, 1, 0, False), *_link_outputs(0, 1, 0, 0))
+
+
+def _acoustic(sc: Scenario) -> bool:
+    """Whether the run's leader velocity goes through the acoustic link (a formation)."""
+    return sc.channel.kind != 'ideal' and len(sc.vehicles) > 1
+
+
+def _frame_bound(sc: Scenario) -> int:
+    """At most how many frames the link of sc can send: one per offer (N + 1), and their
+    starts are air_time apart (to TIME_EPS) within [0, t_N]; a margin of 3 for rounding and
+    the compiled loop's check (two starts a step)."""
+    air = sc.channel.air_time - channel.TIME_EPS
+    bound = sc.steps + 1
+    if air > 0:
+        bound = min(bound, int(sc.steps * float(sc.dt) / air) + 1)
+    return bound + 3
+
+
+def _loss_draws(sc: Scenario) -> int:
+    return channel.draws_per_frame(channel.LOSS_CODES[sc.channel.loss.model],
+                                   len(sc.followers))
 
 
 def _sea_tables(n_cur: int, V: int, N: int, n_noise: int) -> tuple:
@@ -497,8 +617,11 @@ def _sea_tables(n_cur: int, V: int, N: int, n_noise: int) -> tuple:
 
 
 def _table_doubles(sc: Scenario) -> int:
-    """Doubles of the current's and the noise draws' tables a run needs."""
+    """Doubles (or int64) of the tables a run needs: the current's, the noise draws', the
+    acoustic link's loss draws and deliveries."""
     n = 0
+    if _acoustic(sc):
+        n += _frame_bound(sc) * (_loss_draws(sc) + 2 * len(sc.vehicles))
     if sc.current.kind == 'gauss_markov':
         n += 2 * (sc.steps + 1)
     if sc.sensor_noise.enabled:
@@ -632,6 +755,12 @@ def _pack(sc: Scenario, V: int, ref_index: int):
         flts[_F_VC], flts[_F_BC] = OceanCurrent(sc.current, sc.dt).step()
     elif sc.current.kind == 'gauss_markov':
         ints[_I_CUR] = 2
+    if _acoustic(sc):
+        ints[_I_CH] = 1
+        ints[_I_LCAP] = _frame_bound(sc)
+        flts[_F_LC:_F_LC + channel.LC_SIZE] = channel.link_constants(sc.channel)
+        flts[_F_ENC:_F_ENC + 9] = [x for fb in sc.channel.encoding.fields
+                                   for x in (fb.min, fb.max, fb.resolution)]
     if sc.sensor_noise.enabled:
         ints[_I_NOISE] = 1
         noise = sensors.SensorNoise(sc.sensor_noise)
@@ -727,14 +856,31 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
                 ints[j, _I_NROW] = nrow
             for j, sc in enumerate(batch):
                 _fill_sea(sc, tables, ints[j, _I_CROW], ints[j, _I_NROW])
+            # the acoustic links: followers in name order (the link's), loss uniforms of
+            # default_rng(channel.seed) as AcousticLink draws them (w a frame, in order)
+            fmap = np.zeros((len(batch), V), np.int64)
+            acoustic = [j for j, sc in enumerate(batch) if _acoustic(sc)]
+            cap = max((int(ints[j, _I_LCAP]) for j in acoustic), default=0)
+            u_tab = np.zeros((len(acoustic), max(
+                (cap * _loss_draws(batch[j]) for j in acoustic), default=0)))
+            for arow, j in enumerate(acoustic):
+                sc = batch[j]
+                ints[j, _I_AROW] = arow
+                names = [v.name for v in sc.vehicles]
+                for sj, fname in enumerate(sorted(names[1:])):
+                    fmap[j, sj] = names.index(fname)
+                n_u = int(ints[j, _I_LCAP]) * _loss_draws(sc)
+                u_tab[arow, :n_u] = np.random.default_rng(sc.channel.seed).random(n_u)
             outs = _outputs(len(batch), V, N, keep_events)
             o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags = outs
-            sim(ints, flts, x0, guid, table, *tables, settle, bool(keep_events), *outs)
-            del tables
+            louts = _link_outputs(len(batch), V, len(acoustic), cap)
+            sim(ints, flts, x0, guid, table, *tables, fmap, u_tab, settle, bool(keep_events),
+                *outs, *louts)
+            del tables, u_tab
             for j, i in enumerate(idx):
                 results[i] = _result(scenarios[i], j, o_ev, o_com, o_sat, o_f, o_late,
                                      o_div, ev_flags if keep_events else None, bc_flags,
-                                     final_states)
+                                     final_states, louts, int(ints[j, _I_AROW]))
     return results
 
 
@@ -779,7 +925,7 @@ def _f(x) -> float | None:
 
 
 def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
-            final_states) -> dict:
+            final_states, louts, arow) -> dict:
     dt = float(sc.dt)
     names = [v.name for v in sc.vehicles]
     followers = [v.name for v in sc.followers]
@@ -810,6 +956,11 @@ def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
                                          for c, ch in enumerate(CHANNELS)}
         out['vehicles'][n] = entry
         states[n] = [float(v) for v in x]
+    acoustic = _acoustic(sc)
+    o_dl, o_ndl, o_link, o_lcnt, o_lfl, o_busy = louts
+    # per follower on an acoustic link: (delivery steps, sample steps)
+    dl = {n: (o_dl[arow, i, :o_ndl[j, i], 0].copy(), o_dl[arow, i, :o_ndl[j, i], 1].copy())
+          for i, n in enumerate(followers, start=1)} if acoustic else None
     if followers:
         late = int(o_late[j])
         out['formation'] = {}
@@ -819,13 +970,15 @@ def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
                 'final_error_m': _f(np.hypot(x[0] - of[i, _O_SX], x[1] - of[i, _O_SY])),
                 'mean_error_m_after_150s': _f(of[i, _O_LSUM] / late) if late else None,
                 'max_error_m_after_150s': _f(of[i, _O_LMAX]) if late else None,
-                'broadcasts_received': int(o_com[j, 4]),
+                'broadcasts_received': int(dl[n][0].size if acoustic else o_com[j, 4]),
             }
         link = _stats(o_com[j, :4], dt)
         out['communication'] = {'leader_velocity': {
             'messages': link['count'], 'max_interval': link['max_interval'],
             'min_interval': link['min_interval'], 'last_time': link['last_time'],
             'triggered': sc.communication_trigger.kind != 'continuous', 'bytes': None}}
+        if acoustic:
+            out['communication']['channel'] = _channel_summary(sc, j, dl, louts)
     if final_states:
         out['final_state'] = states
     if ev_flags is not None:
@@ -833,4 +986,28 @@ def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
                              for c, ch in enumerate(CHANNELS)} for i, n in enumerate(names)}
         if followers:
             out['broadcast_steps'] = np.flatnonzero(bc_flags[j, :N + 1])
+        if acoustic:
+            out['deliveries'] = {n: {'delivery_steps': d, 'sample_steps': s}
+                                 for n, (d, s) in dl.items()}
     return out
+
+
+def _channel_summary(sc, j, dl, louts) -> dict:
+    """``communication.channel`` of the run: the link's counters through
+    :func:`auv_sim.channel.link_counters` and :func:`~auv_sim.channel.channel_record`, then
+    :func:`auv_sim.summary.channel_summary` itself on what it reads of a record."""
+    from types import SimpleNamespace
+
+    from auv_sim.summary import channel_summary
+
+    _, _, o_link, o_lcnt, o_lfl, o_busy = louts
+    names = sorted(v.name for v in sc.followers)
+    counters = channel.link_counters(sc.channel, names, o_link[j], o_lcnt[j],
+                                     o_lfl[j, :len(names)], float(o_busy[j]))
+    links = {n: SimpleNamespace(delivery_steps=d, received_steps=s)
+             for n, (d, s) in dl.items()}
+    record = SimpleNamespace(
+        formation=SimpleNamespace(channel=channel.channel_record(sc.channel, counters),
+                                  followers=links),
+        duration=float(sc.duration), steps=sc.steps, dt=float(sc.dt))
+    return channel_summary(record)

@@ -15,9 +15,9 @@ from auv_sim.summary import summarize
 #: What the issue asks of the batch: states within 1e-9 of the scalar engine's.
 STATE_ATOL = 1e-9
 
-#: Every preset the batch models (ideal channel), 20 s, and trigger variants of them.
-CASES = [(p, []) for p in preset_names()
-         if load_scenario(p).channel.kind == 'ideal'] + [
+#: Every preset (the acoustic ones, current, mismatch and noise included), 20 s, and
+#: trigger variants of them.
+CASES = [(p, []) for p in preset_names()] + [
     ('formation_etc', ['actuator_trigger.kind=relative']),
     ('formation_etc', ['actuator_trigger.kind=relative', 'actuator_trigger.min_interval=0.05',
                        'communication_trigger.min_interval=0.1']),
@@ -90,9 +90,16 @@ def _compare(scenario, result):
                                                            v.state[-1])))))
     if rec.formation is not None:
         np.testing.assert_array_equal(result['broadcast_steps'], rec.formation.broadcast_steps)
+        # an acoustic link: every follower's deliveries, at the same steps, of the same samples
+        assert ('deliveries' in result) == (scenario.channel.kind == 'acoustic')
+        for name, link in rec.formation.followers.items():
+            if link.delivery_steps is not None:
+                got_dl = result['deliveries'][name]
+                np.testing.assert_array_equal(got_dl['delivery_steps'], link.delivery_steps)
+                np.testing.assert_array_equal(got_dl['sample_steps'], link.received_steps)
     expected = summarize(rec)
     got = {k: v for k, v in result.items() if k not in ('events', 'broadcast_steps',
-                                                        'final_state')}
+                                                        'final_state', 'deliveries')}
     assert got.keys() == expected.keys()
     for key in ('scenario', 'steps', 'dt', 'duration', 'communication'):
         assert got.get(key) == expected.get(key), key
@@ -205,6 +212,66 @@ def test_random_sweep_points_at_sea_match_the_scalar_engine():
         assert _compare(sc, r) == 0.0
 
 
+GILBERT_ELLIOTT = ('channel.loss={model: gilbert_elliott, p_good_to_bad: 0.05, '
+                   'p_bad_to_good: 0.3, loss_good: 0.02, loss_bad: 0.6}')
+
+
+@pytest.mark.parametrize('preset,overrides', [
+    ('formation_etc_acoustic', ['duration=60']),
+    ('formation_etc_sea', ['duration=60']),
+    # a 5000 bps modem (0.41 s frames: the queue of one at work) losing packets in bursts
+    ('formation_etc_acoustic', ['duration=30', 'channel.modem=modem_5000', GILBERT_ELLIOTT]),
+    # no loss draws at all; every frame delivered
+    ('formation_etc_acoustic', ['duration=30', 'channel.modem=modem_500',
+                                'channel.loss={model: none}']),
+    # a range cutoff inside the formation: follower_2 (offset 10 m) is out of range
+    ('formation_etc_acoustic', ['duration=30', 'channel.modem=modem_500',
+                                'channel.max_range=9', 'channel.processing_delay=0.05']),
+    # two acoustic runs with the sea in one batch are also checked below (sweep points)
+])
+def test_acoustic_link_bit_for_bit(preset, overrides):
+    # the link's timing, queue and losses are auv_sim.channel's own plain functions
+    # (link_offer/advance/resolve), compiled; its loss uniforms those of
+    # default_rng(channel.seed) in frame order: the same deliveries at the same steps, the
+    # same states to the last bit, the same summary's channel block
+    sc = load_scenario(preset, overrides)
+    r = run_batch([sc], keep_events=True, final_states=True)[0]
+    assert _compare(sc, r) == 0.0
+    ch = r['communication']['channel']
+    assert ch['sent'] > 10 and ch['offered'] >= ch['sent']
+    if 'channel.max_range=9' in overrides:
+        assert ch['lost_range']['follower_2'] > 0 and ch['lost_range']['follower_1'] == 0
+    if 'modem_5000' in ' '.join(overrides):
+        assert ch['superseded'] > 0 and sum(ch['lost'].values()) > 0
+
+
+def test_random_sweep_points_on_an_acoustic_link_at_sea():
+    # sweep points of formation_etc over every modem, loss model and seed, some with a
+    # current and noisy sensors, in one batch with ideal runs
+    gen = np.random.default_rng(8)
+    scenarios = []
+    for n, ov in enumerate(_random_overrides(8, seed=31)):
+        modem = ['micromodem_rate0', 'modem_500', 'modem_5000'][n % 3]
+        loss = ['channel.loss={model: bernoulli, p: 0.2}', GILBERT_ELLIOTT,
+                'channel.loss={model: none}'][int(gen.integers(3))]
+        extra = [] if n % 4 == 3 else ['channel.kind=acoustic', f'channel.modem={modem}',
+                                         loss, f'channel.seed={int(gen.integers(50))}']
+        if n % 2:
+            extra += [CURRENT_GM, NOISE.replace('seed: 3', f'seed: {n}')]
+        scenarios.append(load_scenario('formation_etc', ov + extra))
+    results = run_batch(scenarios, keep_events=True, final_states=True, chunk=3)
+    for sc, r in zip(scenarios, results):
+        assert _compare(sc, r) == 0.0
+
+
+def test_full_length_formation_etc_sea():
+    # the preset at full length (400 s): acoustic link, current, mismatch and noise
+    sc = load_scenario('formation_etc_sea')
+    r = run_batch([sc], keep_events=True, final_states=True)[0]
+    assert _compare(sc, r) == 0.0
+    assert r['communication']['channel']['delivered']['follower_1'] > 50
+
+
 def test_summary_after_the_settle_time():
     # 160 s: the mean and max formation error after 150 s are there
     sc = load_scenario('formation_etc', ['duration=160', 'actuator_trigger.kind=relative'])
@@ -232,18 +299,28 @@ def test_diverged_run_is_an_error_row_at_the_scalar_step(preset, overrides):
     assert 'error' not in after and after['steps'] == 500     # the batch goes on
 
 
-@pytest.mark.parametrize('overrides,key', [
-    (['channel={kind: acoustic, modem: modem_500, loss: {model: bernoulli, p: 0.1}, '
-      'seed: 2}'], "'channel'"),
-])
-def test_refuses_what_it_does_not_model_before_running(overrides, key):
+def test_refuses_a_field_it_does_not_model_before_running(monkeypatch):
+    # every scenario field is modelled today; one the batch did not know would be refused
+    # (a field it does not list must be at its default), here the channel
+    monkeypatch.setattr(batch, 'SUPPORTED_FIELDS', batch.SUPPORTED_FIELDS - {'channel'})
     good = load_scenario('formation_etc', ['duration=1'])
-    bad = load_scenario('formation_etc', overrides + ['duration=1'])
+    bad = load_scenario('formation_etc_acoustic', ['duration=1'])
+    batch.check_supported(good)
     with pytest.raises(BatchUnsupported) as info:
         run_batch([good, bad])
     msg = str(info.value)
     assert isinstance(info.value, AuvEtcError)
-    assert 'scenario 1' in msg and key in msg and 'run_scenario' in msg
+    assert 'scenario 1' in msg and "'channel'" in msg and 'run_scenario' in msg
+
+
+def test_refuses_a_trigger_kind_it_does_not_know():
+    import dataclasses
+
+    sc = load_scenario('formation_etc', ['duration=1'])
+    odd = dataclasses.replace(sc, actuator_trigger=dataclasses.replace(sc.actuator_trigger,
+                                                                       kind='adaptive'))
+    with pytest.raises(BatchUnsupported, match="actuator_trigger.kind = 'adaptive'"):
+        run_batch([odd])
 
 
 def test_bad_arguments():
