@@ -843,6 +843,10 @@ class AcousticLink:
         self._dims: list[int] = []             # leader position's dimension per frame
         self._queued_dim = 0
         self._received: list[np.ndarray] = []  # each frame's decoded velocity
+        self._dim_all = 0          # every frame's leader dimension (0: no frame, None: mixed)
+        self._zeros = [0.0] * nf
+        self._ev: list[int] = []               # link_resolve's event buffers
+        self._evf: list[float] = []
         self._ideal_pending: list[_Broadcast] = []
         self._held_sample_time = dict.fromkeys(self.followers, math.nan)
         self.transmissions: list[Transmission] = []
@@ -878,6 +882,8 @@ class AcousticLink:
 
     def _started(self, before: int) -> None:
         """Frames ``before`` .. sent - 1 have started: encode them, record them."""
+        for d in self._dims[before:]:
+            self._dim_all = d if self._dim_all in (0, d) else None
         enc = self.config.encoding
         for j in range(before, self._si[LI_SENT]):
             b = j * FR_SIZE
@@ -945,7 +951,8 @@ class AcousticLink:
             self._ideal_pending = keep
             return out
         si = self._si
-        self._room(1)
+        if si[LI_QSTEP] >= 0:
+            self._room(1)            # the queued one may start
         before = si[LI_SENT]
         link_advance(si, self._sf, self._fs, self._fr, self._pend, self._ge, self._u, self._c,
                      float(t))
@@ -959,17 +966,23 @@ class AcousticLink:
             raise ValueError(f'step {k}: positions needed for every follower '
                              f'{self.followers}, got {follower_positions!r}')
         pos = [_position(follower_positions[n]).tolist() for n in self.followers]
-        for j in range(si[LI_OPEN], si[LI_SENT]):
-            b = j * FR_SIZE
-            for i, name in enumerate(self.followers):
-                if self._pend[j * si[LI_NF] + i] != P_DONE and len(pos[i]) != self._dims[j]:
-                    p_l = tuple(self._fr[b + FR_X:b + FR_X + self._dims[j]])
-                    raise ValueError(f'step {k}: follower {name!r} position {tuple(pos[i])} '
-                                     f'and leader position {p_l} differ in dimension')
-        fx, fy, fz = ([p[m] if m < len(p) else 0.0 for p in pos] for m in range(3))
+        d0 = self._dim_all
+        if d0 == 2 and all(len(p) == 2 for p in pos):
+            fx = [p[0] for p in pos]
+            fy = [p[1] for p in pos]
+            fz = self._zeros
+        else:
+            if d0 is None or any(len(p) != d0 for p in pos):
+                self._check_dims(k, pos)
+            fx = [p[0] for p in pos]
+            fy = [p[1] for p in pos]
+            fz = [p[2] if len(p) > 2 else 0.0 for p in pos]
         nf = si[LI_NF]
-        ev = [0] * (3 * nf * (si[LI_SENT] - si[LI_OPEN]))
-        evf = [0.0] * (2 * nf * (si[LI_SENT] - si[LI_OPEN]))
+        room = nf * (si[LI_SENT] - si[LI_OPEN])
+        if len(self._evf) < 2 * room:
+            self._ev.extend([0] * (3 * room - len(self._ev)))
+            self._evf.extend([0.0] * (2 * room - len(self._evf)))
+        ev, evf = self._ev, self._evf
         n = link_resolve(si, self._fr, self._pend, self._cnt, self._c, float(t), fx, fy, fz,
                          ev, evf)
         for e in range(n):
@@ -986,6 +999,17 @@ class AcousticLink:
                                     evf[2 * e], evf[2 * e + 1]))
                 self._receive(name, sample_time)
         return out
+
+    def _check_dims(self, k: int, pos: list) -> None:
+        """A follower waiting for a frame must be in the leader position's dimension."""
+        si = self._si
+        for j in range(si[LI_OPEN], si[LI_SENT]):
+            b = j * FR_SIZE
+            for i, name in enumerate(self.followers):
+                if self._pend[j * si[LI_NF] + i] != P_DONE and len(pos[i]) != self._dims[j]:
+                    p_l = tuple(self._fr[b + FR_X:b + FR_X + self._dims[j]])
+                    raise ValueError(f'step {k}: follower {name!r} position {tuple(pos[i])} '
+                                     f'and leader position {p_l} differ in dimension')
 
     def _receive(self, name: str, sample_time: float) -> None:
         held = self._held_sample_time[name]

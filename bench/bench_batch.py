@@ -8,7 +8,9 @@ points (thresholds C, D, A, B and the followers' initial positions vary), as
 ``auv-etc sweep`` makes them. Printed: runs/s of each engine on one core and in W
 processes, their ratio, the JIT compile time (cold, into an empty cache, and loading the
 cache), and the largest |state difference| between the two engines on the runs both made.
-Goal (issue 11): >= 50 runs/s on this 2-core machine. Takes about a minute.
+Goal (issue 11): >= 50 runs/s on this 2-core machine. Then the same for formation_etc_sea
+(acoustic link at 80 bps with 10 % loss, current, 5 % model mismatch, noisy odometry and
+sonar; channel and noise seeds vary per run), in one process. Takes about two minutes.
 """
 from __future__ import annotations
 
@@ -24,16 +26,18 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 
-def scenarios(n: int, seed: int):
+def scenarios(n: int, seed: int, preset: str = 'formation_etc'):
     from auv_sim.scenario import load_scenario
 
     rng = np.random.default_rng(seed)
     out = []
-    for _ in range(n):
+    for i in range(n):
+        sea = ([f'channel.seed={seed * 1000 + i}', f'sensor_noise.seed={seed * 1000 + i}']
+               if preset == 'formation_etc_sea' else [])
         C, D = rng.uniform(0.05, 0.2, 2), rng.uniform(0.001, 0.01, 2)
         A, B = rng.uniform(0.005, 0.02, 3), rng.uniform(0.002, 0.01, 3)
         x, y = rng.uniform(5.0, 15.0, 2)
-        out.append(load_scenario('formation_etc', [
+        out.append(load_scenario(preset, sea + [
             'actuator_trigger.kind=relative',
             f'actuator_trigger.C=[{C[0]:.6f},{C[1]:.6f}]',
             f'actuator_trigger.D=[{D[0]:.6f},{D[1]:.6f}]',
@@ -45,11 +49,11 @@ def scenarios(n: int, seed: int):
 
 def _batch_job(args):
     """One worker's share: (seconds, runs) of run_batch after its warm-up."""
-    n, seed = args
+    n, seed, *preset = args
     from auv_sim.batch import compile_batch, run_batch
 
     compile_batch()
-    scs = scenarios(n, seed)
+    scs = scenarios(n, seed, *preset)
     run_batch(scs[:1])                      # reference table, first call
     t0, c0 = time.perf_counter(), time.process_time()
     run_batch(scs)
@@ -57,10 +61,10 @@ def _batch_job(args):
 
 
 def _scalar_job(args):
-    n, seed = args
+    n, seed, *preset = args
     from auv_sim.engine import run_scenario
 
-    scs = scenarios(n, seed)
+    scs = scenarios(n, seed, *preset)
     t0, c0 = time.perf_counter(), time.process_time()
     for sc in scs:
         run_scenario(sc)
@@ -97,12 +101,12 @@ def compile_times() -> tuple[float, float]:
     return out[0], out[1]
 
 
-def agreement(n: int) -> float:
+def agreement(n: int, preset: str = 'formation_etc') -> float:
     """Largest |final state difference| batch vs scalar over n sweep points (400 s)."""
     from auv_sim.batch import run_batch
     from auv_sim.engine import run_scenario
 
-    scs = scenarios(n, 7)
+    scs = scenarios(n, 7, preset)
     res = run_batch(scs, final_states=True)
     worst = 0.0
     for sc, r in zip(scs, res):
@@ -144,6 +148,15 @@ def main() -> None:
           f'{args.workers} processes; other load on the machine counts against it)')
     print(f'agreement (4 runs of 400 s): max |state_batch - state_scalar| = '
           f'{agreement(4):.3g}')
+    sea = 'formation_etc_sea'
+    t, n, c = _batch_job((args.runs // 4, 2, sea))
+    b1, b1c = n / t, n / c
+    t, n, c = _scalar_job((args.scalar_runs, 2, sea))
+    s1, s1c = n / t, n / c
+    print(f'{sea} (acoustic 80 bps, current, mismatch, noise), 1 process: batch '
+          f'{b1:.1f} runs/s wall ({b1c:.1f} per CPU-second), scalar {s1:.2f} ({s1c:.2f}); '
+          f'ratio {b1 / s1:.0f}x ({b1c / s1c:.0f}x per CPU-second); agreement (2 runs): '
+          f'max |state difference| = {agreement(2, sea):.3g}')
 
 
 if __name__ == '__main__':
