@@ -280,6 +280,7 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, fmap, u_tab, se
                                         fr[b0 + channel.FR_U + m], enc[3 * m],
                                         enc[3 * m + 1], enc[3 * m + 2]), enc[3 * m],
                                         enc[3 * m + 2])
+            cp = sp = 0.0                  # cos, sin of the leader's true heading (noisy)
             for i in range(nv):
                 # 1. measurement; 3. guidance (followers); 4. controllers (the engine
                 # steps the followers before the leader: no vehicle's step reads another's
@@ -321,7 +322,8 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, fmap, u_tab, se
                     # the formation error: to the guidance's slot, or with noisy sensors
                     # to the true one (auv_sim.record.slot_from_pose)
                     if noisy:
-                        cp, sp = math.cos(s0[2]), math.sin(s0[2])
+                        if i == 1:
+                            cp, sp = math.cos(s0[2]), math.sin(s0[2])
                         tx = s0[0] + cp * g[0] - sp * g[1]
                         ty = s0[1] + sp * g[0] + cp * g[1]
                     else:

@@ -336,7 +336,8 @@ def test_cache_stamp_covers_every_compiled_source(tmp_path, monkeypatch):
     # kernel the loop compiles in, else an edited kernel would run stale machine code
     names = {m.__name__ for m in batch._COMPILED_SOURCES}
     assert {'auv_control.kernels', 'auv_formation.kernels', 'auv_sim.model',
-            'auv_sim.measurement', 'auv_sim.batch'} <= names
+            'auv_sim.measurement', 'auv_sim.batch', 'auv_sim.current', 'auv_sim.sensors',
+            'auv_sim.channel'} <= names
     sim = batch.compile_batch()
     assert sim._cache._impl.locator.get_source_stamp() == batch._sources_stamp()
     fake = tmp_path / 'kernel.py'
