@@ -783,8 +783,8 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
     ----------
     scenarios : sequence of auv_sim.scenario.Scenario
         Any mix of presets, vehicle counts, durations and steps; each is run as
-        :func:`auv_sim.engine.run_scenario` would run it (ideal channel, no current, no
-        sensor noise: see :class:`BatchUnsupported`).
+        :func:`auv_sim.engine.run_scenario` would run it (any channel, current, plant
+        model and sensor noise; see :class:`BatchUnsupported` for what is refused).
     keep_events : bool
         Also return the event steps (``events``, ``broadcast_steps``); costs
         (vehicles x 2 + 1) x (N + 1) bytes a run while its chunk runs.
@@ -804,12 +804,16 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
         (s)})}, ``formation`` {follower: ``final_error_m``, ``mean_error_m_after_150s``,
         ``max_error_m_after_150s``, ``broadcasts_received``}, ``communication``
         {``leader_velocity``: ``messages``, intervals (s), ``last_time``, ``triggered``,
-        ``bytes`` (None)}), the same numbers (counts and intervals exactly; the mean is
-        summed in another order: equal to about 1e-13 relative), plus on request:
+        ``bytes`` (None), on an acoustic link ``channel`` (the block of
+        :func:`auv_sim.summary.channel_summary`, exactly)}), the same numbers (counts and
+        intervals exactly; the mean is summed in another order: equal to about 1e-13
+        relative), plus on request:
 
         - ``final_state`` (``final_states``): {name: [x, y, psi, u, v, r]} at step N;
         - ``events`` (``keep_events``): {name: {channel: int array of steps}} (every
-          vehicle, continuous ones too) and ``broadcast_steps`` (formations).
+          vehicle, continuous ones too) and ``broadcast_steps`` (formations); on an
+          acoustic link also ``deliveries`` {follower: {``delivery_steps``,
+          ``sample_steps``}} (``FollowerLink.delivery_steps`` and ``received_steps``).
 
         A run that diverged is ``{'error': {'type': 'Diverged', 'message': ...},
         'diverged': {'vehicle', 'step', 'time'}}`` (the first step with a non-finite
