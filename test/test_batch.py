@@ -227,7 +227,11 @@ GILBERT_ELLIOTT = ('channel.loss={model: gilbert_elliott, p_good_to_bad: 0.05, '
     # a range cutoff inside the formation: follower_2 (offset 10 m) is out of range
     ('formation_etc_acoustic', ['duration=30', 'channel.modem=modem_500',
                                 'channel.max_range=9', 'channel.processing_delay=0.05']),
-    # two acoustic runs with the sea in one batch are also checked below (sweep points)
+    # three followers whose name order (the link's draw order) is not the scenario's
+    ('formation_etc_sea', ['duration=40', 'vehicles.follower_10={initial_state: [5.0, 18.0, '
+                           '0.7, 0.0, 0.0, 0.0], offset: [-10.0, 0.0]}',
+                           'channel.modem=modem_500', 'channel.loss={model: bernoulli, '
+                           'p: 0.3}']),
 ])
 def test_acoustic_link_bit_for_bit(preset, overrides):
     # the link's timing, queue and losses are auv_sim.channel's own plain functions
