@@ -36,13 +36,12 @@ forbids to vectorize or share.
 
 The sea (issue 10): ``plant_model``, ``current:`` (the plant steps with
 :func:`auv_sim.current.rk4_plant_step_with_current`; a gauss_markov current's (V_c, beta_c)
-of every step tabulated before the run from :class:`OceanCurrent`'s own generator and
-:func:`~auv_sim.current.gauss_markov_update`) and ``sensor_noise:`` (every vehicle's
-odometry and every follower's sonar draws tabulated from the streams of
-:meth:`SensorNoise.for_vehicle`, applied with :func:`auv_sim.sensors.perturb` and
-:func:`~auv_sim.sensors.sonar_lost`; numba's ``Generator`` draws numpy's very numbers).
-Those tables take 10 x vehicles x (N + 1) doubles a noisy run: runs are grouped into
-compiled calls whose tables fit :data:`TABLE_BUDGET`.
+from :func:`~auv_sim.current.gauss_markov_update` and the draws of :class:`OceanCurrent`'s
+own generator) and ``sensor_noise:`` (every vehicle's odometry and every follower's sonar
+drawn from the streams of :meth:`SensorNoise.for_vehicle`, applied with
+:func:`auv_sim.sensors.perturb` and :func:`~auv_sim.sensors.sonar_lost`). The compiled loop
+draws from those very numpy Generators, step by step (numba's ``Generator`` support gives
+numpy's numbers): no table of draws, so a run's memory does not grow with its steps.
 
 The acoustic channel (``channel.kind: acoustic``): the link's timing, half-duplex queue
 of one and losses are :mod:`auv_sim.channel`'s own plain functions (``link_offer``,
@@ -102,9 +101,9 @@ _COM = {'continuous': 0, 'joint': 1, 'periodic': 2}
 
 # layout of the per-run integer and float parameter rows
 _I_N, _I_NV, _I_AK, _I_AMIN, _I_APER, _I_CK, _I_CMIN, _I_CPER, _I_REF = range(9)
-_I_CUR = 9          # current: 0 none, 1 constant (_F_VC, _F_BC), 2 its table row
+_I_CUR = 9          # current: 0 none, 1 constant (_F_VC, _F_BC), 2 gauss_markov (_F_GM)
 _I_NOISE = 10       # sensor noise: 0 off, 1 on
-_I_CROW, _I_NROW = 11, 12   # the run's row of the current's / the noise draws' tables
+_I_CROW, _I_NROW = 11, 12   # where the run's current / sensor generators are in gens
 _I_CH = 13          # leader-velocity link: 0 ideal, 1 acoustic (auv_sim.channel's kernel)
 _I_LCAP = 14        # frames the acoustic link can send in the run (bound)
 _I_AROW = 15        # the run's row of the loss draws' and the deliveries' tables
@@ -118,7 +117,8 @@ _F_ODO = 42         # odometry sigmas (x, y, psi, u, v, r)
 _F_SON = 48         # sonar sigmas (x, y, psi), then the dropout probability
 _F_LC = 52          # the link's constants (channel.link_constants)
 _F_ENC = 62         # u, v, r field bounds (min, max, resolution each)
-_NF = 71
+_F_GM = 71          # gauss_markov: speed, direction, their stds, a and q of both
+_NF = 79
 # per run and vehicle float outputs
 (_O_MT1, _O_MT2, _O_MC1, _O_MC2, _O_EX, _O_EY, _O_EP, _O_XD, _O_YD, _O_LSUM, _O_LMAX) = range(11)
 _O_X = 11           # final state, 6
@@ -132,15 +132,17 @@ class BatchUnsupported(ScenarioError):
 
 # --------------------------------------------------------------------------- compiled loop
 
-def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, fmap, u_tab, settle, keep,
+def _simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
               o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags, o_dl, o_ndl,
               o_link, o_lcnt, o_lfl, o_busy):
     """Every run r of the batch, steps k = 0..N_r in the engine's order.
 
-    The sea (auv_sim.engine's docstring): ``cur_tab[ints[r, _I_CROW], k]`` = (V_c, beta_c)
-    of step k (a varying current); ``odo_w[ints[r, _I_NROW], i, k]`` vehicle i's six
-    odometry draws of step k, ``son_w[.., i, k]`` follower i's three sonar normals and its
-    dropout uniform (the very draws of :class:`auv_sim.sensors.SensorNoise`).
+    The sea (auv_sim.engine's docstring): ``gens`` holds the scalar engine's own
+    generators (numba draws numpy's very numbers from them), each drawn in its stream's
+    documented order: ``gens[ints[r, _I_CROW]]`` the gauss_markov current's (two standard
+    normals a step, :meth:`OceanCurrent.step`), ``gens[ints[r, _I_NROW] + 2 i]`` vehicle
+    i's odometry (``standard_normal(6)`` a step, :meth:`SensorNoise.odometry`) and ``+ 2 i +
+    1`` its sonar (``standard_normal(3)`` then ``random()``, :meth:`SensorNoise.sonar`).
 
     The acoustic link (``ints[r, _I_CH] == 1``): :func:`auv_sim.channel.link_offer`,
     ``link_advance`` and ``link_resolve`` on the run's own state, the frames' loss
@@ -191,6 +193,7 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, fmap, u_tab, se
         h_fac = np.ones(V)
         v_fd = np.zeros(V)
         son_held = np.zeros((V, 3))        # the sonar's last measurement (before rt)
+        gm_x = gm_y = 0.0                  # the gauss_markov current's deviations
         # the acoustic link: its state, as AcousticLink keeps it (empty on an ideal link)
         acoustic = ints[r, _I_CH] == 1 and nv > 1
         cap, arow = ints[r, _I_LCAP], ints[r, _I_AROW]
@@ -225,10 +228,12 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, fmap, u_tab, se
             late = k * dt >= settle
             s0 = (st[0, 0], st[0, 1], st[0, 2], st[0, 3], st[0, 4], st[0, 5])
             if noisy:
-                w = odo_w[nrow, 0, k]
-                ml = (pert(s0[0], so[0], w[0]), pert(s0[1], so[1], w[1]),
-                      rt(pert(s0[2], so[2], w[2])), pert(s0[3], so[3], w[3]),
-                      pert(s0[4], so[4], w[4]), pert(s0[5], so[5], w[5]))
+                rg = gens[nrow]
+                w0, w1, w2 = rg.standard_normal(), rg.standard_normal(), rg.standard_normal()
+                w3, w4, w5 = rg.standard_normal(), rg.standard_normal(), rg.standard_normal()
+                ml = (pert(s0[0], so[0], w0), pert(s0[1], so[1], w1),
+                      rt(pert(s0[2], so[2], w2)), pert(s0[3], so[3], w3),
+                      pert(s0[4], so[4], w4), pert(s0[5], so[5], w5))
             else:
                 ml = (s0[0], s0[1], rt(s0[2]), s0[3], s0[4], s0[5])
             fired = False
@@ -291,23 +296,29 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, fmap, u_tab, se
                            refs[ri, k, 4], refs[ri, k, 5], refs[ri, k, 6], refs[ri, k, 7],
                            refs[ri, k, 8])
                 else:
-                    g = guid[r, i]
                     if noisy:
-                        w = odo_w[nrow, i, k]
-                        mi = (pert(st[i, 0], so[0], w[0]), pert(st[i, 1], so[1], w[1]),
-                              rt(pert(st[i, 2], so[2], w[2])), pert(st[i, 3], so[3], w[3]),
-                              pert(st[i, 4], so[4], w[4]), pert(st[i, 5], so[5], w[5]))
+                        rg = gens[nrow + 2 * i]
+                        w0, w1 = rg.standard_normal(), rg.standard_normal()
+                        w2, w3 = rg.standard_normal(), rg.standard_normal()
+                        w4, w5 = rg.standard_normal(), rg.standard_normal()
+                        mi = (pert(st[i, 0], so[0], w0), pert(st[i, 1], so[1], w1),
+                              rt(pert(st[i, 2], so[2], w2)), pert(st[i, 3], so[3], w3),
+                              pert(st[i, 4], so[4], w4), pert(st[i, 5], so[5], w5))
                         # the sonar of the leader's true pose; a lost sample (never the
                         # first) holds the last measurement
-                        w = son_w[nrow, i, k]
-                        if k == 0 or not sensors.sonar_lost(w[3], p_drop):
-                            son_held[i, 0] = pert(s0[0], ss[0], w[0])
-                            son_held[i, 1] = pert(s0[1], ss[1], w[1])
-                            son_held[i, 2] = pert(s0[2], ss[2], w[2])
+                        rg = gens[nrow + 2 * i + 1]
+                        w0, w1 = rg.standard_normal(), rg.standard_normal()
+                        w2 = rg.standard_normal()
+                        u_drop = rg.random()          # drawn at every call, the first too
+                        if k == 0 or not sensors.sonar_lost(u_drop, p_drop):
+                            son_held[i, 0] = pert(s0[0], ss[0], w0)
+                            son_held[i, 1] = pert(s0[1], ss[1], w1)
+                            son_held[i, 2] = pert(s0[2], ss[2], w2)
                         sx, sy, spsi = son_held[i, 0], son_held[i, 1], rt(son_held[i, 2])
                     else:
                         mi = (st[i, 0], st[i, 1], rt(st[i, 2]), st[i, 3], st[i, 4], st[i, 5])
                         sx, sy, spsi = ml[0], ml[1], ml[2]
+                    g = guid[r, i]
                     x_fd, y_fd, psi_fd, e_x, e_y = guid_kernels.slot_and_los(
                         sx, sy, spsi, mi[0], mi[1], g[0], g[1], g[2], g[3])
                     if acoustic:
@@ -397,7 +408,14 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, fmap, u_tab, se
             if curk == 1:
                 V_c, beta_c = f[_F_VC], f[_F_BC]
             elif curk == 2:
-                V_c, beta_c = cur_tab[crow, k, 0], cur_tab[crow, k, 1]
+                # OceanCurrent.step of step k (the engine's draws at step N are never used)
+                rg = gens[crow]
+                w_speed, w_direction = rg.standard_normal(), rg.standard_normal()
+                gm_x, gm_y = current.gauss_markov_update(
+                    k == 0, gm_x, gm_y, w_speed, w_direction, f[_F_GM + 2], f[_F_GM + 3],
+                    f[_F_GM + 4], f[_F_GM + 5], f[_F_GM + 6], f[_F_GM + 7])
+                V_c, beta_c = current.gauss_markov_current(f[_F_GM], f[_F_GM + 1], gm_x,
+                                                           gm_y)
             for i in range(nv):
                 xi = (st[i, 0], st[i, 1], st[i, 2], st[i, 3], st[i, 4], st[i, 5])
                 t1, t2 = model.saturate(held[i, 0], t1m), model.saturate(held[i, 1], t2m)
@@ -427,39 +445,6 @@ def _simulate(ints, flts, x0, guid, refs, cur_tab, odo_w, son_w, fmap, u_tab, se
             o_busy[r] = channel.link_busy_time(fr, si[channel.LI_SENT], N * pdt)
 
 
-def _fill_current(rng, first_step, x0, y0, c, out):
-    """``out[k]`` = (V_c, beta_c) of :meth:`OceanCurrent.step` calls ``first_step + k``
-    (gauss_markov): its two standard normals a call, the module's update; ``c`` = speed,
-    direction, their stds, a and q of both (as the OceanCurrent computed them). Returns
-    the last deviations."""
-    for k in range(out.shape[0]):
-        w_speed = rng.standard_normal()
-        w_direction = rng.standard_normal()
-        x0, y0 = current.gauss_markov_update(first_step + k == 0, x0, y0, w_speed,
-                                             w_direction, c[2], c[3], c[4], c[5], c[6],
-                                             c[7])
-        out[k, 0], out[k, 1] = current.gauss_markov_current(c[0], c[1], x0, y0)
-    return x0, y0
-
-
-def _fill_normals(rng, out):
-    """``out[k, :]`` = the k-th call's ``rng.standard_normal(m)`` (m = out.shape[1]):
-    :meth:`SensorNoise.odometry`'s draws."""
-    for k in range(out.shape[0]):
-        for j in range(out.shape[1]):
-            out[k, j] = rng.standard_normal()
-
-
-def _fill_sonar(rng, out):
-    """``out[k]`` = the k-th :meth:`SensorNoise.sonar` call's draws: ``standard_normal(3)``
-    then ``random()``."""
-    for k in range(out.shape[0]):
-        out[k, 0] = rng.standard_normal()
-        out[k, 1] = rng.standard_normal()
-        out[k, 2] = rng.standard_normal()
-        out[k, 3] = rng.random()
-
-
 def _event(o, k, last):
     """Fold an event at step k into (count, last, min gap, max gap); ``last`` the previous
     event's step (-1: none)."""
@@ -478,7 +463,6 @@ def _event(o, k, last):
 _COMPILED_SOURCES = (sys.modules[__name__], ctrl_kernels, guid_kernels, model, measurement,
                      current, sensors, channel)
 _COMPILED = None
-_FILLERS = None
 _COMPILE_LOCK = threading.Lock()
 
 
@@ -549,16 +533,6 @@ def compile_batch():
     return _COMPILED
 
 
-def _fillers():
-    """The compiled draw fillers (compiled on first use: only runs at sea need them)."""
-    global _FILLERS
-    with _COMPILE_LOCK:
-        if _FILLERS is None:
-            _FILLERS = tuple(_cached_dispatcher(fn, error_model='numpy')
-                             for fn in (_fill_current, _fill_normals, _fill_sonar))
-    return _FILLERS
-
-
 def _outputs(n: int, V: int, N: int, keep: bool) -> tuple:
     """The output arrays of :func:`_simulate` for n runs (initial values)."""
     o_ev = np.zeros((n, V, 2, 4), np.int64)
@@ -586,7 +560,7 @@ def _link_outputs(n: int, V: int, n_acoustic: int, cap: int) -> tuple:
 def _warm_up(sim) -> None:
     """Compile ``sim`` for the argument types :func:`run_batch` passes (no run)."""
     sim(np.zeros((0, _NI), np.int64), np.zeros((0, _NF)), np.zeros((0, 1, 6)),
-        np.zeros((0, 1, 8)), np.zeros((1, 1, 9)), *_sea_tables(0, 1, 0, 0),
+        np.zeros((0, 1, 8)), np.zeros((1, 1, 9)), _generators([]),
         np.zeros((0, 1), np.int64), np.zeros((0, 0)), 0.0, False,
         *_outputs(0, 1, 0, False), *_link_outputs(0, 1, 0, 0))
 
@@ -612,46 +586,35 @@ def _loss_draws(sc: Scenario) -> int:
                                    len(sc.followers))
 
 
-def _sea_tables(n_cur: int, V: int, N: int, n_noise: int) -> tuple:
-    """Tables (uninitialised) of n_cur varying currents and of n_noise runs' noise draws."""
-    return (np.empty((n_cur, N + 1, 2)), np.empty((n_noise, V, N + 1, 6)),
-            np.empty((n_noise, V, N + 1, 4)))
+def _generators(gens) -> 'numba.typed.List':
+    """A typed list of numpy Generators, as the compiled loop takes them."""
+    out = numba.typed.List.empty_list(numba.typeof(np.random.default_rng(0)))
+    for g in gens:
+        out.append(g)
+    return out
+
+
+def _sea_generators(sc: Scenario) -> tuple[list, list]:
+    """The scalar engine's own generators of a run: the gauss_markov current's
+    (:class:`OceanCurrent`) and, per vehicle, its odometry and sonar streams
+    (:meth:`SensorNoise.for_vehicle`), fresh."""
+    cur = [OceanCurrent(sc.current, sc.dt).rng] if sc.current.kind == 'gauss_markov' else []
+    noise = []
+    if sc.sensor_noise.enabled:
+        for i in range(len(sc.vehicles)):
+            sn = sensors.SensorNoise.for_vehicle(sc.sensor_noise, i)
+            noise += [sn.rng, sn.sonar_rng]
+    return cur, noise
 
 
 def _table_doubles(sc: Scenario) -> int:
-    """Doubles (or int64) of the tables a run needs: the current's, the noise draws', the
-    acoustic link's loss draws and deliveries."""
+    """Doubles (or int64) of the tables a run needs: the acoustic link's loss draws and
+    deliveries (at most one a frame and follower)."""
     n = 0
     if _acoustic(sc):
         n += _frame_bound(sc) * (_loss_draws(sc) + 2 * len(sc.vehicles))
-    if sc.current.kind == 'gauss_markov':
-        n += 2 * (sc.steps + 1)
-    if sc.sensor_noise.enabled:
-        n += 10 * len(sc.vehicles) * (sc.steps + 1)
     return n
 
-
-def _fill_sea(sc: Scenario, tables, crow: int, nrow: int) -> None:
-    """Fill run sc's rows of the tables with the draws the scalar engine makes: the very
-    generators of :class:`OceanCurrent` and :meth:`SensorNoise.for_vehicle`."""
-    cur_tab, odo_w, son_w = tables
-    fill_current, fill_normals, fill_sonar = _fillers()
-    N = sc.steps
-    if sc.current.kind == 'gauss_markov':
-        oc = OceanCurrent(sc.current, sc.dt)
-        cfg = sc.current
-        consts = np.array([cfg.speed, cfg.direction, cfg.speed_std, cfg.direction_std,
-                           oc.a_speed, oc.a_direction, oc.q_speed, oc.q_direction], float)
-        fill_current(oc.rng, 0, 0.0, 0.0, consts, cur_tab[crow, :N + 1])
-    if sc.sensor_noise.enabled:
-        for i in range(len(sc.vehicles)):
-            noise = sensors.SensorNoise.for_vehicle(sc.sensor_noise, i)
-            fill_normals(noise.rng, odo_w[nrow, i, :N + 1])
-            if i > 0:
-                fill_sonar(noise.sonar_rng, son_w[nrow, i, :N + 1])
-
-
-# --------------------------------------------------------------------------- Python side
 
 def check_supported(sc: Scenario, *, index: int = 0) -> None:
     """Raise :class:`BatchUnsupported` when the batch cannot run ``sc`` exactly as the
@@ -757,6 +720,9 @@ def _pack(sc: Scenario, V: int, ref_index: int):
         flts[_F_VC], flts[_F_BC] = OceanCurrent(sc.current, sc.dt).step()
     elif sc.current.kind == 'gauss_markov':
         ints[_I_CUR] = 2
+        oc, cfg = OceanCurrent(sc.current, sc.dt), sc.current
+        flts[_F_GM:_F_GM + 8] = (cfg.speed, cfg.direction, cfg.speed_std, cfg.direction_std,
+                                 oc.a_speed, oc.a_direction, oc.q_speed, oc.q_direction)
     if _acoustic(sc):
         ints[_I_CH] = 1
         ints[_I_LCAP] = _frame_bound(sc)
@@ -853,15 +819,12 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
             flts = np.stack([p[1] for p in packed])
             x0 = np.stack([p[2] for p in packed])
             guid = np.stack([p[3] for p in packed])
-            varying = [j for j, sc in enumerate(batch) if sc.current.kind == 'gauss_markov']
-            noisy = [j for j, sc in enumerate(batch) if sc.sensor_noise.enabled]
-            tables = _sea_tables(len(varying), V, N if varying or noisy else 0, len(noisy))
-            for crow, j in enumerate(varying):
-                ints[j, _I_CROW] = crow
-            for nrow, j in enumerate(noisy):
-                ints[j, _I_NROW] = nrow
+            gens = []
             for j, sc in enumerate(batch):
-                _fill_sea(sc, tables, ints[j, _I_CROW], ints[j, _I_NROW])
+                cur, noise = _sea_generators(sc)
+                ints[j, _I_CROW] = len(gens)
+                ints[j, _I_NROW] = len(gens) + len(cur)
+                gens += cur + noise
             # the acoustic links: followers in name order (the link's), loss uniforms of
             # default_rng(channel.seed) as AcousticLink draws them (w a frame, in order)
             fmap = np.zeros((len(batch), V), np.int64)
@@ -880,9 +843,9 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
             outs = _outputs(len(batch), V, N, keep_events)
             o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags = outs
             louts = _link_outputs(len(batch), V, len(acoustic), cap)
-            sim(ints, flts, x0, guid, table, *tables, fmap, u_tab, settle, bool(keep_events),
-                *outs, *louts)
-            del tables, u_tab
+            sim(ints, flts, x0, guid, table, _generators(gens), fmap, u_tab, settle,
+                bool(keep_events), *outs, *louts)
+            del gens, u_tab
             for j, i in enumerate(idx):
                 results[i] = _result(scenarios[i], j, o_ev, o_com, o_sat, o_f, o_late,
                                      o_div, ev_flags if keep_events else None, bc_flags,
@@ -890,8 +853,8 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
     return results
 
 
-#: Doubles the current's and the noise draws' tables of one compiled call may take (32 MB:
-#: three 400 s runs of three noisy vehicles; a run needs 10 x vehicles x (N + 1)).
+#: Doubles the acoustic links' tables of one compiled call may take (32 MB; a 400 s run
+#: at 80 bps needs about 1,000, one whose frames are as short as a step 10 x (N + 1)).
 TABLE_BUDGET = 1 << 22
 
 

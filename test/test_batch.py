@@ -178,21 +178,23 @@ def test_current_and_sensor_noise_bit_for_bit(preset, overrides):
     assert _compare(sc, r) == 0.0
 
 
-def test_noise_and_current_runs_split_into_calls_within_the_table_budget(monkeypatch):
-    # a budget of one 10 s noisy run: every noisy run gets a call of its own, the ideal ones
-    # share one; the results are those of the scalar engine whatever the split
-    sea = [load_scenario('formation_etc', [NOISE, f'sensor_noise.seed={s}', CURRENT_GM,
-                                           'duration=10']) for s in (1, 2, 3)]
-    ideal = [load_scenario('formation_etc', ['duration=10'])]
+def test_acoustic_runs_split_into_calls_within_the_table_budget(monkeypatch):
+    # a budget of one acoustic run's tables (loss draws, deliveries): every acoustic run
+    # gets a call of its own, the ideal one joins the call before it; the results are the
+    # scalar engine's whatever the split (noise and current: drawn in the loop, no tables)
+    sea = [load_scenario('formation_etc_sea', [f'channel.seed={s}', f'sensor_noise.seed={s}',
+                                               CURRENT_GM, 'duration=10']) for s in (1, 2, 3)]
+    ideal = [load_scenario('formation_etc', [NOISE, 'duration=10'])]
     runs = [sea[0], ideal[0], sea[1], sea[2]]
+    assert batch._table_doubles(ideal[0]) == 0
     monkeypatch.setattr(batch, 'TABLE_BUDGET', batch._table_doubles(sea[0]))
     calls = list(batch._calls(runs, range(4), 256))
     assert calls == [[0, 1], [2], [3]]
     results = run_batch(runs, keep_events=True, final_states=True)
     for sc, r in zip(runs, results):
         assert _compare(sc, r) == 0.0
-    drops = [r['broadcast_steps'].size for r in results]
-    assert len(set(drops[i] for i in (0, 2, 3))) > 1          # the seeds really differ
+    sent = [r['broadcast_steps'].size for r in results]
+    assert len(set(sent[i] for i in (0, 2, 3))) > 1          # the seeds really differ
 
 
 def test_random_sweep_points_at_sea_match_the_scalar_engine():
