@@ -29,10 +29,13 @@ of a kernel recompiles instead of running stale code. First use in a fresh tree 
 for a few seconds; later processes load the cache. The ROS nodes never import this
 module (they run the kernels as Python).
 
-Speed (``bench/bench_batch.py``): about 23 ms of one core a formation_etc-sized run
+Speed (``bench/bench_batch.py``): about 23-29 ms of one core a formation_etc-sized run
 (3 vehicles, 40 000 steps, both triggers), some 40 times the scalar engine; the loop is
 bound by the libm calls (sin, cos, tanh, atan, atan2: ~66 a step) that bit-exactness
-forbids to vectorize or share.
+forbids to vectorize or share. formation_etc_acoustic: about 34 ms a run (43x the scalar
+engine), formation_etc_sea (acoustic link, current, mismatch, noisy sensors) about 83 ms
+(36x): the noise makes the triggers fire at almost every step, and every vehicle-step draws
+its sensors' normals.
 
 The sea (issue 10): ``plant_model``, ``current:`` (the plant steps with
 :func:`auv_sim.current.rk4_plant_step_with_current`; a gauss_markov current's (V_c, beta_c)

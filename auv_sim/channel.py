@@ -66,6 +66,14 @@ Loss and the draw order
     ``rng.random((n_followers, 2))``, column 0 the transition (moves where ``< p`` of the
     current state), column 1 the loss (where ``< loss`` of the new state). Draws are made for
     every follower, in range or not, so the stream depends only on the number of packets sent.
+
+Implementation
+    The timing, the queue of one and the losses are plain scalar functions on flat state
+    (:func:`link_offer`, :func:`link_advance`, :func:`link_resolve`, :func:`link_start`):
+    :class:`AcousticLink` (the engine's and the ``acoustic_channel`` node's) calls them on
+    Python lists, and the batched engine (``auv_sim.batch``) compiles the same functions
+    with numba on numpy arrays, so there is one copy of the link's logic. Ranges are
+    ``sqrt(dx^2 + dy^2)`` (:func:`link_range`), the same bits in both.
 """
 
 from __future__ import annotations
