@@ -168,7 +168,24 @@ def joint_fires(k: int, last: int, values, held, A, B, min_steps: int) -> bool:
     return False
 
 
-def periodic_fires(k: int, last: int, period_steps: int) -> bool:
-    """Time-triggered sampling: the first step and every ``period_steps`` steps after the
-    last event."""
-    return last < 0 or k - last >= period_steps
+#: A period within this many steps of a whole number of steps is that number (0.1 s / 0.01 s
+#: is 10.000000000000002 in floating point).
+PERIOD_SNAP = 1e-9
+
+
+def periodic_period_steps(period: float, dt: float, min_steps: int) -> float:
+    """The sampling period of a periodic trigger in steps (may be fractional), at least one
+    step and at least ``min_steps``."""
+    p = period / dt
+    whole = round(p)
+    if abs(p - whole) <= PERIOD_SNAP * max(1.0, p):
+        p = float(whole)
+    return max(1.0, p, float(min_steps))
+
+
+def periodic_fires(k: int, count: int, period_steps: float) -> bool:
+    """Time-triggered sampling at t_j = j * period: the sample j (``count`` = j samples taken
+    so far) at the first step at or after ``j * period_steps``. A whole number of steps
+    gives every ``period_steps``-th step; a fractional one keeps the mean period exact, so
+    that a run of N steps takes ``floor(N / period_steps) + 1`` samples."""
+    return k >= math.ceil(count * period_steps - PERIOD_SNAP)

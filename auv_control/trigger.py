@@ -17,7 +17,8 @@ Rules:
   ``abs(value_i - held_i) >= C_i abs(held_i) + D_i``; channels are independent.
 - :class:`JointTrigger` (124)-(126): the same test per channel with (A_i, B_i); when any
   channel fires, all are re-sampled (one message carries them all).
-- :class:`PeriodicTrigger`: all channels fire every ``round(period/dt)`` steps.
+- :class:`PeriodicTrigger`: all channels sample at t_j = j * period (the first step at or
+  after it).
 - :class:`ContinuousTrigger`: every step fires (no ETC).
 
 The rules themselves are :func:`auv_control.kernels.relative_fires`,
@@ -32,7 +33,8 @@ from typing import Sequence
 
 import numpy as np
 
-from auv_control.kernels import joint_fires, periodic_fires, relative_fires
+from auv_control.kernels import (joint_fires, periodic_fires, periodic_period_steps,
+                                 relative_fires)
 from auv_sim.scenario import AuvEtcError
 
 
@@ -245,8 +247,10 @@ class JointTrigger(RelativeTrigger):
 
 
 class PeriodicTrigger(Trigger):
-    """Time-triggered sampling: all channels every ``max(1, round(period/dt))`` steps
-    (and never more often than ``min_interval`` allows)."""
+    """Time-triggered sampling: all channels at t_j = j * period, each sample at the first
+    step at or after it (:func:`~auv_control.kernels.periodic_fires`; a period of whole
+    steps samples every ``period / dt``-th step), never more often than ``min_interval``
+    allows."""
 
     kind = 'periodic'
 
@@ -255,11 +259,11 @@ class PeriodicTrigger(Trigger):
         if not (math.isfinite(period) and period > 0.0):
             raise TriggerError(f'period must be finite and > 0, got {period!r}')
         self.period = float(period)
-        self.period_steps = max(1, int(round(period / dt)), self.min_steps)
+        self.period_steps = periodic_period_steps(period, dt, self.min_steps)
 
     def update(self, k, values):
         self._check_k(k)
-        if periodic_fires(k, self._last[0], self.period_steps):
+        if periodic_fires(k, len(self.events[0]), self.period_steps):
             self.held = tuple(float(v) for v in values)
             for i in range(self.n):
                 self._fire(k, i)

@@ -103,14 +103,14 @@ _ACT = {'continuous': 0, 'relative': 1, 'periodic': 2}
 _COM = {'continuous': 0, 'joint': 1, 'periodic': 2}
 
 # layout of the per-run integer and float parameter rows
-_I_N, _I_NV, _I_AK, _I_AMIN, _I_APER, _I_CK, _I_CMIN, _I_CPER, _I_REF = range(9)
-_I_CUR = 9          # current: 0 none, 1 constant (_F_VC, _F_BC), 2 gauss_markov (_F_GM)
-_I_NOISE = 10       # sensor noise: 0 off, 1 on
-_I_CROW, _I_NROW = 11, 12   # where the run's current / sensor generators are in gens
-_I_CH = 13          # leader-velocity link: 0 ideal, 1 acoustic (auv_sim.channel's kernel)
-_I_LCAP = 14        # frames the acoustic link can send in the run (bound)
-_I_AROW = 15        # the run's row of the loss draws' and the deliveries' tables
-_NI = 16
+_I_N, _I_NV, _I_AK, _I_AMIN, _I_CK, _I_CMIN, _I_REF = range(7)
+_I_CUR = 7          # current: 0 none, 1 constant (_F_VC, _F_BC), 2 gauss_markov (_F_GM)
+_I_NOISE = 8        # sensor noise: 0 off, 1 on
+_I_CROW, _I_NROW = 9, 10    # where the run's current / sensor generators are in gens
+_I_CH = 11          # leader-velocity link: 0 ideal, 1 acoustic (auv_sim.channel's kernel)
+_I_LCAP = 12        # frames the acoustic link can send in the run (bound)
+_I_AROW = 13        # the run's row of the loss draws' and the deliveries' tables
+_NI = 14
 (_F_DT, _F_A, _F_B, _F_C, _F_D, _F_KAPPA, _F_T1M, _F_T2M, _F_KH, _F_PDT) = range(10)
 _F_AC = 10          # C0, C1, D0, D1
 _F_CA = 14          # A0, A1, A2, B0, B1, B2
@@ -121,7 +121,8 @@ _F_SON = 48         # sonar sigmas (x, y, psi), then the dropout probability
 _F_LC = 52          # the link's constants (channel.link_constants)
 _F_ENC = 62         # u, v, r field bounds (min, max, resolution each)
 _F_GM = 71          # gauss_markov: speed, direction, their stds, a and q of both
-_NF = 79
+_F_APER, _F_CPER = 79, 80   # periodic triggers' periods in steps (fractional allowed)
+_NF = 81
 # per run and vehicle float outputs
 (_O_MT1, _O_MT2, _O_MC1, _O_MC2, _O_EX, _O_EY, _O_EP, _O_XD, _O_YD, _O_LSUM, _O_LMAX) = range(11)
 _O_X = 11           # final state, 6
@@ -168,12 +169,13 @@ def _simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
     for r in range(ints.shape[0]):
         N = ints[r, _I_N]
         nv = ints[r, _I_NV]
-        ak, amin, aper = ints[r, _I_AK], ints[r, _I_AMIN], ints[r, _I_APER]
-        ck, cmin, cper = ints[r, _I_CK], ints[r, _I_CMIN], ints[r, _I_CPER]
+        ak, amin = ints[r, _I_AK], ints[r, _I_AMIN]
+        ck, cmin = ints[r, _I_CK], ints[r, _I_CMIN]
         ri = ints[r, _I_REF]
         curk, crow = ints[r, _I_CUR], ints[r, _I_CROW]
         noisy, nrow = ints[r, _I_NOISE] == 1, ints[r, _I_NROW]
         f = flts[r]
+        aper, cper = f[_F_APER], f[_F_CPER]
         so = (f[_F_ODO], f[_F_ODO + 1], f[_F_ODO + 2], f[_F_ODO + 3], f[_F_ODO + 4],
               f[_F_ODO + 5])
         ss = (f[_F_SON], f[_F_SON + 1], f[_F_SON + 2])
@@ -248,7 +250,7 @@ def _simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
                 elif ck == 1:
                     fired = ctrl_kernels.joint_fires(k, com_last, vel, com_held, A, B, cmin)
                 else:
-                    fired = ctrl_kernels.periodic_fires(k, com_last, cper)
+                    fired = ctrl_kernels.periodic_fires(k, o_com[r, 0], cper)
                 if fired:
                     com_held = vel
                     _event(o_com[r], k, com_last)
@@ -368,7 +370,7 @@ def _simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
                     f1 = ctrl_kernels.relative_fires(k, last[i, 1], tau2, held[i, 1], C1, D1,
                                                      amin)
                 else:
-                    f0 = f1 = ctrl_kernels.periodic_fires(k, last[i, 0], aper)
+                    f0 = f1 = ctrl_kernels.periodic_fires(k, o_ev[r, i, 0, 0], aper)
                 if f0:
                     held[i, 0] = tau1
                     _event(o_ev[r, i, 0], k, last[i, 0])
@@ -695,7 +697,7 @@ def _pack(sc: Scenario, V: int, ref_index: int):
     flts = np.zeros(_NF)
     ints[_I_N], ints[_I_NV] = sc.steps, len(sc.vehicles)
     ints[_I_AK], ints[_I_AMIN] = _ACT[act.kind], act.min_steps
-    ints[_I_APER] = getattr(act, 'period_steps', 1)
+    flts[_F_APER] = getattr(act, 'period_steps', 1.0)
     ints[_I_REF] = ref_index
     flts[_F_DT] = ctrls[0].dt
     flts[_F_A:_F_T2M + 1] = (params.a, params.b, params.c, params.d, params.kappa,
@@ -713,7 +715,7 @@ def _pack(sc: Scenario, V: int, ref_index: int):
         from auv_formation.broadcaster import LeaderBroadcaster
         com = LeaderBroadcaster(sc).trigger
         ints[_I_CK], ints[_I_CMIN] = _COM[com.kind], com.min_steps
-        ints[_I_CPER] = getattr(com, 'period_steps', 1)
+        flts[_F_CPER] = getattr(com, 'period_steps', 1.0)
         if com.kind == 'joint':
             flts[_F_CA:_F_CA + 6] = com.C + com.D
         for i, g in enumerate(guids, start=1):

@@ -17,10 +17,15 @@ def test_periods_by_hand():
     row = {'error_type': None, 'duration': 400.0, 'trigger.communication': 'joint',
            'trigger.actuator': 'relative', 'communication.leader_velocity.messages': 250,
            **COUNTS}
-    # 400 s / 250 broadcasts; 600 updates over 6 channels: 100 each, 400 s / 100
-    assert baseline_periods(row) == {'communication': 1.6, 'actuator': 4.0}
-    assert baseline_periods({**row, 'trigger.actuator': 'continuous'}) == {'communication': 1.6}
-    assert baseline_periods({**row, 'trigger.communication': 'periodic'}) == {'actuator': 4.0}
+    # 250 broadcasts over [0, 400 s]: 249 gaps; 600 updates over 6 channels: 100 each
+    assert baseline_periods(row) == {'communication': 400 / 249, 'actuator': 400 / 99}
+    assert baseline_periods({**row, 'trigger.actuator': 'continuous'}) == {
+        'communication': 400 / 249}
+    assert baseline_periods({**row, 'trigger.communication': 'periodic'}) == {
+        'actuator': 400 / 99}
+    # one message: the sample at k = 0 only
+    assert baseline_periods({**row, 'communication.leader_velocity.messages': 1,
+                             'trigger.actuator': 'continuous'}) == {'communication': 800.0}
     assert baseline_periods({**row, 'error_type': 'Diverged'}) == {}
     assert baseline_periods({**row, 'trigger.communication': 'continuous',
                              'trigger.actuator': 'continuous'}) == {}
@@ -43,22 +48,20 @@ def test_the_baseline_run_is_periodic_at_the_budget(sets, both):
     (row,) = run_tasks(base, [task], ENGINES['scalar'])
     assert row['variant'] == 'periodic' and row['error_type'] is None
     assert row['trigger.communication'] == 'periodic'
-    period = 20.0 / messages
-    assert row['baseline.communication_period'] == period
-    steps = max(1, round(period / 0.01))
-    # samples at k = 0, P, 2P, ... <= N = 2000
-    assert row['communication.leader_velocity.messages'] == 2000 // steps + 1
+    assert row['baseline.communication_period'] == 20.0 / (messages - 1)
+    # exactly the event-triggered run's budget, at t_j = j T / (M - 1)
+    assert row['communication.leader_velocity.messages'] == messages
+    assert row['communication.leader_velocity.last_time'] == pytest.approx(20.0)
     if both:
         counts = [et[c] for c in et if c.endswith('.count') and 'actuator_updates' in c]
         assert len(counts) == 6
-        a_period = 20.0 / (sum(counts) / 6)
-        assert row['baseline.actuator_period'] == a_period
+        mean = sum(counts) / 6
+        assert row['baseline.actuator_period'] == 20.0 / (mean - 1)
         assert row['trigger.actuator'] == 'periodic'
-        a_steps = max(1, round(a_period / 0.01))
         channels = [c for c in row if c.endswith('.count') and 'actuator_updates' in c]
         assert len(channels) == 6
         for c in channels:
-            assert row[c] == 2000 // a_steps + 1, c
+            assert row[c] == int(mean), c      # floor of the mean: the total within 5
     else:
         assert row['baseline.actuator_period'] is None
         assert row['trigger.actuator'] == 'continuous'
@@ -76,8 +79,8 @@ def test_the_baseline_keeps_the_point_and_drops_the_zeno_guard():
     # after the point's own overrides, so they win over a swept kind or guard
     assert task.overrides == ('dt=0.02', 'communication_trigger.min_interval=0.5',
                               'communication_trigger.kind="periodic"',
-                              'communication_trigger.period=1.25',
+                              f'communication_trigger.period={10 / 7!r}',
                               'communication_trigger.min_interval=0.0')
-    assert dict(task.extra) == {'baseline.communication_period': 1.25,
+    assert dict(task.extra) == {'baseline.communication_period': 10 / 7,
                                 'baseline.actuator_period': None}
     assert baseline_task(point, {**row, 'error_type': 'Diverged'}) is None

@@ -90,23 +90,44 @@ def test_auto_engine_is_the_batched_one_when_installed():
     assert engine_ref('auto') == (ENGINES['auto'] if has else ENGINES['scalar'])
 
 
-def test_auto_engine_runs_what_the_batch_cannot_on_the_scalar_engine():
-    pytest.importorskip('auv_sim.batch')
+def test_auto_engine_sends_what_the_batch_refuses_to_the_scalar_engine(monkeypatch):
+    batch = pytest.importorskip('auv_sim.batch')
     base = BaseTree.of(study_from_args(scenario='formation_etc', sets=SETS))
     tasks = [_task(0, ['communication_trigger.A.0=0.02']),
-             _task(1, ['channel.kind=acoustic']),           # the batch does not model it
+             _task(1, ['channel.kind=acoustic']),
              _task(2, ['dt=2', 'duration=10'])]
-    auto = run_tasks(base, tasks, ENGINES['auto'])
     scalar = run_tasks(base, tasks, ENGINES['scalar'])
+    # the batch models the acoustic link too: its row is the scalar engine's
+    auto = run_tasks(base, tasks, ENGINES['auto'])
     assert [r['error_type'] for r in auto] == [None, None, 'Diverged']
-    assert auto[1] == scalar[1]                   # the acoustic run: the scalar engine's row
     assert auto[1]['communication.channel.kind'] == 'acoustic'
-    assert set(auto[0]) == set(scalar[0])
-    for key, value in scalar[0].items():       # the batch: the same counts, means to 1e-13
+    # a scenario the batch refuses (none of the shipped features is, so refuse one here)
+    # goes to the scalar engine, the others stay in the batch
+    supported = batch.check_supported
+    routed = []
+
+    def refuse_acoustic(scenario, **kw):
+        if scenario.channel.kind == 'acoustic':
+            routed.append(scenario.channel.kind)
+            raise batch.BatchUnsupported('refused for the test')
+        return supported(scenario, **kw)
+
+    monkeypatch.setattr(batch, 'check_supported', refuse_acoustic)
+    refused = run_tasks(base, tasks, ENGINES['auto'])
+    assert routed == ['acoustic']
+    assert refused[1] == scalar[1]
+    for rows in (auto, refused):
+        assert set(rows[0]) == set(scalar[0])
+        for key, value in scalar[0].items():   # the batch: the same counts, means to 1e-13
+            if isinstance(value, float):
+                assert rows[0][key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
+            else:
+                assert rows[0][key] == value, key
+    for key, value in scalar[1].items():
         if isinstance(value, float):
-            assert auto[0][key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
+            assert auto[1][key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
         else:
-            assert auto[0][key] == value, key
+            assert auto[1][key] == value, key
 
 
 def test_same_table_in_process_on_two_processes_and_on_two_worker_dask_clusters(tmp_path):

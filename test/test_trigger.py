@@ -95,3 +95,25 @@ def test_bad_config_raises_typed_error(make):
                                       ('periodic', PeriodicTrigger)])
 def test_factory(kind, cls):
     assert isinstance(actuator_trigger_from_config(ActuatorTriggerConfig(kind=kind), 0.01), cls)
+
+
+@pytest.mark.parametrize('period, dt, n, expected', [
+    (0.015, 0.01, 10, [0, 2, 3, 5, 6, 8, 9]),      # t_j = 0.015 j: first step at or after
+    (0.1, 0.01, 25, [0, 10, 20]),                  # whole steps: every 10th (0.1/0.01 snapped)
+    (0.004, 0.01, 4, [0, 1, 2, 3]),                # shorter than a step: every step
+    (0.025, 0.01, 12, [0, 3, 5, 8, 10]),
+])
+def test_periodic_samples_at_multiples_of_the_period(period, dt, n, expected):
+    per = PeriodicTrigger(period, dt, 1)
+    fired = [per.update(k, [0.0])[1][0] for k in range(n)]
+    np.testing.assert_array_equal(np.flatnonzero(fired), expected)
+
+
+@pytest.mark.parametrize('messages', [2, 3, 436, 543, 1865, 40001])
+def test_periodic_period_of_a_budget_gives_exactly_that_many_samples(messages):
+    """T / (M - 1) over N = 40000 steps of 0.01 s takes M samples, k = 0 and N included."""
+    per = PeriodicTrigger(400.0 / (messages - 1), 0.01, 1)
+    for k in range(40001):
+        per.update(k, [0.0])
+    assert per.counts == (messages,)
+    assert per.event_steps()[-1] == 40000

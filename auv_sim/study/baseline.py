@@ -5,21 +5,21 @@ run with the same swept values and, in place of each event-triggered trigger, a 
 one that spends the same budget over the run's duration T:
 
 communication (``communication_trigger.kind: joint``)
-    ``period = T / M`` with M the broadcasts of the event-triggered run
-    (``communication.leader_velocity.messages``).
+    ``period = T / (M - 1)`` with M the broadcasts of the event-triggered run
+    (``communication.leader_velocity.messages``, the one at k = 0 included): the periodic
+    trigger samples at t_j = j * period, each at the first step at or after it
+    (:func:`auv_control.kernels.periodic_fires`), so over [0, T] it takes exactly M
+    samples, the first at 0 and the last at T.
 actuators (``actuator_trigger.kind: relative``)
     One ``actuator_trigger`` serves every vehicle and both channels (tau_u, tau_r), and a
     periodic trigger samples all of them together, so per channel the baseline can only
-    match the event-triggered run's *mean* count: ``period = T / (U / n)`` with U the
-    actuator updates summed over the n (vehicle, channel) pairs. The baseline thus sends as
-    many actuator updates in total as the event-triggered run; a channel that triggered
-    more or less often than the mean gets the mean.
+    match the event-triggered run's *mean* count U / n (U the actuator updates summed over
+    the n (vehicle, channel) pairs): ``period = T / (U / n - 1)``, which gives each channel
+    floor(U / n) updates, the total within n - 1 of the event-triggered run's. A channel
+    that triggered more or less often than the mean gets the mean.
 
-Counts include the event at k = 0 (both triggers fire there) and the periodic trigger
-samples at k = 0, P, 2P, ... with P = max(1, round(period / dt)) steps, so the baseline's
-own count is floor(N / P) + 1: within about one event of the budget when P divides N
-(T / M rounded to the step). The baseline's row records the counts it really made, so a
-comparison uses those. A baselined trigger gets ``min_interval: 0``: a periodic sampler
+A budget of one message (or one update per channel) gets a period of 2 T: the sample at
+k = 0 only. The baseline's row records the counts it really made. A baselined trigger gets ``min_interval: 0``: a periodic sampler
 needs no Zeno guard, and one longer than the period would change its count. A trigger that
 is continuous or already periodic is left as it is; a run with neither trigger
 event-triggered, or that failed, has no baseline.
@@ -64,13 +64,18 @@ def baseline_periods(row: dict) -> dict[str, float]:
     duration = float(row['duration'])
     out = {}
     if row.get('trigger.communication') == 'joint' and row.get(MESSAGES):
-        out['communication'] = duration / float(row[MESSAGES])
+        out['communication'] = _period(duration, float(row[MESSAGES]))
     if row.get('trigger.actuator') == 'relative':
         counts = [row[c] for c in row if _UPDATE_COUNT.match(c) and row[c] is not None]
         total = sum(counts)
         if counts and total > 0:
-            out['actuator'] = duration / (total / len(counts))
+            out['actuator'] = _period(duration, total / len(counts))
     return out
+
+
+def _period(duration: float, samples: float) -> float:
+    """The period that takes ``samples`` samples over [0, duration], both ends included."""
+    return duration / (samples - 1.0) if samples > 1.0 else 2.0 * duration
 
 
 def baseline_task(point_task: Task, row: dict) -> Task | None:

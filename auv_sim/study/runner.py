@@ -87,8 +87,8 @@ run_scalar.batch_size = 16
 
 
 def run_auto(scenarios) -> list[dict]:
-    """The batched engine for the scenarios it models (``auv_sim.batch.check_supported``),
-    the scalar one for the others (a current, sensor noise, an acoustic channel), in order.
+    """The batched engine for the scenarios it models (``auv_sim.batch.check_supported``:
+    today every scenario the loader accepts), the scalar one for any other, in order.
     """
     from auv_sim import batch
 
