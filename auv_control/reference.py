@@ -126,20 +126,14 @@ class ScheduledReference:
         self._last_k, self._last_speeds = -1, (0.0, 0.0)
 
     def speeds(self, k: int) -> tuple[float, float]:
-        """(u_d, r_d) held over [t_k, t_{k+1}) (m/s, rad/s)."""
-        segs = self._segments
-        if not segs:
-            return 0.0, 0.0
-        for k_end, u_d, r_d in segs:
-            if k < k_end:
-                return u_d, r_d
-        return segs[-1][1], segs[-1][2]
-
-    def _speeds_fast(self, k: int) -> tuple[float, float]:
+        """(u_d, r_d) held over [t_k, t_{k+1}) (m/s, rad/s): the first segment whose end is
+        after step k, else the last. A cursor makes increasing k cheap."""
         segs = self._segments
         if not segs:
             return 0.0, 0.0
         i = self._seg
+        if i and k < segs[i - 1][0]:
+            i = 0
         n = len(segs)
         while i < n - 1 and k >= segs[i][0]:
             i += 1
@@ -165,12 +159,12 @@ class ScheduledReference:
         kk = self._k
         while kk < k:
             # the speeds of step kk were looked up when at(kk) was asked (the usual case)
-            u_d, r_d = (self._last_speeds if kk == self._last_k else self._speeds_fast(kk))
+            u_d, r_d = (self._last_speeds if kk == self._last_k else self.speeds(kk))
             x, y, p, v = self._state
             self._state = _rk4_reference(x, y, p, v, u_d, r_d, dt, b, c)
             kk += 1
             self._k = kk
-        u_d, r_d = self._speeds_fast(k)
+        u_d, r_d = self.speeds(k)
         self._last_k, self._last_speeds = k, (u_d, r_d)
         x, y, p, v = self._state
         return (x, y, p, u_d, v, r_d, 0.0, -c * u_d * r_d - b * v, 0.0)

@@ -36,13 +36,9 @@ def yaw_from_quaternion(qz: float, qw: float) -> float:
 
 
 def roundtrip_yaw(psi: float) -> float:
-    """psi -> quaternion -> psi, exactly as a message carries it (rad, wrapped).
-
-    Same expressions as ``yaw_from_quaternion(*quaternion_from_yaw(psi))``, inlined.
-    """
-    half = 0.5 * psi
-    qz, qw = _sin(half), _cos(half)
-    return _atan2(2.0 * (qw * qz), 1.0 - 2.0 * (qz * qz))
+    """psi -> quaternion -> psi, exactly as a message carries it (rad, wrapped)."""
+    qz, qw = quaternion_from_yaw(psi)
+    return yaw_from_quaternion(qz, qw)
 
 
 def measure(state):

@@ -76,3 +76,14 @@ def test_at_raw_is_at_as_a_plain_tuple():
     for k in list(range(300)) + [150, 20]:           # in order, then backwards (a reset)
         r = flat.at_raw(k)
         assert type(r) is tuple and r == tuple(named.at(k))
+
+
+def test_speeds_in_any_order_are_the_segment_of_each_step():
+    from auv_control.reference import ScheduledReference
+    from auv_sim.scenario import load_scenario
+
+    ref = ScheduledReference(load_scenario('track').reference, dt=0.01, b=0.561, c=0.604)
+    # segments [[100, 1.0, 0.0], [400, 1.0, 0.02]]: step 10000 is the first of the second
+    for k, expected in [(20000, (1.0, 0.02)), (5, (1.0, 0.0)), (9999, (1.0, 0.0)),
+                        (10000, (1.0, 0.02)), (0, (1.0, 0.0)), (10 ** 9, (1.0, 0.02))]:
+        assert ref.speeds(k) == expected, k
