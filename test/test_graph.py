@@ -164,6 +164,13 @@ def test_recorded_bag_passes_the_libraries_own_readers(runs):
     assert decoded == {t: n for t, n in counts.items() if n}
 
 
+def test_leader_velocity_bytes_are_84_a_message(runs):
+    # the CDR TwistStamped of the link (frame leader/base_link): what the study tool counts
+    summary, _ = runs('formation_etc', SHORT)
+    lv = summary['communication']['leader_velocity']
+    assert lv['bytes'] == 84 * lv['messages'] and lv['messages'] > 1
+
+
 def test_composed_matches_engine(runs):
     _, out = runs('formation_etc', SHORT, composed=True)
     compare(load_scenario('formation_etc', [SHORT]), out / 'bag')

@@ -152,3 +152,14 @@ def test_same_table_in_process_on_two_processes_and_on_two_worker_dask_clusters(
     t = tables['one']
     assert list(t['point']) == [-1, -1] + [p for i in range(12)
                                            for p in ([i, i] if i % 6 < 3 else [i])]
+
+
+def test_link_bytes_are_the_messages_cdr_size_as_the_bag_counts_them():
+    """84 bytes a TwistStamped with frame ``leader/base_link`` (test_graph checks the bag's
+    count against the same figure)."""
+    base = BaseTree.of(study_from_args(scenario='formation_etc', sets=SETS))
+    for engine in ('scalar', 'batch'):
+        (row,) = run_tasks(base, [_task(0, [])], ENGINES[engine])
+        messages = row['communication.leader_velocity.messages']
+        assert messages > 1
+        assert row['communication.leader_velocity.bytes'] == 84 * messages, engine

@@ -231,13 +231,32 @@ def run_tasks(base: BaseTree, tasks, engine: str) -> list[dict]:
                                             if scenario.is_formation else None)
         scenarios.append(scenario)
         index.append(i)
-    for i, result in zip(index, _call_engine(fn, scenarios)):
+    for i, scenario, result in zip(index, scenarios, _call_engine(fn, scenarios)):
         if 'error' in result and isinstance(result['error'], dict):
             rows[i].update(error_type=str(result['error'].get('type')),
                            error=str(result['error'].get('message')))
         else:
             rows[i].update(flatten(result))
+            _fill_link_bytes(rows[i], scenario)
     return rows
+
+
+#: Columns of the leader-velocity link's message count and bytes.
+LINK_MESSAGES = 'communication.leader_velocity.messages'
+LINK_BYTES = 'communication.leader_velocity.bytes'
+
+
+def _fill_link_bytes(row: dict, scenario) -> None:
+    """The link's bytes as the graph's bag counts them (an engine knows only the count):
+    messages x the CDR size of one ``TwistStamped`` with the leader's frame id, which does
+    not depend on the values (84 bytes for ``leader/base_link``)."""
+    if row.get(LINK_BYTES) is not None or row.get(LINK_MESSAGES) is None:
+        return
+    from auv_sim.bags import cdr
+
+    size = len(cdr.Vector6StampedEncoder(f'{scenario.leader.name}/base_link').pack(
+        0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    row[LINK_BYTES] = int(row[LINK_MESSAGES]) * size
 
 
 # ----------------------------------------------------------------------------- executors
