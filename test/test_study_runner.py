@@ -35,7 +35,12 @@ def test_rows_carry_every_summary_field_and_failures_are_rows():
     ok, diverged, bad, short = rows
     want = summarize(run_scenario(load_scenario('formation_etc',
                                                 SETS + ['communication_trigger.A.0=0.02'])))
-    assert {k: ok[k] for k in flatten(want)} == flatten(want)
+    expected = flatten(want)
+    # the one field an engine leaves empty: the link's bytes, as the bag would count them
+    assert expected['communication.leader_velocity.bytes'] is None
+    expected['communication.leader_velocity.bytes'] = 84 * expected[
+        'communication.leader_velocity.messages']
+    assert {k: ok[k] for k in expected} == expected
     assert ok['param.communication_trigger.A.0'] == 0.02 and ok['error_type'] is None
     assert ok['trigger.actuator'] == 'relative' and ok['trigger.communication'] == 'joint'
     assert ok['vehicles.follower_2.actuator_updates.tau_r.count'] == \
