@@ -5,8 +5,8 @@ velocity, the same random losses, the same counters and summary, bit for bit.
 The graph runs the broadcaster -> ``/formation/leader_velocity`` -> channel node ->
 ``/<f>/acoustic/leader_velocity`` -> guidance path; the engine the very same
 :class:`auv_sim.channel.AcousticLink` in-process. One short run per loss model (Bernoulli
-through separate processes, Gilbert-Elliott composed in one), and the preset
-``formation_etc_acoustic`` full length (400 s).
+through separate processes, Gilbert-Elliott composed in one), formation_etc_sea for 10 s,
+and the preset ``formation_etc_acoustic`` full length (400 s, composed).
 """
 from __future__ import annotations
 
@@ -99,11 +99,12 @@ def test_graph_channel_matches_engine(tmp_path, overrides, composed):
     assert (tmp_path / 'plots' / 'channel.png').stat().st_size > 10_000
 
 
-@pytest.mark.parametrize('preset', ['formation_etc_acoustic', 'formation_etc_sea'])
-def test_sea_presets_graph_matches_engine(tmp_path, preset):
+def test_sea_preset_graph_matches_engine(tmp_path):
+    # formation_etc_acoustic runs full length below
     out = tmp_path / 'run'
-    summary = graphrun.run(preset, out, 'duration=10')
-    compare(load_scenario(preset, ['duration=10']), out / 'bag', summary, lossy=False)
+    summary = graphrun.run('formation_etc_sea', out, 'duration=10')
+    compare(load_scenario('formation_etc_sea', ['duration=10']), out / 'bag', summary,
+            lossy=False)
 
 
 def test_acoustic_plan_puts_the_channel_between_broadcaster_and_followers():
@@ -129,9 +130,11 @@ def test_acoustic_plan_puts_the_channel_between_broadcaster_and_followers():
 
 
 def test_full_length_formation_etc_acoustic(tmp_path):
-    """The preset (Micro-Modem rate 0, 10 % loss), 400 s through the graph."""
+    """The preset (Micro-Modem rate 0, 10 % loss), 400 s through the graph: composed (every
+    node in one process, DDS between them as between processes), which takes a third of
+    the time of one process a node; the tests above run the channel node as a process."""
     out = tmp_path / 'run'
-    summary = graphrun.run('formation_etc_acoustic', out, timeout=900)
+    summary = graphrun.run('formation_etc_acoustic', out, extra=['--composed'], timeout=900)
     compare(load_scenario('formation_etc_acoustic'), out / 'bag', summary)
     ch = summary['communication']['channel']
     # one 3.2 s frame at a time: at most 400 / 3.2 = 125 frames could go out in 400 s
