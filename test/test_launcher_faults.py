@@ -230,7 +230,7 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
     from auv_sim.scenario import load_scenario
 
     out = tmp_path / 'run'
-    overrides = ('duration=40',)
+    overrides = ('duration=20',)     # stopped at step 500, held by step 1001: 2000 suffice
     proc = graphrun.start('formation_etc', out, *overrides)
     recorder = None
     try:
@@ -286,7 +286,8 @@ def test_cpu_placement_of_every_thread_of_every_node(request, tmp_path, mode, ho
 
     launch = make_launch(request, how, tmp_path)
     out = tmp_path / 'run'
-    proc = launch.start(out, 'duration=20', extra=['--cpu-placement', mode])
+    # 500 steps: the threads are looked at from step 200 on; the rest only has to end
+    proc = launch.start(out, 'duration=5', extra=['--cpu-placement', mode])
     nodes = graph_plan.graph_nodes(load_scenario('formation_etc'), recording=True)
     allowed = os.sched_getaffinity(0)
     want = cpu_placement(nodes, allowed) if mode == 'auto' else {}
