@@ -1,6 +1,5 @@
 """Batched engine (auv_sim.batch) against the scalar engine: same event steps, same states,
 same summary; refusals; the compile cache's freshness stamp."""
-import math
 
 import numpy as np
 import pytest
