@@ -86,7 +86,7 @@ from functools import cached_property
 import numpy as np
 
 from auv_sim.scenario import (MISSING, ScenarioError, check_integer, check_mapping,
-                              check_number, key_context)
+                              check_number, join_key, key_context)
 
 #: Tolerance of time comparisons (s): ``k * dt`` and sums of air times are not exact floats.
 TIME_EPS = 1e-9
@@ -109,8 +109,8 @@ class _Where:
         return cls((ctx or key_context(source)).raising(ChannelError), where)
 
     def key(self, key: str) -> str:
-        key = key.rstrip('.')
-        return f'{self.section}.{key}' if key and self.section else key or self.section
+        # a prefix such as 'loss.' names the sub-section
+        return join_key(self.section, key.rstrip('.'))
 
 
 def _fail(where: _Where, key: str, value, why: str):

@@ -111,7 +111,7 @@ import numpy as np
 
 from auv_sim.model import VehicleParams, plant_dynamics, rk4_plant_step
 from auv_sim.scenario import (MISSING, ScenarioError, check_integer, check_mapping,
-                              check_number, key_context)
+                              check_number, join_key, key_context)
 
 #: Values of ``current.kind``.
 CURRENT_KINDS = ('none', 'constant', 'gauss_markov')
@@ -191,7 +191,7 @@ class CurrentConfig:
         ctx = (ctx or key_context(source)).raising(CurrentError)
 
         def key(k):
-            return f'{where}.{k}' if where else k
+            return join_key(where, k)
 
         if mapping is None:
             return cls()

@@ -512,6 +512,12 @@ check_number = _number
 check_integer = _integer
 
 
+def join_key(prefix: str, key) -> str:
+    """The dotted key path ``prefix.key``: ``key`` alone at the top level, ``prefix`` alone
+    for the section itself (``key`` empty)."""
+    return '.'.join(p for p in (prefix, str(key)) if p)
+
+
 def _vector(ctx: _Ctx, key: str, value, n: int | tuple[int, ...], **bounds) -> tuple[float, ...]:
     sizes = (n,) if isinstance(n, int) else n
     if value is _MISSING:
@@ -921,10 +927,6 @@ def _layers(path: Path) -> list[tuple[dict, str]]:
             return layers
 
 
-def _join(prefix: str, key) -> str:
-    return f'{prefix}.{key}' if prefix else str(key)
-
-
 def _set_origin(origins: dict[str, str], key: str, value, label: str) -> None:
     """``key`` and everything below it now come from ``label``."""
     for old in [k for k in origins
@@ -935,7 +937,7 @@ def _set_origin(origins: dict[str, str], key: str, value, label: str) -> None:
         k, v = stack.pop()
         origins[k] = label
         if isinstance(v, dict):
-            stack += [(_join(k, sub), x) for sub, x in v.items()]
+            stack += [(join_key(k, sub), x) for sub, x in v.items()]
 
 
 def _merge_into(tree: dict, layer: dict, origins: dict[str, str], label: str,
@@ -943,7 +945,7 @@ def _merge_into(tree: dict, layer: dict, origins: dict[str, str], label: str,
     """Deep-merge ``layer`` over ``tree`` in place: mappings key by key (so ``vehicles``
     by name), lists and scalars replaced whole, ``null`` removes the inherited key."""
     for k, value in layer.items():
-        key = _join(prefix, k)
+        key = join_key(prefix, k)
         old = tree.get(k)
         if value is None:
             tree.pop(k, None)
@@ -956,7 +958,7 @@ def _merge_into(tree: dict, layer: dict, origins: dict[str, str], label: str,
                     for x in form:
                         if form is not given[0] and x in old:
                             del old[x]
-                            _set_origin(origins, _join(key, x), None, label)
+                            _set_origin(origins, join_key(key, x), None, label)
             _merge_into(old, value, origins, label, key)
             origins[key] = label
         else:

@@ -44,7 +44,7 @@ from typing import Mapping
 import numpy as np
 
 from auv_sim.scenario import (ScenarioError, check_integer, check_mapping, check_number,
-                              key_context)
+                              join_key, key_context)
 
 ODOMETRY_CHANNELS = ('x', 'y', 'psi', 'u', 'v', 'r')
 SONAR_CHANNELS = ('x', 'y', 'psi')
@@ -115,7 +115,7 @@ class SensorNoiseConfig:
         ctx = (ctx or key_context(source)).raising(SensorNoiseError)
 
         def key(k):
-            return '.'.join(p for p in (where, k) if p)
+            return join_key(where, k)
 
         def section(k, value, allowed):
             if not isinstance(value, Mapping):
