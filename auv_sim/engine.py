@@ -254,8 +254,8 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     followers_loop = [(i, controllers[i].step_raw, guidances[i - 1].step_raw, rec_state[i],
                        rec_ref[i], rec_out[i]) for i in range(1, nv)]
     bstep = broadcaster.step if formation else None
-    # The ideal channel keeps today's path untouched (link None): the acoustic one gets its
-    # own branch, so nothing of the ideal run's arithmetic or order changes.
+    # The ideal channel (link None) keeps its arithmetic and order: the acoustic link only
+    # adds its deliveries and hands each follower the velocity it holds.
     link = (AcousticLink(scenario.channel, followers,
                          rng=np.random.default_rng(scenario.channel.seed))
             if formation and scenario.channel.kind != 'ideal' else None)
@@ -385,41 +385,28 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                 if ocean is not None:
                     cur = ocean.step()
                     current_rows.append(world_velocity(*cur))
-                if link is not None:
-                    # 2. broadcaster -> acoustic link: offered now, delivered when it arrives
+                if formation:
+                    # 2. broadcaster: sampled now; visible from k + 1 (ideal link), or
+                    # offered to the acoustic link and used once delivered
                     sent = bstep(k, ml)
                     sonar = (ml[0], ml[1], ml[2])
-                    t_k = k * dt
-                    if sent is not None:
-                        broadcast_values.append(sent)
-                        # the true position (the sound leaves from where the leader is)
-                        link.offer(k, t_k, sent, (states[0][0], states[0][1]))
-                    for d in link.step(k, t_k, {f: (states[i][0], states[i][1])
-                                                for i, f in enumerate(followers, start=1)}):
-                        fi = f_index[d.follower]
-                        deliveries[d.follower].append((k, d.sample_step))
-                        if d.sample_step > held_sample[fi]:
-                            held_sample[fi] = d.sample_step
-                            held[fi] = tuple(d.velocity.tolist())
-                            held_changes[d.follower].append((k, held[fi]))
-                    rec_used[j] = held[0]   # per follower: rebuilt from held_changes
-                    for i, ctrl_step, guid_step, rs, rr, ro in followers_loop:
-                        s = states[i]
-                        rs[j] = s
-                        if noisy:
-                            mi = measured(i, s)
-                            sonar = sonar_measured(i)
-                        else:
-                            mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
-                        r = guid_step(k, mi, sonar, held[i - 1])
-                        ref = (r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8])
-                        rr[j] = ref
-                        ro[j] = ctrl_step(k, mi, ref)
-                elif formation:
-                    # 2. broadcaster: sampled now, visible from k + 1
-                    sent = bstep(k, ml)
-                    sonar = (ml[0], ml[1], ml[2])
-                    rec_used[j] = visible
+                    if link is not None:
+                        t_k = k * dt
+                        if sent is not None:
+                            broadcast_values.append(sent)
+                            # the true position (the sound leaves from where the leader is)
+                            link.offer(k, t_k, sent, (states[0][0], states[0][1]))
+                        for d in link.step(k, t_k, {f: (states[i][0], states[i][1]) for i, f
+                                                    in enumerate(followers, start=1)}):
+                            fi = f_index[d.follower]
+                            deliveries[d.follower].append((k, d.sample_step))
+                            if d.sample_step > held_sample[fi]:
+                                held_sample[fi] = d.sample_step
+                                held[fi] = tuple(d.velocity.tolist())
+                                held_changes[d.follower].append((k, held[fi]))
+                        rec_used[j] = held[0]   # per follower: rebuilt from held_changes
+                    else:
+                        rec_used[j] = visible
                     # 3. guidance, 4. follower controllers (reference psi_d as the topic
                     # carries it)
                     for i, ctrl_step, guid_step, rs, rr, ro in followers_loop:
@@ -430,12 +417,12 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
                             sonar = sonar_measured(i)
                         else:
                             mi = (s[0], s[1], rt(s[2]), s[3], s[4], s[5])
-                        r = guid_step(k, mi, sonar, visible)
+                        r = guid_step(k, mi, sonar, visible if link is None else held[i - 1])
                         # the slot (112) is the reference's (x_fd, y_fd): read from rec_ref
                         ref = (r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8])
                         rr[j] = ref
                         ro[j] = ctrl_step(k, mi, ref)
-                    if sent is not None:
+                    if link is None and sent is not None:
                         broadcast_values.append(sent)
                         if k < N:
                             received.append(k)
