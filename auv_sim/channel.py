@@ -584,6 +584,20 @@ class ChannelCounters:
     air_time_bytes: int
     busy_time: float
 
+    @classmethod
+    def of(cls, config: 'ChannelConfig', *, offered: int, sent: int, superseded: int,
+           queued: int, delivered: dict, lost: dict, lost_range: dict, in_flight: dict,
+           busy_time: float) -> 'ChannelCounters':
+        """The counters of a link of ``config`` from its counts; the byte figures (and, for
+        ``ideal``, the busy time) follow from the configuration."""
+        wire = config.kind != 'ideal'
+        return cls(offered=int(offered), sent=int(sent), superseded=int(superseded),
+                   queued=int(queued), delivered=delivered, lost=lost, lost_range=lost_range,
+                   in_flight=in_flight,
+                   payload_bytes=int(sent) * config.payload_bytes if wire else 0,
+                   air_time_bytes=int(sent) * config.frame_bytes if wire else 0,
+                   busy_time=float(busy_time) if wire else 0.0)
+
 
 # -- the link's state machine: plain scalar functions on flat state ---------------------------
 # AcousticLink keeps its state in Python lists and calls these; auv_sim.batch compiles the
@@ -774,18 +788,13 @@ def link_counters(config: 'ChannelConfig', followers: Sequence[str], si, cnt, in
                   busy: float) -> 'ChannelCounters':
     """:class:`ChannelCounters` of a link's state (``followers`` in sorted order,
     ``in_flight`` a count per follower, ``busy`` from :func:`link_busy_time`)."""
-    wire = config.kind != 'ideal'
-    sent = int(si[LI_SENT])
-    return ChannelCounters(
-        offered=int(si[LI_OFFERED]), sent=sent, superseded=int(si[LI_SUPERSEDED]),
-        queued=int(si[LI_QSTEP] >= 0),
+    return ChannelCounters.of(
+        config, offered=si[LI_OFFERED], sent=si[LI_SENT], superseded=si[LI_SUPERSEDED],
+        queued=si[LI_QSTEP] >= 0,
         delivered={n: int(cnt[3 * i + C_DELIVERED]) for i, n in enumerate(followers)},
         lost={n: int(cnt[3 * i + C_LOST]) for i, n in enumerate(followers)},
         lost_range={n: int(cnt[3 * i + C_LOST_RANGE]) for i, n in enumerate(followers)},
-        in_flight={n: int(x) for n, x in zip(followers, in_flight)},
-        payload_bytes=sent * config.payload_bytes if wire else 0,
-        air_time_bytes=sent * config.frame_bytes if wire else 0,
-        busy_time=float(busy) if wire else 0.0)
+        in_flight={n: int(x) for n, x in zip(followers, in_flight)}, busy_time=busy)
 
 
 class _Draws:

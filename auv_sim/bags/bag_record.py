@@ -229,13 +229,9 @@ def _channel_counts(scenario, last, layout) -> dict:
     names = sorted(f.name for f in scenario.followers)
     per = {field: {f: int(at[f'{f}.{field}']) for f in names}
            for field in graph_plan.CHANNEL_STATUS_FOLLOWER}
-    cfg = scenario.channel
-    sent = int(at['sent'])
-    return channel_record(cfg, ChannelCounters(
-        offered=int(at['offered']), sent=sent, superseded=int(at['superseded']),
-        queued=int(at['queued']), delivered=per['delivered'], lost=per['lost'],
-        lost_range=per['lost_range'], in_flight=per['in_flight'],
-        payload_bytes=sent * cfg.payload_bytes, air_time_bytes=sent * cfg.frame_bytes,
+    return channel_record(scenario.channel, ChannelCounters.of(
+        scenario.channel, offered=int(at['offered']), sent=int(at['sent']),
+        superseded=int(at['superseded']), queued=int(at['queued']), **per,
         busy_time=at['busy_time']))
 
 
