@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import sys
 import subprocess
@@ -203,11 +204,16 @@ def test_killed_ros2_wrapper_leaves_no_node_behind(request, tmp_path):
         wait_for_steps(out, proc, 300)
         node, wrapper = graphrun.node_process(out, 'follower_2_guidance')
         os.kill(wrapper, signal.SIGTERM)
-        while wrapper in graphrun.processes_mentioning(str(out)):
+        # the node outlives its wrapper, reparented, until the launcher ends it. The kernel
+        # empties a dying process's command line (its memory goes first) before it hands
+        # the children on, so the wrapper is gone from the list a moment before the node's
+        # parent changes: wait for both.
+        deadline = time.monotonic() + 30
+        while (wrapper in graphrun.processes_mentioning(str(out))
+               or graphrun.parent_pid(node) == wrapper):
+            assert time.monotonic() < deadline, 'the node was not reparented'
             time.sleep(0.01)
-        # the node outlived its wrapper (reparented), until the launcher ends it
         assert node in graphrun.processes_mentioning(str(out))
-        assert graphrun.parent_pid(node) != wrapper
         _, err = proc.communicate(timeout=90)
     finally:
         graphrun.kill(proc, out)
@@ -246,8 +252,11 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
             assert time.monotonic() < deadline, 'the plant never said it waits'
             assert proc.poll() is None, 'the launcher ended while the recorder was stopped'
             time.sleep(0.2)
+        # progress.json is written at most every 0.5 s while the plant advances, so it may
+        # lag the plant by up to that (more on a loaded machine): the exact positions are
+        # in the log, checked below; here only that the plant stopped advancing
         held = _progress_step(out)
-        assert held - stopped_at <= RECORDER_MAX_LAG + 1, 'the plant did not hold'
+        assert held >= stopped_at
         time.sleep(1.5)
         assert _progress_step(out) == held, 'the plant went on without the recorder'
         os.kill(recorder, signal.SIGCONT)
@@ -259,9 +268,11 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
         graphrun.kill(proc, out)
     plant_log = (out / 'logs' / 'plant.log').read_text()
     assert 'the recorder (at step' in plant_log
-    waited_at = int(plant_log.split('the recorder (at step ')[1].split(')')[0])
-    stalled_at = int(plant_log.split('still waiting for')[0].rsplit('step ', 1)[1].split(':')[0])
-    assert 0 < stalled_at - waited_at <= RECORDER_MAX_LAG + 1
+    stall = re.search(r'step (\d+): still waiting for [^\n]*the recorder \(at step (\d+)\)',
+                      plant_log)
+    stalled_at, waited_at = int(stall[1]), int(stall[2])
+    assert 0 < stalled_at - waited_at <= RECORDER_MAX_LAG + 1, 'the plant did not hold'
+    assert stopped_at <= stalled_at and held <= stalled_at
     scenario = load_scenario('formation_etc', list(overrides))
     counts = summary['graph']['topic_counts']
     assert counts['/clock'] == scenario.steps + 1
