@@ -109,12 +109,19 @@ def test_ready_status_published(rosprocs, tmp_path):
 def test_kill_9_leaves_a_recoverable_bag(rosprocs, tmp_path):
     count = 6000
     out = tmp_path / 'bag'
+    # the recorder's progress status says when it has taken every step (the status topic
+    # is sent last of a step): killed before that, a loaded machine would lose what still waits
+    # in its reader queues as well as the open chunk, and the bound below would not hold
     rec = _start_recorder(rosprocs, out, extra=['-p', 'chunk_size:=65536',
-                                                '-p', 'status_subscribers:=1'])
+                                                '-p', 'status_subscribers:=1',
+                                                '-p', 'progress_topics:=["/clock", "/sim/leader_controller/status"]',
+                                                '-p', f'dt:={rp.DT_NS / 1e9}'])
     pub = rosprocs.python('publisher', 'test/ros_publisher.py', '--count', str(count),
-                          '--rate', '2000', '--wait-ready')
+                          '--rate', '2000', '--wait-ready',
+                          '--watch-status', '/sim/recorder/status')
     rec.wait_for_log('recorder ready', 30)
     pub.wait_for_log(f'published {count} steps', 60)
+    pub.wait_for_log(f'status step {count - 1}', 60)
     rec.send_signal(signal.SIGKILL)
     rec.wait(10)
     assert not (out / 'metadata.yaml').exists()
