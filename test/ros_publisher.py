@@ -108,7 +108,10 @@ def main(argv=None) -> int:
 
     rclpy.init(args=ros_args)
     node = rclpy.create_node('test_publisher')
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+    # a history that holds the whole run: a reliable writer repairs a lost sample only
+    # while it still has it, and at 2000 steps/s a KEEP_LAST 1000 history turns over in
+    # 0.5 s, less than a loaded machine may keep a reader from running
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(1000, args.count),
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
     topics = [t for t in args.topics.split(',') if t]

@@ -111,8 +111,11 @@ def test_kill_9_leaves_a_recoverable_bag(rosprocs, tmp_path):
     out = tmp_path / 'bag'
     # the recorder's progress status says when it has taken every step (the status topic
     # is sent last of a step): killed before that, a loaded machine would lose what still waits
-    # in its reader queues as well as the open chunk, and the bound below would not hold
+    # in its reader queues as well as the open chunk, and the bound below would not hold.
+    # Its reader queues hold the whole run (as the launcher's do, 100000): a recorder kept
+    # from running for 1000 steps (0.5 s) would otherwise lose the oldest of them.
     rec = _start_recorder(rosprocs, out, extra=['-p', 'chunk_size:=65536',
+                                                '-p', f'qos_depth:={count}',
                                                 '-p', 'status_subscribers:=1',
                                                 '-p', 'progress_topics:=["/clock", "/sim/leader_controller/status"]',
                                                 '-p', f'dt:={rp.DT_NS / 1e9}'])
