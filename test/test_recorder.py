@@ -109,15 +109,16 @@ def test_ready_status_published(rosprocs, tmp_path):
 def test_kill_9_leaves_a_recoverable_bag(rosprocs, tmp_path):
     count = 6000
     out = tmp_path / 'bag'
-    # the recorder's progress status says when it has taken every step (the status topic
-    # is sent last of a step): killed before that, a loaded machine would lose what still waits
-    # in its reader queues as well as the open chunk, and the bound below would not hold.
-    # Its reader queues hold the whole run (as the launcher's do, 100000): a recorder kept
-    # from running for 1000 steps (0.5 s) would otherwise lose the oldest of them.
+    # The recorder's progress status says when it has taken every step (the status topic
+    # is sent last of a step): killed before that, a loaded machine would lose what still
+    # waits in its reader queues as well as the open chunk, and the bound below would not
+    # hold. Its reader queues hold the whole run (as the launcher's do, 100000): a recorder
+    # kept from running for 1000 steps (0.5 s) would otherwise lose the oldest of them.
+    progress = json.dumps(['/clock', '/sim/leader_controller/status'])
     rec = _start_recorder(rosprocs, out, extra=['-p', 'chunk_size:=65536',
                                                 '-p', f'qos_depth:={count}',
                                                 '-p', 'status_subscribers:=1',
-                                                '-p', 'progress_topics:=["/clock", "/sim/leader_controller/status"]',
+                                                '-p', f'progress_topics:={progress}',
                                                 '-p', f'dt:={rp.DT_NS / 1e9}'])
     pub = rosprocs.python('publisher', 'test/ros_publisher.py', '--count', str(count),
                           '--rate', '2000', '--wait-ready',
