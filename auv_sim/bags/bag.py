@@ -36,6 +36,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 
+from auv_sim.bags.typestore import typestore
 from auv_sim.scenario import AuvEtcError
 
 MAGIC = b'\x89MCAP0\r\n'
@@ -95,18 +96,6 @@ def parse_qos_profiles(value) -> list[QosProfile]:
     if not isinstance(value, (list, type(None))):
         raise BagError(f'offered_qos_profiles is not a list: {value!r}')
     return [QosProfile.from_dict(item) for item in value or () if isinstance(item, dict)]
-
-
-_TYPESTORE = []
-
-
-def typestore():
-    """rosbags' ROS 2 Jazzy typestore (standard messages), created once."""
-    if not _TYPESTORE:
-        from rosbags.typesys import Stores, get_typestore
-
-        _TYPESTORE.append(get_typestore(Stores.ROS2_JAZZY))
-    return _TYPESTORE[0]
 
 
 def normalize_type(msgtype: str) -> str:

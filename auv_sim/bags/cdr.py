@@ -33,7 +33,7 @@ from operator import itemgetter
 import numpy as np
 from rosbags.interfaces import Nodetype
 
-from auv_sim.bags import bag
+from auv_sim.bags.typestore import typestore
 
 ODOM, POSE, WRENCH = ('nav_msgs/msg/Odometry', 'geometry_msgs/msg/PoseStamped',
                       'geometry_msgs/msg/WrenchStamped')   # TwistStamped: the same layout
@@ -87,7 +87,7 @@ def _at(msg, path: str, *value):
 
 def _new(typename: str, given=()):
     """A typestore message: the ``given`` {path: value}, other numbers 0, sequences empty."""
-    store = bag.typestore()
+    store = typestore()
 
     def zero(kind, arg):
         if kind == Nodetype.NAME:
@@ -107,7 +107,7 @@ def _new(typename: str, given=()):
 @lru_cache(maxsize=None)
 def _codes(typename: str, paths: tuple) -> tuple:
     """(struct code, is a sequence's count) of each field at ``paths``, from the typestore."""
-    store, out = bag.typestore(), []
+    store, out = typestore(), []
     for path in paths:
         desc = (Nodetype.NAME, typename)
         for key in path.split('.'):
@@ -120,7 +120,7 @@ def _codes(typename: str, paths: tuple) -> tuple:
 def _layout(msg, typename: str, paths):
     """(LE CDR of ``msg`` with its fields at ``paths`` set to sentinels, [(offset, struct
     code)] of those fields), or None if one is not found once, in order. Changes ``msg``."""
-    store, todo, fields = bag.typestore(), [], []
+    store, todo, fields = typestore(), [], []
     for k, (path, (code, count)) in enumerate(zip(paths, _codes(typename, tuple(paths)))):
         tag = bytes((k % 256, 0xA5, 0x5A, 0xC3, 0x96, 0x69, 0xF1, 0x3C))[:struct.calcsize(code)]
         if not count:
@@ -252,7 +252,7 @@ class PrefixDecoder:
         return self.values
 
     def locate(self, data) -> None:
-        store, d = bag.typestore(), bag.typestore().get_msgdef(self.typename)
+        store, d = typestore(), typestore().get_msgdef(self.typename)
         if len(data) < 4 or data[0] or data[1] > 1:
             raise ValueError(f'{self.typename}: not plain CDR (header {bytes(data[:4])!r})')
         # not store.deserialize_cdr: it refuses the trailing bytes rclpy leaves after some

@@ -97,4 +97,6 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main(sys.argv))
+    from auv_sim.graph.lockstep_node import exit_process
+
+    exit_process(main(sys.argv))

@@ -27,7 +27,8 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
     ... and the status publisher has matched at least this many subscriptions.
 ``drain_quiet`` (double, 0.5) / ``drain_max`` (double, 10.0)
     On SIGINT/SIGTERM: keep taking messages until none arrived for ``drain_quiet`` s
-    (at most ``drain_max`` s), then close the bag.
+    (at most ``drain_max`` s), or until every publisher has left and a pass over the
+    queues found nothing more (the launcher's clean stop), then close the bag.
 ``chunk_size`` (int, 4 MiB)
     MCAP chunking (zstd at mcap's level 3: on a 400 s formation_etc bag, 211 MB of
     records, 23.1 MB of chunks for 0.4 s of CPU; level 6 saved 2.3 MB for 0.8 s more).
@@ -90,7 +91,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from auv_sim.bags.bag import SCENARIO_METADATA, BagError, BagWriter, QosProfile, normalize_type
-from auv_sim.graph.lockstep_node import log_scheduling
+from auv_sim.graph.lockstep_node import exit_process, log_scheduling
 from auv_sim.graph.ros_env import SCHEDULING_POLICIES, set_process_scheduling
 
 STATUS_TOPIC = '/sim/recorder/status'
@@ -283,6 +284,10 @@ class Recorder(Node):
         self._cids[topic] = cid
         return cid
 
+    def writers_gone(self) -> bool:
+        """No subscription has a matched publisher (any more)."""
+        return all(s.get_publisher_count() == 0 for s in self.subs.values())
+
     def _tick(self) -> None:
         if len(self.subs) < len(self.topics):
             graph = dict(self.get_topic_names_and_types())
@@ -410,17 +415,22 @@ def main(args=None) -> int:
             executor.spin_once(timeout_sec=0.1)
         if stop.count == 1:
             # drain what is in flight, until quiet
-            # (quiet = the bag's message count unchanged; no clock read per message)
+            # (quiet = the bag's message count unchanged; no clock read per message),
+            # or until a pass that began with every writer gone took nothing: no more can
+            # come (a clean stop: the other nodes exited once we had acknowledged all)
             node.last_message = time.monotonic()
             seen = node.bag.message_count
             deadline = time.monotonic() + node.drain_max
             while (rclpy.ok() and stop.count == 1 and time.monotonic() < deadline
                    and time.monotonic() - node.last_message < node.drain_quiet):
+                writers_gone = node.writers_gone()
                 executor.spin_once(timeout_sec=0.05)
                 count = node.bag.message_count
                 if count != seen:
                     seen = count
                     node.last_message = time.monotonic()
+                elif writers_gone:
+                    break
         if stop.count > 1:
             node.get_logger().warning('second signal: drain skipped')
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -437,7 +447,7 @@ def main(args=None) -> int:
                 code = code or 1
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    exit_process(code)
 
 
 if __name__ == '__main__':
