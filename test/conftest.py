@@ -10,6 +10,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from rosproc import ProcessGroup  # noqa: E402
 
+from auv_sim.graph.ros_env import remove_dead_shm_segments  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _dead_shm_segments_removed():
+    """Tests kill DDS processes on purpose; each leaves a 4 MiB segment in /dev/shm
+    (RAM) that nothing would ever free: the suite removes them as it goes."""
+    yield
+    remove_dead_shm_segments()
+
 
 @pytest.fixture
 def rosprocs(tmp_path):

@@ -24,6 +24,7 @@ import graphrun  # noqa: E402
 import ros2run_standin  # noqa: E402
 
 from auv_sim.bags.bag import open_bag  # noqa: E402
+from auv_sim.graph.ros_env import remove_dead_shm_segments  # noqa: E402
 
 AUV_ETC = str(Path(sys.executable).with_name('auv-etc'))
 
@@ -150,6 +151,9 @@ def test_killed_node_stops_the_run_and_is_named(tmp_path, launch):
     assert 'last lines of' in err
     assert noticed < 60
     check_bag_and_no_orphans(out, proc)
+    # the killed node's shared-memory segment (RAM) did not outlive the run
+    assert re.search(r'removed \d+ shared-memory segments of dead DDS processes', err), err
+    assert remove_dead_shm_segments(min_age=0.0) == (0, 0)
 
 
 def _first_chunk_written(out: Path, proc, timeout: float = 120.0) -> None:

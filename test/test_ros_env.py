@@ -1,14 +1,18 @@
-"""auv_sim.graph.ros_env: the scheduling policies a node's process can take (real threads)."""
+"""auv_sim.graph.ros_env: the scheduling policies a node's process can take (real threads);
+the shared-memory segments of dead DDS processes removed (real participants)."""
 from __future__ import annotations
 
 import os
+import re
+import signal
 import subprocess
 import sys
 import textwrap
 
 import pytest
 
-from auv_sim.graph.ros_env import SCHEDULING_POLICIES, set_process_scheduling
+from auv_sim.graph.ros_env import (SCHEDULING_POLICIES, SHM_DIR, remove_dead_shm_segments,
+                                   set_process_scheduling)
 
 pytestmark = pytest.mark.skipif(not hasattr(os, 'SCHED_BATCH'), reason='Linux policies')
 
@@ -41,3 +45,41 @@ def test_unknown_policy_is_refused():
     with pytest.raises(ValueError, match="'fifo'"):
         set_process_scheduling('fifo')
     assert SCHEDULING_POLICIES == ('normal', 'batch', 'idle')
+
+
+_SEGMENT = re.compile(r'fastrtps_[0-9a-z]{16}')
+
+
+def _segments() -> set[str]:
+    return {name for name in os.listdir(SHM_DIR) if _SEGMENT.fullmatch(name)}
+
+
+def _participant(rosprocs, name: str):
+    proc = rosprocs.python(name, 'test/ros_publisher.py', '--count', '0', '--wait-subs', '0',
+                           '--linger', '60')
+    proc.wait_for_log('publishers matched', 30)
+    return proc
+
+
+@pytest.mark.skipif(not SHM_DIR.is_dir(), reason='no /dev/shm')
+def test_dead_participants_segments_are_removed_live_ones_kept(rosprocs):
+    """Real Fast DDS participants: one killed with SIGKILL leaves its segments in RAM (Fast
+    DDS never frees them); they are removed, once old enough, and a live one's are kept."""
+    before = _segments()
+    live = _participant(rosprocs, 'live')
+    live_segments = _segments() - before
+    doomed = _participant(rosprocs, 'doomed')
+    doomed_segments = _segments() - before - live_segments
+    assert live_segments and doomed_segments
+    doomed.send_signal(signal.SIGKILL)
+    doomed.wait(10)
+    assert doomed_segments <= _segments()                 # what Fast DDS leaves behind
+    assert remove_dead_shm_segments(min_age=600.0) == (0, 0)   # too young to be touched
+    assert doomed_segments <= _segments()
+    removed, freed = remove_dead_shm_segments(min_age=0.0)
+    assert removed >= len(doomed_segments) and freed >= 4 * 2**20 * len(doomed_segments)
+    left = _segments()
+    assert not doomed_segments & left
+    assert live_segments <= left and live.alive()
+    for name in live_segments:                            # and their lock files
+        assert (SHM_DIR / f'{name}_el').exists()

@@ -577,6 +577,7 @@ def _launch(args, scenario, run_dir: Path) -> int:
             code = run.watch(signals)
         finally:
             run.stop(clean=code == EXIT_OK)
+            _remove_dead_segments()
         wall = time.perf_counter() - t0
     if code != EXIT_OK:
         print(f'{PROG}: {run.failure}', file=sys.stderr)
@@ -591,6 +592,20 @@ def _launch(args, scenario, run_dir: Path) -> int:
         print(f'{PROG}: {bag_state}; logs in {run.log_dir}', file=sys.stderr)
         return code
     return _report(args, scenario, run, wall)
+
+
+def _remove_dead_segments() -> None:
+    """A node that was killed (a fault, or SIGKILL at the end) leaves its 4 MiB
+    shared-memory segment in RAM for good: remove those of dead processes, this run's and
+    any before it (:func:`auv_sim.graph.ros_env.remove_dead_shm_segments`)."""
+    from auv_sim.graph.ros_env import SHM_DIR, remove_dead_shm_segments
+
+    # 2 s: a participant locks its segment's file as it creates it; younger ones are
+    # left to a later run (a participant starting now, of another run, may be one)
+    removed, freed = remove_dead_shm_segments(min_age=2.0)
+    if removed:
+        print(f'{PROG}: removed {removed} shared-memory segments of dead DDS processes '
+              f'({freed / 2**20:.0f} MiB) from {SHM_DIR}', file=sys.stderr)
 
 
 def _report(args, scenario, run: GraphRun, wall: float) -> int:

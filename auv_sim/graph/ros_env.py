@@ -8,6 +8,8 @@ from __future__ import annotations
 import fcntl
 import os
 import random
+import re
+import time
 from pathlib import Path
 
 from auv_sim.paths import config_dir
@@ -108,3 +110,48 @@ def set_process_scheduling(kind: str) -> list[str]:
             warnings.append(f'scheduling {kind}: thread {tid}: {err}')
     return warnings
 
+
+
+#: Where Fast DDS keeps its shared-memory segments on Linux.
+SHM_DIR = Path('/dev/shm')
+_SEGMENT_LOCK = re.compile(r'fastrtps_[0-9a-z]{16}_el')
+
+
+def remove_dead_shm_segments(shm_dir: Path = SHM_DIR, *, min_age: float = 5.0
+                             ) -> tuple[int, int]:
+    """Remove the Fast DDS shared-memory segments whose owner process is dead; returns
+    (segments removed, bytes freed).
+
+    A participant deletes its segment (``fastrtps_<16 hex>``, 4 MiB with the project's
+    profile, in RAM) when it is deleted; a process killed (SIGKILL, a crash) leaves it
+    behind for good, and Fast DDS never uses it again. Its owner holds an flock on the
+    segment's ``_el`` file while it lives (the rule ``fastdds shm clean`` goes by), so a
+    lock we can take marks a dead owner. Segments younger than ``min_age`` s are left
+    alone: a participant that is starting may not have locked its file yet.
+    """
+    removed = freed = 0
+    try:
+        names = os.listdir(shm_dir)
+    except OSError:
+        return 0, 0
+    now = time.time()
+    for name in names:
+        if not _SEGMENT_LOCK.fullmatch(name):
+            continue
+        lock, segment = shm_dir / name, shm_dir / name[:-3]
+        try:
+            if now - lock.stat().st_mtime < min_age:
+                continue
+            with open(lock, 'ab') as handle:
+                try:
+                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError:
+                    continue            # held: the owner lives
+                size = segment.stat().st_size if segment.exists() else 0
+                segment.unlink(missing_ok=True)
+                lock.unlink(missing_ok=True)
+        except OSError:
+            continue
+        removed += 1
+        freed += size
+    return removed, freed
