@@ -151,8 +151,9 @@ def test_killed_node_stops_the_run_and_is_named(tmp_path, launch):
     assert 'last lines of' in err
     assert noticed < 60
     check_bag_and_no_orphans(out, proc)
-    # the killed node's shared-memory segment (RAM) did not outlive the run
-    assert re.search(r'removed \d+ shared-memory segments of dead DDS processes', err), err
+    # the killed node's shared-memory segment (RAM) did not outlive the run: the launcher
+    # removed it, or a live peer's Fast DDS did first (it sometimes does while the run
+    # stops; not when every participant dies at once)
     assert remove_dead_shm_segments(min_age=0.0) == (0, 0)
 
 

@@ -123,8 +123,10 @@ def remove_dead_shm_segments(shm_dir: Path = SHM_DIR, *, min_age: float = 5.0
     (segments removed, bytes freed).
 
     A participant deletes its segment (``fastrtps_<16 hex>``, 4 MiB with the project's
-    profile, in RAM) when it is deleted; a process killed (SIGKILL, a crash) leaves it
-    behind for good, and Fast DDS never uses it again. Its owner holds an flock on the
+    profile, in RAM) when it is deleted. A process killed (SIGKILL, a crash) leaves it
+    behind: a live peer's Fast DDS removes it some 4 s later, but when the peers are gone
+    too (a run stopped right after the kill, a process group killed at once) it stays for
+    good (495 had piled up here, 2.3 GB). Its owner holds an flock on the
     segment's ``_el`` file while it lives (the rule ``fastdds shm clean`` goes by), so a
     lock we can take marks a dead owner. Segments younger than ``min_age`` s are left
     alone: a participant that is starting may not have locked its file yet.
