@@ -19,6 +19,12 @@
   the timer armed while samples flow, so it is re-armed rarely (the event threads' wake-ups
   fell 5x to 10x, formation_etc ran 30 % faster); a NACK for a sample younger than that is
   answered at the next heartbeat instead (shared memory loses samples only on overflow).
+  initialAnnouncements: a participant announces itself 30 times 100 ms apart (default: 5),
+  so that one which starts up to 3 s after the others (nine processes importing rclpy on
+  2 cores start over about 1.5 s) is still heard at once. With the default, discovery of a
+  run's graph waited for the 3 s announcement period in most runs: 0.6 to 2.2 s from the
+  last node up to step 0 (1.1 s on average over 12 runs), against 0.01 to 0.04 s now, and
+  a short run took 6.4 s in all against 4.9 s.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -53,6 +59,15 @@
               </udpv4>
             </locator>
           </metatrafficUnicastLocatorList>
+          <discovery_config>
+            <initialAnnouncements>
+              <count>30</count>
+              <period>
+                <sec>0</sec>
+                <nanosec>100000000</nanosec>
+              </period>
+            </initialAnnouncements>
+          </discovery_config>
           <initialPeersList>
             <locator>
               <udpv4>
