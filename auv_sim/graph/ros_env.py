@@ -111,7 +111,6 @@ def set_process_scheduling(kind: str) -> list[str]:
     return warnings
 
 
-
 #: Where Fast DDS keeps its shared-memory segments on Linux.
 SHM_DIR = Path('/dev/shm')
 _SEGMENT_LOCK = re.compile(r'fastrtps_[0-9a-z]{16}_el')
