@@ -153,8 +153,9 @@ def test_killed_node_stops_the_run_and_is_named(tmp_path, launch):
     check_bag_and_no_orphans(out, proc)
     # the killed node's shared-memory segment (RAM) did not outlive the run: the launcher
     # removed it, or a live peer's Fast DDS did first (it sometimes does while the run
-    # stops; not when every participant dies at once)
-    assert remove_dead_shm_segments(min_age=0.0) == (0, 0)
+    # stops; not when every participant dies at once). No bytes: a lock file that Fast
+    # DDS is removing just then (the segment gone already) may still be counted.
+    assert remove_dead_shm_segments(min_age=0.0)[1] == 0
 
 
 def _first_chunk_written(out: Path, proc, timeout: float = 120.0) -> None:
