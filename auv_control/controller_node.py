@@ -12,6 +12,8 @@ Parameters: ``scenario``, ``recording``, ``vehicle``.
 """
 from __future__ import annotations
 
+from typing import NoReturn
+
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -101,7 +103,7 @@ class ControllerNode(LockstepNode):
         self.step_done(k)
 
 
-def main(args=None) -> int:
+def main(args=None) -> NoReturn:
     return run_node(ControllerNode, args)
 
 

@@ -13,6 +13,8 @@ Parameters: ``scenario``, ``recording``.
 """
 from __future__ import annotations
 
+from typing import NoReturn
+
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 
@@ -64,7 +66,7 @@ class BroadcasterNode(LockstepNode):
         self.step_done(k)
 
 
-def main(args=None) -> int:
+def main(args=None) -> NoReturn:
     return run_node(BroadcasterNode, args)
 
 

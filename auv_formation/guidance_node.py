@@ -27,6 +27,8 @@ Parameters: ``scenario``, ``recording``, ``vehicle`` (the follower).
 """
 from __future__ import annotations
 
+from typing import NoReturn
+
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
@@ -163,7 +165,7 @@ class GuidanceNode(LockstepNode):
         self.step_done(k)
 
 
-def main(args=None) -> int:
+def main(args=None) -> NoReturn:
     return run_node(GuidanceNode, args)
 
 

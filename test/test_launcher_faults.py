@@ -232,6 +232,10 @@ def _progress_step(out: Path) -> int:
     return json.loads((out / 'progress.json').read_text())['step']
 
 
+#: What the plant logs while it holds for the recorder (plant_node._maybe_report_stall).
+RECORDER_WAIT = 'the recorder (at step'
+
+
 def _known_lost_stream(out: Path, err: str) -> None:
     """xfail on the one known failure of the stalled-recorder run (about 1 run in 10
     here, also before this test's other checks were mended): after SIGCONT the recorder
@@ -241,7 +245,7 @@ def _known_lost_stream(out: Path, err: str) -> None:
     of a listener that did not answer for seconds. Not fixed yet; any other failure of the
     run still fails the test."""
     plant_log = (out / 'logs' / 'plant.log').read_text()
-    if 'no progress for' in err and plant_log.count('the recorder (at step') >= 2:
+    if 'no progress for' in err and plant_log.count(RECORDER_WAIT) >= 2:
         pytest.xfail('known: a recorder stopped for seconds lost a writer\'s stream for '
                      'good after it resumed (see _known_lost_stream)')
 
@@ -268,7 +272,7 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
         # machine), then holds, and says so in its log after STALL_REPORT s of holding
         plant_log = out / 'logs' / 'plant.log'
         deadline = time.monotonic() + 120
-        while 'the recorder (at step' not in plant_log.read_text():
+        while RECORDER_WAIT not in plant_log.read_text():
             assert time.monotonic() < deadline, 'the plant never said it waits'
             assert proc.poll() is None, 'the launcher ended while the recorder was stopped'
             time.sleep(0.2)
@@ -291,8 +295,8 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
             os.kill(recorder, signal.SIGCONT)
         graphrun.kill(proc, out)
     plant_log = (out / 'logs' / 'plant.log').read_text()
-    assert 'the recorder (at step' in plant_log
-    stall = re.search(r'step (\d+): still waiting for [^\n]*the recorder \(at step (\d+)\)',
+    assert RECORDER_WAIT in plant_log
+    stall = re.search(rf'step (\d+): still waiting for [^\n]*{re.escape(RECORDER_WAIT)} (\d+)\)',
                       plant_log)
     stalled_at, waited_at = int(stall[1]), int(stall[2])
     assert 0 < stalled_at - waited_at <= RECORDER_MAX_LAG + 1, 'the plant did not hold'

@@ -31,6 +31,8 @@ Parameters: ``scenario``, ``recording``.
 """
 from __future__ import annotations
 
+from typing import NoReturn
+
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
@@ -157,7 +159,7 @@ class AcousticChannelNode(LockstepNode):
         self.step_done(k)
 
 
-def main(args=None) -> int:
+def main(args=None) -> NoReturn:
     return run_node(AcousticChannelNode, args)
 
 

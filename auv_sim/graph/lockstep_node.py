@@ -22,6 +22,7 @@ import re
 import signal
 import sys
 import time
+from typing import NoReturn
 
 import rclpy
 import rclpy.duration
@@ -324,7 +325,7 @@ def log_scheduling(node, warnings) -> None:
         node.get_logger().info(f'scheduling: {node.scheduling} (every thread)')
 
 
-def exit_process(code: int):
+def exit_process(code: int) -> NoReturn:
     """End the node's process now with ``code``, once its participant is gone and
     (recorder) its bag closed.
 
@@ -339,7 +340,7 @@ def exit_process(code: int):
     os._exit(code)
 
 
-def run_node(node_factory, args=None) -> int:
+def run_node(node_factory, args=None) -> NoReturn:
     """``main`` body shared by the node executables (the Jazzy node shape); ends the
     process (:func:`exit_process`).
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from typing import NoReturn
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -340,7 +341,7 @@ class PlantNode(LockstepNode):
         os.replace(tmp, self.progress_file)
 
 
-def main(args=None) -> int:
+def main(args=None) -> NoReturn:
     return run_node(PlantNode, args)
 
 

@@ -83,6 +83,7 @@ import signal
 import struct
 import sys
 import time
+from typing import NoReturn
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -399,7 +400,7 @@ def _make_executor(kind: str, node=None):
     return SingleThreadedExecutor()
 
 
-def main(args=None) -> int:
+def main(args=None) -> NoReturn:
     stop = _Stop()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
