@@ -35,6 +35,7 @@ from typing import NamedTuple
 
 from auv_control.kernels import control_step, controller_constants, g_transition, h_decay
 from auv_control.kernels import wrap_angle  # noqa: F401  (part of this module's API)
+from auv_control.current_observer import CurrentObserver
 from auv_control.reference import Reference, ScheduledReference
 from auv_control.trigger import actuator_trigger_from_config
 from auv_sim.validation import AuvEtcError
@@ -111,6 +112,11 @@ class VehicleController:
         self.reference = (None if self.vehicle.is_follower
                           else ScheduledReference.from_scenario(scenario))
         self.trigger = actuator_trigger_from_config(scenario.actuator_trigger, self.dt)
+        cc = scenario.current_compensation
+        self.observer = (CurrentObserver(cc, m.a, m.b, m.c,
+                                         scenario.limits.surge_force_limit, self.dt)
+                         if cc.applies_to(names.index(vehicle_name),
+                                          self.vehicle.is_follower) else None)
         self.aux = AuxState()
         self._init_discretization()
         self._k_next = 0
@@ -156,6 +162,10 @@ class VehicleController:
         event_r, x_e, y_e, psi_e)`` (the engine's fast path)."""
         if k != self._k_next:
             raise ControllerError(f'{self.name}: expected step {self._k_next}, got {k}')
+        observer = self.observer
+        if observer is not None:
+            measured = state
+            state, ref = observer.compensate(state, ref)
         r_d = ref[5]
         if r_d != self._h_rd:
             self._h_rd = r_d
@@ -170,6 +180,8 @@ class VehicleController:
                                     self._h_factor, self._g_phi, self._consts)
         # actuator trigger (97)
         h1, h2, f1, f2 = self.trigger.update2(k, tau1, tau2)
+        if observer is not None:
+            observer.predict(measured, h1)
         self._k_next = k + 1
         return tau1, tau2, h1, h2, f1, f2, x_e, y_e, psi_e
 

@@ -21,6 +21,7 @@ import math
 
 # module-level names: a call skips the attribute lookup (~20 ns; ~5 % of a run)
 _cos, _sin, _tanh, _sqrt, _exp = math.cos, math.sin, math.tanh, math.sqrt, math.exp
+_atan2 = math.atan2
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -206,6 +207,245 @@ def control_step(state, ref, aux, h_factor: float, g_phi, p) -> tuple:
             h * h_factor,
             q00 * g + q01 * gdot,
             q10 * g + q11 * gdot)
+
+
+
+def virtual_sway(S: float, r: float, v: float, b: float, c: float, dt: float) -> tuple:
+    """The sway of a virtual AUV (48) that moves at the speed sqrt(S) and turns at r.
+
+    Its surge is what the speed leaves, u = sqrt(S - v^2) (radicand clipped at 0), its sway
+    obeys (48), vdot = -c u r - b v, and udot = -v vdot / u with S held (0 when u = 0).
+    The guidance's virtual structure (122) (:func:`auv_formation.kernels.virtual_structure`)
+    and the water-frame reference (:func:`water_reference`) both step their sway with it.
+
+    Parameters
+    ----------
+    S : float
+        Squared speed, m^2/s^2, held over the step.
+    r : float
+        Turn rate, rad/s, held over the step.
+    v : float
+        Sway at step k, m/s.
+    b, c : float
+        Model coefficients of (40).
+    dt : float
+        Step, s.
+
+    Returns
+    -------
+    (u, vdot, udot, v_next) : tuple of 4 float
+        m/s, m/s^2, m/s^2, and v at step k + 1 by one RK4 step.
+    """
+    q = S - v * v
+    u = _sqrt(q) if q > 0.0 else 0.0
+    vdot = -c * u * r - b * v
+    udot = -v * vdot / u if u > 0.0 else 0.0
+    h2 = 0.5 * dt
+    k1 = vdot
+    w = v + h2 * k1
+    q = S - w * w
+    k2 = -c * (_sqrt(q) if q > 0.0 else 0.0) * r - b * w
+    w = v + h2 * k2
+    q = S - w * w
+    k3 = -c * (_sqrt(q) if q > 0.0 else 0.0) * r - b * w
+    w = v + dt * k3
+    q = S - w * w
+    k4 = -c * (_sqrt(q) if q > 0.0 else 0.0) * r - b * w
+    return u, vdot, udot, v + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+# Current compensation (auv_control.current_observer): the observer's Kalman filter and
+# the reference as the water sees it. ``obs`` is (u, v, c_x, c_y) followed by the 10
+# entries of the symmetric 4 x 4 covariance P, row by row on and above the diagonal:
+# (P00, P01, P02, P03, P11, P12, P13, P22, P23, P33).
+
+def observer_prior(initial_std: float) -> tuple:
+    """The observer's state before the first measurement: velocity unknown (variance
+    1e4 m^2/s^2: the first update takes the measurement), current 0 with the variance
+    initial_std^2 per component."""
+    c0 = initial_std * initial_std
+    return (0.0, 0.0, 0.0, 0.0, 1e4, 0.0, 0.0, 0.0, 1e4, 0.0, 0.0, c0, 0.0, c0)
+
+
+def observer_update(obs, u_m: float, v_m: float, R: float) -> tuple:
+    """Kalman measurement update with the odometry's (u, v): y = H s + n, H = [I2 0],
+    n ~ N(0, R I2). With S = H P H^T + R I2 (2 x 2, inverted in closed form),
+    K = P H^T S^-1, s+ = s + K (y - H s), P+ = P - K S K^T = P - P H^T S^-1 H P.
+
+    Parameters
+    ----------
+    obs : tuple of 14 float
+        Predicted state and covariance (see above).
+    u_m, v_m : float
+        Measured surge and sway over ground, m/s.
+    R : float
+        Measurement variance of u and v, m^2/s^2.
+
+    Returns
+    -------
+    tuple of 14 float
+        Updated state and covariance.
+    """
+    s0, s1, s2, s3, P00, P01, P02, P03, P11, P12, P13, P22, P23, P33 = obs
+    S00 = P00 + R
+    S11 = P11 + R
+    det = S00 * S11 - P01 * P01
+    i00, i01, i11 = S11 / det, -P01 / det, S00 / det
+    e0, e1 = u_m - s0, v_m - s1
+    # K row i = (P_i0, P_i1) S^-1
+    K00, K01 = P00 * i00 + P01 * i01, P00 * i01 + P01 * i11
+    K10, K11 = P01 * i00 + P11 * i01, P01 * i01 + P11 * i11
+    K20, K21 = P02 * i00 + P12 * i01, P02 * i01 + P12 * i11
+    K30, K31 = P03 * i00 + P13 * i01, P03 * i01 + P13 * i11
+    return (s0 + K00 * e0 + K01 * e1, s1 + K10 * e0 + K11 * e1,
+            s2 + K20 * e0 + K21 * e1, s3 + K30 * e0 + K31 * e1,
+            P00 - (K00 * P00 + K01 * P01), P01 - (K00 * P01 + K01 * P11),
+            P02 - (K00 * P02 + K01 * P12), P03 - (K00 * P03 + K01 * P13),
+            P11 - (K10 * P01 + K11 * P11), P12 - (K10 * P02 + K11 * P12),
+            P13 - (K10 * P03 + K11 * P13), P22 - (K20 * P02 + K21 * P12),
+            P23 - (K20 * P03 + K21 * P13), P33 - (K30 * P03 + K31 * P13))
+
+
+def observer_predict(obs, psi: float, r: float, tau1_held: float, tau1_max: float,
+                     a: float, b: float, c: float, dt: float, q_nu: float,
+                     q_c: float) -> tuple:
+    """Kalman prediction over [t_k, t_{k+1}) of the surge and sway over ground and the
+    world current, the model (40) in a current (:mod:`auv_sim.model`) linear in
+    s = (u, v, c_x, c_y) once psi, r and tau1 are held at step k's::
+
+        u_dot = -a u + (r / c) v + tau1 + a u_c + r (1 - 1/c) v_c
+        v_dot = -c r u - b v + (c - 1) r u_c + b v_c
+        (u_c, v_c) = R(psi)^T (c_x, c_y),   c_dot = w (a random walk)
+
+    i.e. s_dot = A s + (tau1, 0, 0, 0) with A's last two rows zero, stepped by Euler:
+    F = I + dt A, s- = F s + dt (tau1, 0, 0, 0), P- = F P F^T + Q,
+    Q = dt diag(q_nu, q_nu, q_c, q_c).
+
+    Parameters
+    ----------
+    obs : tuple of 14 float
+        Updated state and covariance at step k.
+    psi, r : float
+        Measured heading (rad) and turn rate (rad/s) at step k.
+    tau1_held, tau1_max : float
+        The held surge command and its limit, m/s^2: the plant applies
+        sat(tau1_held) over the step, and so does the model here.
+    a, b, c : float
+        The controller's model coefficients of (40).
+    dt : float
+        Step, s.
+    q_nu : float
+        Spectral density of the velocity model's noise, (m/s^2)^2 s.
+    q_c : float
+        Spectral density of the current's random walk, (m/s)^2 / s.
+
+    Returns
+    -------
+    tuple of 14 float
+        Predicted state and covariance at step k + 1.
+    """
+    s0, s1, s2, s3, P00, P01, P02, P03, P11, P12, P13, P22, P23, P33 = obs
+    tau1 = (tau1_max if tau1_held > tau1_max
+            else (-tau1_max if tau1_held < -tau1_max else tau1_held))
+    cp, sp = _cos(psi), _sin(psi)
+    kr = r * (1.0 - 1.0 / c)
+    cr = (c - 1.0) * r
+    # the two non-zero rows of A
+    a00, a01, a02, a03 = -a, r / c, a * cp - kr * sp, a * sp + kr * cp
+    a10, a11, a12, a13 = -c * r, -b, cr * cp - b * sp, cr * sp + b * cp
+    # M = A P (its two non-zero rows)
+    m00 = a00 * P00 + a01 * P01 + a02 * P02 + a03 * P03
+    m01 = a00 * P01 + a01 * P11 + a02 * P12 + a03 * P13
+    m02 = a00 * P02 + a01 * P12 + a02 * P22 + a03 * P23
+    m03 = a00 * P03 + a01 * P13 + a02 * P23 + a03 * P33
+    m10 = a10 * P00 + a11 * P01 + a12 * P02 + a13 * P03
+    m11 = a10 * P01 + a11 * P11 + a12 * P12 + a13 * P13
+    m12 = a10 * P02 + a11 * P12 + a12 * P22 + a13 * P23
+    m13 = a10 * P03 + a11 * P13 + a12 * P23 + a13 * P33
+    # F P F^T = P + dt (M + M^T) + dt^2 M A^T, M and M A^T non-zero in rows 0 and 1 only
+    n00 = m00 * a00 + m01 * a01 + m02 * a02 + m03 * a03
+    n01 = m00 * a10 + m01 * a11 + m02 * a12 + m03 * a13
+    n11 = m10 * a10 + m11 * a11 + m12 * a12 + m13 * a13
+    dt2 = dt * dt
+    qv, qc = q_nu * dt, q_c * dt
+    return (s0 + dt * (a00 * s0 + a01 * s1 + a02 * s2 + a03 * s3 + tau1),
+            s1 + dt * (a10 * s0 + a11 * s1 + a12 * s2 + a13 * s3),
+            s2, s3,
+            P00 + dt * (m00 + m00) + dt2 * n00 + qv,
+            P01 + dt * (m01 + m10) + dt2 * n01,
+            P02 + dt * m02,
+            P03 + dt * m03,
+            P11 + dt * (m11 + m11) + dt2 * n11 + qv,
+            P12 + dt * m12,
+            P13 + dt * m13,
+            P22 + qc, P23, P33 + qc)
+
+
+def water_state(state, c_x: float, c_y: float) -> tuple:
+    """The measured state with its velocity through the water: (u, v) less the current
+    in the body frame, (u_c, v_c) = R(psi)^T (c_x, c_y) (:func:`auv_sim.model.body_velocity`
+    of the same current); positions, psi and r unchanged."""
+    X, Y, psi, u, v, r = state
+    cp, sp = _cos(psi), _sin(psi)
+    return (X, Y, psi, u - (cp * c_x + sp * c_y), v - (-sp * c_x + cp * c_y), r)
+
+
+def water_reference(ref, c_x: float, c_y: float, v_w: float, min_speed: float, b: float,
+                    c: float, dt: float) -> tuple:
+    """The reference as the water sees it, for tracking in a current (c_x, c_y).
+
+    In coordinates moving with the water the plant is the current-free (40)
+    (:mod:`auv_sim.model`), and the position error p - p_d is the same in both frames
+    (both positions move by the same integral of the current). What changes is the
+    velocity: the reference moves through the water at w = R(psi_d) (u_d, v_d) - c, and an
+    underactuated AUV can only move at w by heading along w's course chi less its drift
+    angle. So the reference handed to the chapter-4 law is a virtual AUV (48) moving
+    through the water at w: speed |w|, sway v_w of its own (:func:`virtual_sway` with
+    S = |w|^2 and r = chi_dot), heading psi_w = chi - atan2(v_w, u_w), r_w = chi_dot,
+    udot_w = (d|w|^2/dt / 2 - v_w vdot_w) / u_w, rdot_w = 0 (as the slot reference, the
+    drift angle's own rate is left out). chi_dot and d|w|^2/dt come from the reference's
+    acceleration over ground, d/dt R(psi_d) nu_d = R(psi_d) (udot_d - r_d v_d,
+    vdot_d + r_d u_d), with the current held.
+
+    Below ``min_speed`` through the water the course is undefined: the reference keeps
+    its pose and heading psi_d with every velocity 0, and v_w restarts at 0.
+
+    Parameters
+    ----------
+    ref : tuple of 9 float
+        (x_d, y_d, psi_d, u_d, v_d, r_d, udot_d, vdot_d, rdot_d) over ground.
+    c_x, c_y : float
+        The current (estimate), world frame, m/s.
+    v_w : float
+        The water reference's sway at step k, m/s (0 at the start).
+    min_speed : float
+        m/s, > 0.
+    b, c : float
+        Model coefficients of (40).
+    dt : float
+        Step, s.
+
+    Returns
+    -------
+    tuple of 10 float
+        The water reference (9, positions unchanged) and v_w at step k + 1.
+    """
+    x_d, y_d, psi_d, u_d, v_d, r_d, udot_d, vdot_d, _rdot_d = ref
+    cp, sp = _cos(psi_d), _sin(psi_d)
+    wx = cp * u_d - sp * v_d - c_x
+    wy = sp * u_d + cp * v_d - c_y
+    S = wx * wx + wy * wy
+    if S < min_speed * min_speed:
+        return (x_d, y_d, psi_d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    abx, aby = udot_d - r_d * v_d, vdot_d + r_d * u_d
+    ax = cp * abx - sp * aby
+    ay = sp * abx + cp * aby
+    chi_dot = (wx * ay - wy * ax) / S
+    u_w, vdot_w, udot_w, v_next = virtual_sway(S, chi_dot, v_w, b, c, dt)
+    if u_w > 0.0:
+        udot_w += (wx * ax + wy * ay) / u_w
+    return (x_d, y_d, _atan2(wy, wx) - _atan2(v_w, u_w), u_w, v_w, chi_dot, udot_w,
+            vdot_w, 0.0, v_next)
 
 
 # Triggers. ``last`` is the step of the channel's last event, -1 before the first one.

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+from auv_control.kernels import virtual_sway
+
 # module-level names: a call skips the attribute lookup (~20 ns; ~5 % of a run)
 _cos, _sin, _atan, _atan2 = math.cos, math.sin, math.atan, math.atan2
 _sqrt = math.sqrt
@@ -67,25 +69,11 @@ def virtual_structure(u_l: float, v_l: float, r_l: float, v_fd: float, L2: float
     (u_fd, vdot_fd, udot_fd, v_fd_next) : tuple of 4 float
         u_fd = sqrt(S - v_fd^2) (radicand clipped at 0), S = u_l^2 + v_l^2 + r_l^2 |L|^2;
         vdot_fd = -c u_fd r_l - b v_fd; udot_fd = -v_fd vdot_fd / u_fd (0 when u_fd = 0);
-        v_fd at step k + 1 by one RK4 step with S and r_l held.
+        v_fd at step k + 1 by one RK4 step with S and r_l held
+        (:func:`auv_control.kernels.virtual_sway`, the sway of a virtual AUV (48) at the
+        speed sqrt(S)).
     """
-    S = u_l * u_l + v_l * v_l + r_l * r_l * L2
-    q = S - v_fd * v_fd
-    u_fd = _sqrt(q) if q > 0.0 else 0.0
-    vdot_fd = -c * u_fd * r_l - b * v_fd
-    udot_fd = -v_fd * vdot_fd / u_fd if u_fd > 0.0 else 0.0
-    h2 = 0.5 * dt
-    k1 = vdot_fd
-    v = v_fd + h2 * k1
-    q = S - v * v
-    k2 = -c * (_sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
-    v = v_fd + h2 * k2
-    q = S - v * v
-    k3 = -c * (_sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
-    v = v_fd + dt * k3
-    q = S - v * v
-    k4 = -c * (_sqrt(q) if q > 0.0 else 0.0) * r_l - b * v
-    return u_fd, vdot_fd, udot_fd, v_fd + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return virtual_sway(u_l * u_l + v_l * v_l + r_l * r_l * L2, r_l, v_fd, b, c, dt)
 
 
 def slot_reference(xl: float, yl: float, pl: float, xf: float, yf: float, u_l: float,

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from auv_sim.scenario.files import _merged_tree, _override
@@ -90,6 +90,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         'plant_model': None if scenario.plant_model is None else
         {k: float(getattr(scenario.plant_model, k)) for k in _NORMALIZED},
         'sensor_noise': scenario.sensor_noise.to_dict(),
+        'current_compensation': asdict(scenario.current_compensation),
     }
 
 

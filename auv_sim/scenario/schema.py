@@ -103,6 +103,43 @@ class LosConfig:
 GUIDANCE_KINDS = ('los', 'slot')
 
 
+#: ``current_compensation.kind``: the thesis's laws (none) or a current observer with
+#: tracking in the water frame (:mod:`auv_control.current_observer`).
+COMPENSATION_KINDS = ('none', 'observer')
+#: ``current_compensation.vehicles``: whose controllers compensate.
+COMPENSATED_VEHICLES = ('leader', 'followers', 'all')
+
+
+@dataclass(frozen=True)
+class CurrentCompensationConfig:
+    """``current_compensation:`` (issue 18): :mod:`auv_control.current_observer`.
+
+    kind: COMPENSATION_KINDS; vehicles: COMPENSATED_VEHICLES (``leader`` is the single
+    AUV outside a formation); velocity_noise: the sigma of the odometry's u and v the
+    filter assumes, m/s (> 0); acceleration_noise: the velocity model's noise, m/s^2 per
+    sqrt(Hz) (>= 0); current_walk: the current's random walk, m/s per sqrt(s) (> 0);
+    initial_std: the sigma of each current component before the first measurement, m/s
+    (> 0); min_speed: below this speed through the water the reference keeps its heading,
+    m/s (> 0).
+    """
+
+    kind: str = 'none'
+    vehicles: str = 'leader'
+    velocity_noise: float = 0.01
+    acceleration_noise: float = 0.01
+    current_walk: float = 0.01
+    initial_std: float = 0.5
+    min_speed: float = 0.05
+
+    def applies_to(self, index: int, is_follower: bool) -> bool:
+        """Whether vehicle ``index`` (scenario order, 0 the leader) compensates."""
+        if self.kind == 'none':
+            return False
+        if self.vehicles == 'all':
+            return True
+        return is_follower if self.vehicles == 'followers' else index == 0
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str
@@ -126,6 +163,7 @@ class Scenario:
     #: ones); None: the plant is ``model``.
     plant_model: ModelConfig | None = None
     sensor_noise: object = field(default_factory=SensorNoiseConfig)
+    current_compensation: CurrentCompensationConfig = CurrentCompensationConfig()
     raw: dict = field(default_factory=dict, compare=False, repr=False)  # validated YAML tree
 
     @property

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import re
 import warnings
-from dataclasses import replace
+from dataclasses import fields, replace
 
 from auv_sim.sea.channel import ChannelConfig
 from auv_sim.sea.current import CurrentConfig
-from auv_sim.scenario.schema import (ActuatorTriggerConfig, CommunicationTriggerConfig,
-                                     GUIDANCE_KINDS, GainsConfig, LimitsConfig, LosConfig,
+from auv_sim.scenario.schema import (COMPENSATED_VEHICLES, COMPENSATION_KINDS,
+                                     ActuatorTriggerConfig, CommunicationTriggerConfig,
+                                     CurrentCompensationConfig, GUIDANCE_KINDS, GainsConfig, LimitsConfig, LosConfig,
                                      ModelConfig, ReferenceConfig, SIGNALS, Scenario,
                                      ScenarioWarning, VehicleConfig)
 from auv_sim.scenario.shapes import expand_shape
@@ -23,7 +24,8 @@ from auv_sim.validation import (MISSING, KeyContext, ScenarioError, check_mappin
 
 _TOP_KEYS = ('scenario', 'description', 'dt', 'duration', 'model', 'limits', 'gains',
              'reference', 'vehicles', 'actuator_trigger', 'communication_trigger', 'formation',
-             'record_every', 'channel', 'current', 'plant_model', 'sensor_noise')
+             'record_every', 'channel', 'current', 'plant_model', 'sensor_noise',
+             'current_compensation')
 _NORMALIZED = ('a', 'b', 'c', 'd', 'kappa')
 _PHYSICAL = ('m11', 'm22', 'm33', 'd11', 'd22', 'd33')
 _ACTUATOR_KINDS = ('continuous', 'relative', 'dynamic', 'periodic')
@@ -228,6 +230,29 @@ def _los(ctx: KeyContext, tree) -> LosConfig:
     return LosConfig(k_D1=k_d1, k_D2=k_d2)
 
 
+def _current_compensation(ctx: KeyContext, tree) -> CurrentCompensationConfig:
+    """``current_compensation:`` (:class:`CurrentCompensationConfig`)."""
+    d = CurrentCompensationConfig()
+    if tree is None:
+        return d
+    keys = tuple(f.name for f in fields(CurrentCompensationConfig))
+    t = check_mapping(ctx, 'current_compensation', tree, keys)
+
+    def number(k, low_open=True):
+        return check_number(ctx, f'current_compensation.{k}', t.get(k, getattr(d, k)),
+                            low=0.0, low_open=low_open)
+
+    return CurrentCompensationConfig(
+        kind=check_string(ctx, 'current_compensation.kind', t.get('kind', d.kind),
+                          COMPENSATION_KINDS),
+        vehicles=check_string(ctx, 'current_compensation.vehicles',
+                              t.get('vehicles', d.vehicles), COMPENSATED_VEHICLES),
+        velocity_noise=number('velocity_noise'),
+        acceleration_noise=number('acceleration_noise', low_open=False),
+        current_walk=number('current_walk'), initial_std=number('initial_std'),
+        min_speed=number('min_speed'))
+
+
 def _channel(ctx: KeyContext, tree):
     return ChannelConfig.from_mapping(tree, ctx=ctx)
 
@@ -363,7 +388,11 @@ def _validate(tree, ctx: KeyContext, default_name: str) -> Scenario:
     current = _current(ctx, tree.get('current'))
     plant_model = _plant_model(ctx, tree.get('plant_model'), model)
     sensor_noise = _sensor_noise(ctx, tree.get('sensor_noise'))
-    return Scenario(record_every=record_every, channel=channel, current=current,
+    compensation = _current_compensation(ctx, tree.get('current_compensation'))
+    if compensation.kind != 'none' and compensation.vehicles != 'leader' and not is_formation:
+        ctx.fail('current_compensation.vehicles', compensation.vehicles,
+                 'a single AUV is the leader: use vehicles: leader')
+    return Scenario(current_compensation=compensation, record_every=record_every, channel=channel, current=current,
                     plant_model=plant_model, sensor_noise=sensor_noise,
                     name=name, dt=dt, duration=duration, model=model, limits=limits,
                     gains=gains, reference=reference, vehicles=vehicles,
