@@ -104,7 +104,8 @@ __all__ = ['BatchUnsupported', 'check_supported', 'compile_batch', 'run_batch',
 SUPPORTED_FIELDS = frozenset({
     'name', 'dt', 'duration', 'model', 'limits', 'gains', 'reference', 'vehicles',
     'actuator_trigger', 'communication_trigger', 'los', 'description', 'source',
-    'record_every', 'plant_model', 'raw', 'current', 'sensor_noise', 'channel', 'guidance'})
+    'record_every', 'plant_model', 'raw', 'current', 'sensor_noise', 'channel', 'guidance',
+    'current_compensation'})
 
 #: Runs per compiled call (bounds the per-call arrays; the event flags of
 #: ``keep_events`` take (vehicles x 2 + 1) x (N + 1) bytes a run).
@@ -117,6 +118,9 @@ _KERNELS = (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay, ctrl_kernels.g_transi
             ctrl_kernels.joint_fires, ctrl_kernels.periodic_fires,
             ctrl_kernels.dynamic_slack, ctrl_kernels.dynamic_fires,
             ctrl_kernels.dynamic_eta, ctrl_kernels.joint_dynamic_fires,
+            ctrl_kernels.virtual_sway, ctrl_kernels.observer_prior,
+            ctrl_kernels.observer_update, ctrl_kernels.observer_predict,
+            ctrl_kernels.water_state, ctrl_kernels.water_reference,
             guid_kernels.slot_and_los, guid_kernels.virtual_structure,
             guid_kernels.slot_reference, model.saturate, model.rk4_plant_step,
             model.body_velocity, model.world_velocity, model.rk4_plant_step_with_current,

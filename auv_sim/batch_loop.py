@@ -65,6 +65,8 @@ v_fd      (V,)      follower's desired sway state (122) (m/s)
 hv        (V, 3)    leader velocity (u, v, r) the follower holds (last delivered)
 h_sample  (V,)      sample step of it (-1: none)
 eta       (V, 2)    the dynamic actuator trigger's eta per channel at t_k (kind dynamic)
+obs       (V, 15)   current observer (current_compensation): (u, v, c_x, c_y), the 10 of
+                    its covariance (auv_control.kernels), the water reference's v_w (m/s)
 w         (V, 10)   noisy sensors' draws of the step (6 odometry normals; sonar: 3, uniform)
 ========  ========  ======================================================================
 
@@ -97,6 +99,8 @@ ACT_KINDS = {'continuous': 0, 'relative': 1, 'periodic': 2, 'dynamic': 3}
 COM_KINDS = {'continuous': 0, 'joint': 1, 'periodic': 2, 'dynamic': 3}
 GUIDE_KINDS = {'los': 0, 'slot': 1}
 SIGNALS = {'measured': 0, 'reference': 1}
+#: ``current_compensation.vehicles`` (``ints[r, I_COMP]``; 0: kind none)
+COMP_VEHICLES = {'leader': 1, 'followers': 2, 'all': 3}
 
 # layout of a run's integer parameter row
 I_N, I_NV, I_AK, I_AMIN, I_CK, I_CMIN, I_REF = range(7)
@@ -108,7 +112,8 @@ I_LCAP = 12         # frames the acoustic link can send in the run (bound)
 I_AROW = 13         # the run's row of the loss draws' and the deliveries' tables
 I_GUIDE = 14        # formation.guidance: GUIDE_KINDS
 I_CSIG = 15         # communication_trigger.signal: SIGNALS
-NI = 16
+I_COMP = 16         # current_compensation: COMP_VEHICLES (0: none)
+NI = 17
 # layout of a run's float parameter row
 (F_DT, F_A, F_B, F_C, F_D, F_KAPPA, F_T1M, F_T2M, F_KH, F_PDT) = range(10)
 F_AC = 10           # actuator trigger (97): C0, C1, D0, D1
@@ -124,7 +129,9 @@ F_APER, F_CPER = 79, 80     # periodic triggers' periods in steps (fractional al
 F_WG = 81           # omega_g of (59), rad/s
 F_ADYN = 82         # dynamic actuator trigger: theta, a, b (dynamic_constants), eta0
 F_CDYN = 86         # dynamic communication trigger: the same
-NF = 90
+F_OBS = 90          # current observer: a, b, c, tau1_max, R, q_nu, q_c, min_speed, dt,
+                    # initial_std (auv_control.current_observer.CurrentObserver)
+NF = 100
 # per run and vehicle float outputs
 (O_MT1, O_MT2, O_MC1, O_MC2, O_EX, O_EY, O_EP, O_XD, O_YD, O_LSUM, O_LMAX) = range(11)
 O_X = 11            # final state, 6
@@ -198,6 +205,7 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
         act, com = actuator_constants(ints[r], f), communication_constants(ints[r], f)
         x, y, son, son_raw, w, ref, cs, cmd, held, v_fd, hv, h_sample = vehicle_state(x0[r])
         eta = np.full((x0.shape[1], 2), act[10])      # dynamic actuator trigger's eta
+        obs = observer_state(ints[r, I_COMP], f, x0.shape[1])
         bc, wire, gm = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, False), (0.0, 0.0, 0.0, 0.0)
         ceta = (com[8], com[8], com[8])               # dynamic link trigger's eta (u, v, r)
         chan, link_st = link_state(ints[r], f, nv, u_tab)
@@ -227,7 +235,8 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
                 else:
                     wire = ideal_link(fired, nv, bc, wire, hv)
                 guide(nv, y, son, hv, v_fd, g_r, ref, ints[r, I_GUIDE])
-            control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, evf_r, keep)
+            control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, evf_r, keep,
+                    ints[r, I_COMP], obs, f)
             record(k, n, nv, x, ref, cmd, held, g_r, sensor[0], settle, ctl[0], plant[5],
                    plant[6], reach, o_f_r, o_sat_r, o_late, r)
             if k == n:
@@ -308,6 +317,28 @@ def vehicle_state(x0r):
     return (x0r.copy(), np.zeros((V, 6)), np.zeros((V, 3)), np.zeros((V, 3)),
             np.zeros((V, 10)), np.zeros((V, 9)), cs, np.zeros((V, 5)), np.zeros((V, 2)),
             np.zeros(V), np.zeros((V, 3)), np.full(V, -1, np.int64))
+
+
+@_stage
+def observer_state(comp, f, V):
+    """obs (V, 15): every vehicle's current observer (the 14 of
+    :func:`auv_control.kernels.observer_prior`) and its water reference's sway v_w."""
+    obs = np.zeros((V, 15))
+    if comp:
+        prior = ctrl_kernels.observer_prior(f[F_OBS + 9])
+        for i in range(V):
+            for m in range(14):
+                obs[i, m] = prior[m]
+    return obs
+
+
+@_stage
+def compensates(comp, i):
+    """Whether vehicle i's controller compensates the current (``CurrentCompensationConfig
+    .applies_to``)."""
+    if comp == 3:
+        return True
+    return comp == 1 and i == 0 or comp == 2 and i > 0
 
 
 @_stage
@@ -510,7 +541,8 @@ def guide(nv, y, son, hv, v_fd, g, ref, kind):
 
 
 @_stage
-def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags_r, keep):
+def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags_r, keep,
+            comp, obs, f):
     """4. Controllers: ``cmd`` and the held ``held`` of every vehicle at step k.
 
     The leader (single AUV) takes its reference from the tabulated schedule ``table[k]``
@@ -519,7 +551,12 @@ def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags
     ``relative_fires`` per channel; ``dynamic_fires`` per channel, with ``eta`` (V, 2) at
     t_k, then ``dynamic_eta`` steps it to t_{k+1}; ``periodic_fires``) re-samples
     ``held``; events fold into ``o_ev_r[2 i + j]``. No vehicle reads another's outputs of step k: the engine's
-    order (followers first) is immaterial.
+    order (followers first) is immaterial. A vehicle that compensates the current
+    (``comp``, :func:`compensates`) first updates its observer ``obs[i]`` with its
+    measured (u, v) and hands the law :func:`~auv_control.kernels.water_state` and
+    :func:`~auv_control.kernels.water_reference` (``ref`` keeps the reference over
+    ground, as the record does); after the trigger it predicts with the held tau1
+    (:class:`auv_control.current_observer.CurrentObserver`'s order).
     """
     dt, k_h, p, omega_g = ctl
     ak, amin, aper, C0, C1, D0, D1, ath, aa, ab, _ = act
@@ -529,6 +566,18 @@ def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags
                 ref[0, m] = table[k, m]
         rf = (ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3], ref[i, 4], ref[i, 5], ref[i, 6],
               ref[i, 7], ref[i, 8])
+        st = (y[i, 0], y[i, 1], y[i, 2], y[i, 3], y[i, 4], y[i, 5])
+        water = comp > 0 and compensates(comp, i)
+        o = (obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3], obs[i, 4], obs[i, 5], obs[i, 6],
+             obs[i, 7], obs[i, 8], obs[i, 9], obs[i, 10], obs[i, 11], obs[i, 12],
+             obs[i, 13])
+        if water:
+            o = ctrl_kernels.observer_update(o, st[3], st[4], f[F_OBS + 4])
+            wr = ctrl_kernels.water_reference(rf, o[2], o[3], obs[i, 14], f[F_OBS + 7],
+                                              f[F_OBS + 1], f[F_OBS + 2], f[F_OBS + 8])
+            obs[i, 14] = wr[9]
+            rf = (wr[0], wr[1], wr[2], wr[3], wr[4], wr[5], wr[6], wr[7], wr[8])
+            st = ctrl_kernels.water_state(st, o[2], o[3])
         if rf[5] != cs[i, 5]:              # h_decay only when r_d changes (as the scalar)
             cs[i, 5] = rf[5]
             cs[i, 6] = ctrl_kernels.h_decay(k_h, rf[5], dt)
@@ -538,7 +587,7 @@ def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags
             for m in range(4):
                 cs[i, 8 + m] = phi[m]
         out = ctrl_kernels.control_step(
-            (y[i, 0], y[i, 1], y[i, 2], y[i, 3], y[i, 4], y[i, 5]), rf,
+            st, rf,
             (cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3], cs[i, 4]), cs[i, 6],
             (cs[i, 8], cs[i, 9], cs[i, 10], cs[i, 11]), p)
         for m in range(5):
@@ -571,6 +620,12 @@ def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags
         if ak == 3:
             eta[i, 0] = ctrl_kernels.dynamic_eta(eta[i, 0], out[0], held[i, 0], C0, D0, aa, ab)
             eta[i, 1] = ctrl_kernels.dynamic_eta(eta[i, 1], out[1], held[i, 1], C1, D1, aa, ab)
+        if water:
+            o = ctrl_kernels.observer_predict(o, y[i, 2], y[i, 5], held[i, 0], f[F_OBS + 3],
+                                              f[F_OBS], f[F_OBS + 1], f[F_OBS + 2],
+                                              f[F_OBS + 8], f[F_OBS + 5], f[F_OBS + 6])
+            for m in range(14):
+                obs[i, m] = o[m]
 
 
 @_stage

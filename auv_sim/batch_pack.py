@@ -238,6 +238,12 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
         ints[loop.I_CSIG] = loop.SIGNALS[sc.communication_trigger.signal]
         for i, g in enumerate(guids, start=1):
             guid[i] = (g.offset[0], g.offset[1], g.k_D1, g.k_D2, g.L2, g.b, g.c, g.dt)
+    obs = next((c.observer for c in ctrls if c.observer is not None), None)
+    if obs is not None:
+        ints[loop.I_COMP] = loop.COMP_VEHICLES[sc.current_compensation.vehicles]
+        flts[loop.F_OBS:loop.F_OBS + 10] = (obs.a, obs.b, obs.c, obs.tau1_max, obs.R,
+                                            obs.q_nu, obs.q_c, obs.min_speed, obs.dt,
+                                            sc.current_compensation.initial_std)
     if sc.current.kind == 'constant':
         ints[loop.I_CUR] = 1
         flts[loop.F_VC], flts[loop.F_BC] = OceanCurrent(sc.current, sc.dt).step()

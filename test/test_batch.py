@@ -199,6 +199,26 @@ def test_current_and_sensor_noise_bit_for_bit(preset, overrides):
     assert _compare(sc, r) == 0.0
 
 
+COMPENSATE = 'current_compensation={kind: observer, vehicles: %s}'
+
+
+@pytest.mark.parametrize('preset,overrides', [
+    ('formation_etc', [COMPENSATE % 'leader',
+                       'current={kind: constant, speed: 0.2, direction: 1.0}']),
+    ('formation_etc', [COMPENSATE % 'all', CURRENT_GM, NOISE]),
+    ('formation_etc', [COMPENSATE % 'followers', 'current_compensation.min_speed=0.5']),
+    ('track_etc', [COMPENSATE % 'leader', CURRENT_GM]),
+    ('stabilize_etc', [COMPENSATE % 'leader',
+                       'current={kind: constant, speed: 0.1, direction: 2.0}']),
+])
+def test_current_compensation_bit_for_bit(preset, overrides):
+    # the observer's Kalman filter and the water reference are the scalar controller's
+    # kernels: every bit of the state agrees, whichever vehicles compensate
+    sc = load_scenario(preset, overrides + ['duration=30', 'actuator_trigger.kind=relative'])
+    r = run_batch([sc], keep_events=True, final_states=True)[0]
+    assert _compare(sc, r) == 0.0
+
+
 def test_acoustic_runs_split_into_calls_within_the_table_budget(monkeypatch):
     # a budget of one acoustic run's tables (loss draws, deliveries): every acoustic run
     # gets a call of its own, the ideal one joins the call before it; the results are the

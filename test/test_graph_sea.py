@@ -78,3 +78,29 @@ def test_graph_equals_engine_in_a_current_with_mismatch_and_noise(tmp_path):
         odom = np.array([r[1] for r in rows[f'/{name}/odom']])     # stamp, x, y, qz, qw, u..
         np.testing.assert_array_equal(odom[:, [1, 2, 5, 6, 7]], expected[:, [0, 1, 3, 4, 5]])
         assert np.abs(odom[:, 1] - ev.state[:, 0]).max() > 0.1     # noise of sigma 0.1 m
+
+
+COMPENSATED = ('duration=10', 'actuator_trigger.kind=relative',
+               'current={kind: constant, speed: 0.2, direction: 1.5707963267948966}',
+               'sensor_noise={odometry: {u: 0.02, v: 0.02}, seed: 4}',
+               'current_compensation={kind: observer, vehicles: all}')
+
+
+def test_graph_equals_engine_with_current_compensation(tmp_path):
+    # the observer runs inside each controller node (VehicleController), not in the plant:
+    # the graph's commands and states are the engine's bit for bit
+    out = tmp_path / 'run'
+    graphrun.run('formation_etc', out, *COMPENSATED)
+    engine = run_scenario(load_scenario('formation_etc', list(COMPENSATED)))
+    graph = record_from_bag(out / 'bag')
+    assert graph.steps == engine.steps == 1000
+    for name, ev in engine.vehicles.items():
+        gv = graph.vehicles[name]
+        np.testing.assert_array_equal(gv.state[:, [0, 1, 3, 4, 5]], ev.state[:, [0, 1, 3, 4, 5]],
+                                      err_msg=f'{name} true state')
+        np.testing.assert_array_equal(gv.tau_held, ev.tau_held, err_msg=name)
+        np.testing.assert_array_equal(gv.tau_continuous, ev.tau_continuous, err_msg=name)
+        for ch in ev.events:
+            np.testing.assert_array_equal(gv.events[ch], ev.events[ch], err_msg=f'{name} {ch}')
+    np.testing.assert_array_equal(graph.formation.broadcast_steps,
+                                  engine.formation.broadcast_steps)
