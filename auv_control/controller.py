@@ -36,6 +36,7 @@ from typing import NamedTuple
 from auv_control.kernels import control_step, controller_constants, g_transition, h_decay
 from auv_control.kernels import wrap_angle  # noqa: F401  (part of this module's API)
 from auv_control.current_observer import CurrentObserver
+from auv_control.navigation import NavigationFilter
 from auv_control.reference import Reference, ScheduledReference
 from auv_control.trigger import actuator_trigger_from_config
 from auv_sim.validation import AuvEtcError
@@ -117,6 +118,11 @@ class VehicleController:
                                          scenario.limits.surge_force_limit, self.dt)
                          if cc.applies_to(names.index(vehicle_name),
                                           self.vehicle.is_follower) else None)
+        self.navigation = (NavigationFilter(scenario.navigation_filter, m,
+                                            (scenario.limits.surge_force_limit,
+                                             scenario.limits.yaw_moment_limit), self.dt)
+                           if scenario.navigation_filter.kind != 'none' else None)
+        self._navigated = -1
         self.aux = AuxState()
         self._init_discretization()
         self._k_next = 0
@@ -162,10 +168,15 @@ class VehicleController:
         event_r, x_e, y_e, psi_e)`` (the engine's fast path)."""
         if k != self._k_next:
             raise ControllerError(f'{self.name}: expected step {self._k_next}, got {k}')
+        nav = self.navigation
+        if nav is not None and self._navigated != k:
+            raise ControllerError(f'{self.name}: step {k} needs navigate({k}) first '
+                                  f'(navigation filter on)')
         observer = self.observer
         if observer is not None:
             measured = state
-            state, ref = observer.compensate(state, ref)
+            state, ref = observer.compensate(state, ref,
+                                             None if nav is None else nav.current)
         r_d = ref[5]
         if r_d != self._h_rd:
             self._h_rd = r_d
@@ -180,10 +191,25 @@ class VehicleController:
                                     self._h_factor, self._g_phi, self._consts)
         # actuator trigger (97)
         h1, h2, f1, f2 = self.trigger.update2(k, tau1, tau2)
-        if observer is not None:
+        if nav is not None:
+            nav.predict(h1, h2)
+        elif observer is not None:
             observer.predict(measured, h1)
         self._k_next = k + 1
         return tau1, tau2, h1, h2, f1, f2, x_e, y_e, psi_e
+
+    def navigate(self, k: int, measured_state) -> tuple:
+        """Step k's state as this vehicle knows it: with the navigation filter on, its
+        estimate after the update with the odometry of step k (call once per step, before
+        :meth:`step`, whose ``measured_state`` it then is); else the odometry itself."""
+        nav = self.navigation
+        if nav is None:
+            return measured_state
+        if k != self._navigated + 1:
+            raise ControllerError(f'{self.name}: navigate expected step '
+                                  f'{self._navigated + 1}, got {k}')
+        self._navigated = k
+        return nav.update(measured_state)
 
     def step(self, k: int, measured_state, reference: Reference | None = None
              ) -> ControlOutput:

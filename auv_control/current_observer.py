@@ -70,23 +70,30 @@ class CurrentObserver:
         """The latest estimate of the world current (c_x, c_y), m/s."""
         return self.obs[2], self.obs[3]
 
-    def compensate(self, state, ref) -> tuple[tuple, tuple]:
+    def compensate(self, state, ref, current=None) -> tuple[tuple, tuple]:
         """Update with step k's measurement; return (state, reference) for the law.
 
         Parameters
         ----------
         state : tuple of 6 float
-            Measured (x, y, psi, u, v, r) at step k.
+            Measured (or estimated, with the navigation filter) (x, y, psi, u, v, r) at
+            step k.
         ref : tuple of 9 float
             Reference over ground at step k.
+        current : (float, float), optional
+            The current (c_x, c_y) from elsewhere (the navigation filter, which then is
+            the observer): this object's own filter is not used.
 
         Returns
         -------
         (tuple of 6 float, tuple of 9 float)
             The state with (u, v) through the water, the water reference.
         """
-        self.obs = obs = observer_update(self.obs, state[3], state[4], self.R)
-        c_x, c_y = obs[2], obs[3]
+        if current is None:
+            self.obs = obs = observer_update(self.obs, state[3], state[4], self.R)
+            c_x, c_y = obs[2], obs[3]
+        else:
+            c_x, c_y = current
         w = water_reference(ref, c_x, c_y, self.v_w, self.min_speed, self.b, self.c,
                             self.dt)
         self.v_w = w[9]

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import math
 
+from auv_sim.model import rk4_plant_step_with_current, saturate
+
 # module-level names: a call skips the attribute lookup (~20 ns; ~5 % of a run)
 _cos, _sin, _tanh, _sqrt, _exp = math.cos, math.sin, math.tanh, math.sqrt, math.exp
 _atan2 = math.atan2
@@ -446,6 +448,131 @@ def water_reference(ref, c_x: float, c_y: float, v_w: float, min_speed: float, b
         udot_w += (wx * ax + wy * ay) / u_w
     return (x_d, y_d, _atan2(wy, wx) - _atan2(v_w, u_w), u_w, v_w, chi_dot, udot_w,
             vdot_w, 0.0, v_next)
+
+
+
+# Navigation filter (auv_control.navigation): an extended Kalman filter on the 3-DOF model
+# in a current. Per vehicle a flat buffer ``nav`` from offset ``o``: the state s (8) =
+# (x, y, psi, u, v, r, c_x, c_y), its covariance P (8 x 8, row-major), then scratch for
+# the Jacobian F and F P (8 x 8 each). A Python list (scalar engine, node) or a row of the
+# batch's flat array (numba): the same indexing, no views, no allocation.
+NAV_N = 8
+NAV_P = 8               # offset of P in a vehicle's buffer
+NAV_F = 72              # of F
+NAV_T = 136             # of F P
+NAV_SIZE = 200
+
+
+def nav_prior(nav, o: int, initial_std: float) -> None:
+    """The filter before the first measurement: every state 0, the pose and velocity
+    unknown (variance 1e4: the first update takes the odometry), the current with the
+    variance initial_std^2 per component."""
+    for i in range(NAV_SIZE):
+        nav[o + i] = 0.0
+    for i in range(6):
+        nav[o + NAV_P + i * 9] = 1e4
+    v = initial_std * initial_std
+    nav[o + NAV_P + 6 * 9] = v
+    nav[o + NAV_P + 7 * 9] = v
+
+
+def nav_update(nav, o: int, m: int, y: float, R: float) -> None:
+    """Kalman update with one odometry channel m (0..5: x, y, psi, u, v, r), measured y
+    with variance R: with the column p = P e_m, S = P_mm + R, K = p / S,
+    s += K (y - s_m) (psi's innovation wrapped to (-pi, pi], then psi wrapped), P -= p p^T / S.
+    The six channels one after the other are the joint update with R diagonal."""
+    P = o + NAV_P
+    e = y - nav[o + m]
+    if m == 2:
+        e = wrap_angle(e)
+    S = nav[P + m * 9] + R
+    for i in range(NAV_N):
+        nav[o + NAV_T + i] = nav[P + i * 8 + m]          # the column p (before the update)
+    for i in range(NAV_N):
+        Ki = nav[o + NAV_T + i] / S
+        nav[o + i] += Ki * e
+        for j in range(NAV_N):
+            nav[P + i * 8 + j] -= Ki * nav[o + NAV_T + j]
+    if m == 2:
+        nav[o + 2] = wrap_angle(nav[o + 2])
+
+
+def nav_jacobian(nav, o: int, a: float, b: float, c: float, d: float, kappa: float,
+                 dt: float) -> None:
+    """F = I + dt A into the buffer, A = df/ds of the model (40) in a current at s
+    (auv_sim.model: kinematics with the velocity over ground; damping, Coriolis and Munk
+    terms in the velocity through the water (u_r, v_r) = (u, v) - R(psi)^T c)."""
+    F = o + NAV_F
+    psi, u, v, r, cx, cy = nav[o + 2], nav[o + 3], nav[o + 4], nav[o + 5], nav[o + 6], nav[o + 7]
+    cp, sp = _cos(psi), _sin(psi)
+    uc = cp * cx + sp * cy
+    vc = -sp * cx + cp * cy
+    ur, vr = u - uc, v - vc
+    k = 1.0 - 1.0 / c
+    for i in range(64):
+        nav[F + i] = 0.0
+    A = (
+        # x, y, psi
+        (0, 2, -u * sp - v * cp), (0, 3, cp), (0, 4, -sp),
+        (1, 2, u * cp - v * sp), (1, 3, sp), (1, 4, cp),
+        (2, 5, 1.0),
+        # u_dot = v r / c - a u + a u_c + k r v_c + tau1
+        (3, 2, a * vc - k * r * uc), (3, 3, -a), (3, 4, r / c), (3, 5, v / c + k * vc),
+        (3, 6, a * cp - k * r * sp), (3, 7, a * sp + k * r * cp),
+        # v_dot = -c r u - b v + (c - 1) r u_c + b v_c
+        (4, 2, (c - 1.0) * r * vc - b * uc), (4, 3, -c * r), (4, 4, -b),
+        (4, 5, -c * u + (c - 1.0) * uc), (4, 6, (c - 1.0) * r * cp - b * sp),
+        (4, 7, (c - 1.0) * r * sp + b * cp),
+        # r_dot = kappa u_r v_r - d r + tau2
+        (5, 2, kappa * (ur * uc - vr * vc)), (5, 3, kappa * vr), (5, 4, kappa * ur),
+        (5, 5, -d), (5, 6, kappa * (ur * sp - vr * cp)), (5, 7, -kappa * (vr * sp + ur * cp)),
+    )
+    for i, j, val in A:
+        nav[F + i * 8 + j] = dt * val
+    for i in range(NAV_N):
+        nav[F + i * 9] += 1.0
+
+
+def nav_mean(nav, o: int, tau1_held: float, tau2_held: float, tau1_max: float,
+             tau2_max: float, a: float, b: float, c: float, d: float, kappa: float,
+             dt: float) -> None:
+    """The state's prediction to t_{k+1}: the plant's own RK4 step in a current
+    (:func:`auv_sim.model.rk4_plant_step_with_current`, the model's one copy) with the
+    controller's coefficients, the held commands saturated as the plant saturates them
+    and the estimated current held; psi wrapped."""
+    t1 = saturate(tau1_held, tau1_max)
+    t2 = saturate(tau2_held, tau2_max)
+    cx, cy = nav[o + 6], nav[o + 7]
+    x = rk4_plant_step_with_current(
+        (nav[o], nav[o + 1], nav[o + 2], nav[o + 3], nav[o + 4], nav[o + 5]), t1, t2, dt,
+        a, b, c, d, kappa, _sqrt(cx * cx + cy * cy), _atan2(cy, cx))
+    nav[o], nav[o + 1], nav[o + 2] = x[0], x[1], wrap_angle(x[2])
+    nav[o + 3], nav[o + 4], nav[o + 5] = x[3], x[4], x[5]
+
+
+def nav_covariance(nav, o: int, dt: float, q_u: float, q_v: float, q_r: float,
+                   q_c: float) -> None:
+    """P = F P F^T + Q with the F of :func:`nav_jacobian`, Q = dt diag(0, 0, 0, q_u, q_v,
+    q_r, q_c, q_c) (the velocity model's and the current's noise densities)."""
+    P, F, T = o + NAV_P, o + NAV_F, o + NAV_T
+    for i in range(NAV_N):                     # T = F P
+        for j in range(NAV_N):
+            acc = 0.0
+            for m in range(NAV_N):
+                acc += nav[F + i * 8 + m] * nav[P + m * 8 + j]
+            nav[T + i * 8 + j] = acc
+    for i in range(NAV_N):                     # P = T F^T, symmetric
+        for j in range(i, NAV_N):
+            acc = 0.0
+            for m in range(NAV_N):
+                acc += nav[T + i * 8 + m] * nav[F + j * 8 + m]
+            nav[P + i * 8 + j] = acc
+            nav[P + j * 8 + i] = acc
+    nav[P + 27] += q_u * dt
+    nav[P + 36] += q_v * dt
+    nav[P + 45] += q_r * dt
+    nav[P + 54] += q_c * dt
+    nav[P + 63] += q_c * dt
 
 
 # Triggers. ``last`` is the step of the channel's last event, -1 before the first one.

@@ -70,7 +70,8 @@ def run_steps(stages: Stages, recorder: Recorder,
         Step 0 failed (nothing to record).
     """
     N = stages.N
-    measure, broadcast, guide = stages.measure, stages.broadcast, stages.guide
+    measure, navigate = stages.measure, stages.navigate
+    broadcast, guide = stages.broadcast, stages.guide
     control, integrate, row = stages.control, stages.integrate, recorder.row
     k = k0 = 0
     for k0 in range(0, N + 1, BLOCK):
@@ -78,6 +79,7 @@ def run_steps(stages: Stages, recorder: Recorder,
         try:
             for j, k in enumerate(range(k0, k1)):
                 x, measured, sonar = measure(k)                        # 1.
+                measured = navigate(k, measured)                       # 1b.
                 visible = broadcast(k, x, measured[0])                 # 2.
                 refs = guide(k, measured, sonar, visible)              # 3.
                 outs = control(k, measured, refs)                      # 4.

@@ -96,6 +96,8 @@ class Stages:
         self._limits = (p.tau1_max, p.tau2_max)
         self.controllers = [VehicleController(scenario, n) for n in self.names]
         self._control_steps = [c.step_raw for c in self.controllers]
+        self._navigate = ([c.navigate for c in self.controllers]
+                          if scenario.navigation_filter.kind != 'none' else None)
         self._leader_reference = self.controllers[0].reference.at_raw
         formation = scenario.is_formation
         self.broadcaster = LeaderBroadcaster(scenario) if formation else None
@@ -157,6 +159,14 @@ class Stages:
         leader = x[0][:3]
         sonar = [_sonar(leader, n) for n in self.sensors[1:]]
         return x, measured, sonar
+
+    def navigate(self, k: int, measured) -> list:
+        """Stage 1b (``navigation_filter:``): every vehicle's estimate after its filter's
+        update with the odometry of step k (:meth:`VehicleController.navigate`, which its
+        controller node runs); the list ``measured`` itself when the filter is off."""
+        if self._navigate is None:
+            return measured
+        return [nav(k, m) for nav, m in zip(self._navigate, measured)]
 
     def broadcast(self, k: int, x, leader_measured) -> list | None:
         """Stage 2: the communication trigger on the leader's measured (u, v, r).

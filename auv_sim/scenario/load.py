@@ -91,7 +91,16 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         {k: float(getattr(scenario.plant_model, k)) for k in _NORMALIZED},
         'sensor_noise': scenario.sensor_noise.to_dict(),
         'current_compensation': asdict(scenario.current_compensation),
+        'navigation_filter': _filter_to_dict(scenario.navigation_filter),
     }
+
+
+def _filter_to_dict(f) -> dict:
+    return {'kind': f.kind,
+            'odometry': dict(zip(('x', 'y', 'psi', 'u', 'v', 'r'), map(float, f.odometry))),
+            'acceleration_noise': dict(zip(('u', 'v', 'r'),
+                                           map(float, f.acceleration_noise))),
+            'current_walk': float(f.current_walk), 'initial_std': float(f.initial_std)}
 
 
 def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:

@@ -140,6 +140,30 @@ class CurrentCompensationConfig:
         return is_follower if self.vehicles == 'followers' else index == 0
 
 
+#: ``navigation_filter.kind``: none (the odometry as measured) or an extended Kalman filter
+#: per vehicle (:mod:`auv_control.navigation`).
+FILTER_KINDS = ('none', 'ekf')
+
+
+@dataclass(frozen=True)
+class NavigationFilterConfig:
+    """``navigation_filter:`` (issue 18): :mod:`auv_control.navigation`.
+
+    kind: FILTER_KINDS; odometry: the sigmas the filter assumes for the odometry's
+    (x m, y m, psi rad, u m/s, v m/s, r rad/s) (a channel left out: the sensor noise's
+    sigma, or 1e-3 where that is 0); acceleration_noise: the velocity model's noise on
+    (u, v, r), m/s^2 and rad/s^2 per sqrt(Hz) (>= 0); current_walk: the current's random
+    walk, m/s per sqrt(s) (>= 0); initial_std: the current's sigma before the first
+    measurement, m/s (> 0).
+    """
+
+    kind: str = 'none'
+    odometry: tuple[float, float, float, float, float, float] = (1e-3,) * 6
+    acceleration_noise: tuple[float, float, float] = (0.003, 0.003, 0.0003)
+    current_walk: float = 1e-3
+    initial_std: float = 0.5
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str
@@ -164,6 +188,7 @@ class Scenario:
     plant_model: ModelConfig | None = None
     sensor_noise: object = field(default_factory=SensorNoiseConfig)
     current_compensation: CurrentCompensationConfig = CurrentCompensationConfig()
+    navigation_filter: NavigationFilterConfig = NavigationFilterConfig()
     raw: dict = field(default_factory=dict, compare=False, repr=False)  # validated YAML tree
 
     @property

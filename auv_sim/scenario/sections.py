@@ -14,18 +14,19 @@ from auv_sim.sea.channel import ChannelConfig
 from auv_sim.sea.current import CurrentConfig
 from auv_sim.scenario.schema import (COMPENSATED_VEHICLES, COMPENSATION_KINDS,
                                      ActuatorTriggerConfig, CommunicationTriggerConfig,
-                                     CurrentCompensationConfig, GUIDANCE_KINDS, GainsConfig, LimitsConfig, LosConfig,
+                                     CurrentCompensationConfig, FILTER_KINDS,
+                                     GUIDANCE_KINDS, NavigationFilterConfig, GainsConfig, LimitsConfig, LosConfig,
                                      ModelConfig, ReferenceConfig, SIGNALS, Scenario,
                                      ScenarioWarning, VehicleConfig)
 from auv_sim.scenario.shapes import expand_shape
-from auv_sim.sea.sensors import SensorNoiseConfig
+from auv_sim.sea.sensors import ODOMETRY_CHANNELS, SensorNoiseConfig
 from auv_sim.validation import (MISSING, KeyContext, ScenarioError, check_mapping,
                                 check_number, check_string, check_vector)
 
 _TOP_KEYS = ('scenario', 'description', 'dt', 'duration', 'model', 'limits', 'gains',
              'reference', 'vehicles', 'actuator_trigger', 'communication_trigger', 'formation',
              'record_every', 'channel', 'current', 'plant_model', 'sensor_noise',
-             'current_compensation')
+             'current_compensation', 'navigation_filter')
 _NORMALIZED = ('a', 'b', 'c', 'd', 'kappa')
 _PHYSICAL = ('m11', 'm22', 'm33', 'd11', 'd22', 'd33')
 _ACTUATOR_KINDS = ('continuous', 'relative', 'dynamic', 'periodic')
@@ -253,6 +254,37 @@ def _current_compensation(ctx: KeyContext, tree) -> CurrentCompensationConfig:
         min_speed=number('min_speed'))
 
 
+def _navigation_filter(ctx: KeyContext, tree, sensor_noise) -> NavigationFilterConfig:
+    """``navigation_filter:`` (:class:`NavigationFilterConfig`); the odometry sigmas it
+    does not give are the sensor noise's (1e-3 where that is 0)."""
+    d = NavigationFilterConfig()
+    noise = tuple(s if s > 0.0 else 1e-3 for s in sensor_noise.odometry_std)
+    if tree is None:
+        return replace(d, odometry=noise)
+    t = check_mapping(ctx, 'navigation_filter', tree,
+                      ('kind', 'odometry', 'acceleration_noise', 'current_walk',
+                       'initial_std'))
+    odo = check_mapping(ctx, 'navigation_filter.odometry', t.get('odometry') or {},
+                        ODOMETRY_CHANNELS)
+    acc = check_mapping(ctx, 'navigation_filter.acceleration_noise',
+                        t.get('acceleration_noise') or {}, ('u', 'v', 'r'))
+    return NavigationFilterConfig(
+        kind=check_string(ctx, 'navigation_filter.kind', t.get('kind', d.kind),
+                          FILTER_KINDS),
+        odometry=tuple(check_number(ctx, f'navigation_filter.odometry.{k}',
+                                    odo.get(k, noise[i]), low=0.0, low_open=True)
+                       for i, k in enumerate(ODOMETRY_CHANNELS)),
+        acceleration_noise=tuple(
+            check_number(ctx, f'navigation_filter.acceleration_noise.{k}',
+                         acc.get(k, d.acceleration_noise[i]), low=0.0)
+            for i, k in enumerate(('u', 'v', 'r'))),
+        current_walk=check_number(ctx, 'navigation_filter.current_walk',
+                                  t.get('current_walk', d.current_walk), low=0.0),
+        initial_std=check_number(ctx, 'navigation_filter.initial_std',
+                                 t.get('initial_std', d.initial_std), low=0.0,
+                                 low_open=True))
+
+
 def _channel(ctx: KeyContext, tree):
     return ChannelConfig.from_mapping(tree, ctx=ctx)
 
@@ -392,7 +424,8 @@ def _validate(tree, ctx: KeyContext, default_name: str) -> Scenario:
     if compensation.kind != 'none' and compensation.vehicles != 'leader' and not is_formation:
         ctx.fail('current_compensation.vehicles', compensation.vehicles,
                  'a single AUV is the leader: use vehicles: leader')
-    return Scenario(current_compensation=compensation, record_every=record_every, channel=channel, current=current,
+    navigation = _navigation_filter(ctx, tree.get('navigation_filter'), sensor_noise)
+    return Scenario(current_compensation=compensation, navigation_filter=navigation, record_every=record_every, channel=channel, current=current,
                     plant_model=plant_model, sensor_noise=sensor_noise,
                     name=name, dt=dt, duration=duration, model=model, limits=limits,
                     gains=gains, reference=reference, vehicles=vehicles,
