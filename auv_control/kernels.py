@@ -575,6 +575,66 @@ def nav_covariance(nav, o: int, dt: float, q_u: float, q_v: float, q_r: float,
     nav[P + 63] += q_c * dt
 
 
+
+# A follower's tracker of the leader's pose (auv_formation.guidance, navigation filter on):
+# a Kalman filter on (x_l, y_l, psi_l) driven by the broadcast leader velocity, measured by
+# the sonar. ``trk`` is (x, y, psi) and the 6 entries of its symmetric covariance
+# (P00, P01, P02, P11, P12, P22).
+
+def tracker_prior() -> tuple:
+    """Before the first sonar sample: the pose unknown (variance 1e4)."""
+    return (0.0, 0.0, 0.0, 1e4, 0.0, 0.0, 1e4, 0.0, 1e4)
+
+
+def tracker_update(trk, x: float, y: float, psi: float, R_x: float, R_y: float,
+                   R_psi: float) -> tuple:
+    """Kalman update with one sonar sample (x, y, psi), channel after channel (R diagonal:
+    the joint update), psi's innovation wrapped, then psi wrapped."""
+    s = (trk[0], trk[1], trk[2])
+    p00, p01, p02, p11, p12, p22 = trk[3], trk[4], trk[5], trk[6], trk[7], trk[8]
+    # x
+    S = p00 + R_x
+    k0, k1, k2 = p00 / S, p01 / S, p02 / S
+    e = x - s[0]
+    s = (s[0] + k0 * e, s[1] + k1 * e, s[2] + k2 * e)
+    p00, p01, p02, p11, p12, p22 = (p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02,
+                                    p11 - k1 * p01, p12 - k1 * p02, p22 - k2 * p02)
+    # y
+    S = p11 + R_y
+    k0, k1, k2 = p01 / S, p11 / S, p12 / S
+    e = y - s[1]
+    s = (s[0] + k0 * e, s[1] + k1 * e, s[2] + k2 * e)
+    p00, p01, p02, p11, p12, p22 = (p00 - k0 * p01, p01 - k0 * p11, p02 - k0 * p12,
+                                    p11 - k1 * p11, p12 - k1 * p12, p22 - k2 * p12)
+    # psi
+    S = p22 + R_psi
+    k0, k1, k2 = p02 / S, p12 / S, p22 / S
+    e = wrap_angle(psi - s[2])
+    s = (s[0] + k0 * e, s[1] + k1 * e, wrap_angle(s[2] + k2 * e))
+    return (s[0], s[1], s[2], p00 - k0 * p02, p01 - k0 * p12, p02 - k0 * p22,
+            p11 - k1 * p12, p12 - k1 * p22, p22 - k2 * p22)
+
+
+def tracker_predict(trk, u: float, v: float, r: float, dt: float, q_xy: float,
+                    q_psi: float) -> tuple:
+    """Kalman prediction over one step with the leader velocity (u, v, r) held (the last
+    broadcast): Euler of the kinematics (38), x += dt (u cos psi - v sin psi),
+    y += dt (u sin psi + v cos psi), psi += dt r; P = F P F^T + dt diag(q_xy, q_xy, q_psi)
+    with F = I + dt d(kinematics)/d(x, y, psi) (a stale broadcast is what q covers)."""
+    x, y, psi = trk[0], trk[1], trk[2]
+    p00, p01, p02, p11, p12, p22 = trk[3], trk[4], trk[5], trk[6], trk[7], trk[8]
+    cp, sp = _cos(psi), _sin(psi)
+    f02 = -dt * (u * sp + v * cp)          # F = [[1, 0, f02], [0, 1, f12], [0, 0, 1]]
+    f12 = dt * (u * cp - v * sp)
+    return (x + dt * (u * cp - v * sp), y + dt * (u * sp + v * cp), wrap_angle(psi + dt * r),
+            p00 + 2.0 * f02 * p02 + f02 * f02 * p22 + q_xy * dt,
+            p01 + f02 * p12 + f12 * p02 + f02 * f12 * p22,
+            p02 + f02 * p22,
+            p11 + 2.0 * f12 * p12 + f12 * f12 * p22 + q_xy * dt,
+            p12 + f12 * p22,
+            p22 + q_psi * dt)
+
+
 # Triggers. ``last`` is the step of the channel's last event, -1 before the first one.
 
 def relative_fires(k: int, last: int, value: float, held: float, C: float, D: float,

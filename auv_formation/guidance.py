@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from auv_control.kernels import tracker_predict, tracker_prior, tracker_update
 from auv_control.reference import Reference
 from auv_formation.kernels import slot_and_los, slot_reference, virtual_structure
 from auv_sim.validation import AuvEtcError
@@ -107,6 +108,11 @@ class FollowerGuidance:
         self.L2 = self.offset[0] ** 2 + self.offset[1] ** 2
         self.kind = scenario.guidance
         self.v_fd = 0.0
+        nf = scenario.navigation_filter
+        # navigation filter on: the leader's pose from a Kalman tracker of the sonar
+        self.tracker = tracker_prior() if nf.kind != 'none' else None
+        self._tracker_R = (nf.sonar[0] ** 2, nf.sonar[1] ** 2, nf.sonar[2] ** 2)
+        self._tracker_q = (nf.leader_process[0] ** 2, nf.leader_process[1] ** 2)
         self._k_next = 0
 
     def step(self, k: int, own_measured_state, leader_measured_pose,
@@ -135,6 +141,23 @@ class FollowerGuidance:
         v_l, r_l)``; the first nine are the :class:`Reference`, (x_fd, y_fd) the slot."""
         if k != self._k_next:
             raise GuidanceError(f'{self.name}: expected step {self._k_next}, got {k}')
+        trk = self.tracker
+        if trk is None:
+            return self._guide(k, own_measured_state, leader_measured_pose,
+                               leader_velocity_hat)
+        # navigation filter on: update with step k's sonar, guide from the estimate,
+        # predict to k + 1 with the leader velocity held over the step
+        trk = tracker_update(trk, leader_measured_pose[0], leader_measured_pose[1],
+                             leader_measured_pose[2], *self._tracker_R)
+        out = self._guide(k, own_measured_state, (trk[0], trk[1], trk[2]),
+                          leader_velocity_hat)
+        u_l, v_l, r_l = leader_velocity_hat
+        self.tracker = tracker_predict(trk, u_l, v_l, r_l, self.dt, *self._tracker_q)
+        return out
+
+    def _guide(self, k: int, own_measured_state, leader_measured_pose,
+               leader_velocity_hat) -> tuple:
+        """The guidance of step k from the leader pose given."""
         xl, yl, pl = leader_measured_pose
         Lx, Ly = self.offset
         if self.kind == 'slot':

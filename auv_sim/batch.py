@@ -105,7 +105,7 @@ SUPPORTED_FIELDS = frozenset({
     'name', 'dt', 'duration', 'model', 'limits', 'gains', 'reference', 'vehicles',
     'actuator_trigger', 'communication_trigger', 'los', 'description', 'source',
     'record_every', 'plant_model', 'raw', 'current', 'sensor_noise', 'channel', 'guidance',
-    'current_compensation'})
+    'current_compensation', 'navigation_filter'})
 
 #: Runs per compiled call (bounds the per-call arrays; the event flags of
 #: ``keep_events`` take (vehicles x 2 + 1) x (N + 1) bytes a run).
@@ -121,6 +121,9 @@ _KERNELS = (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay, ctrl_kernels.g_transi
             ctrl_kernels.virtual_sway, ctrl_kernels.observer_prior,
             ctrl_kernels.observer_update, ctrl_kernels.observer_predict,
             ctrl_kernels.water_state, ctrl_kernels.water_reference,
+            ctrl_kernels.nav_prior, ctrl_kernels.nav_update, ctrl_kernels.nav_jacobian,
+            ctrl_kernels.nav_mean, ctrl_kernels.nav_covariance, ctrl_kernels.tracker_prior,
+            ctrl_kernels.tracker_update, ctrl_kernels.tracker_predict,
             guid_kernels.slot_and_los, guid_kernels.virtual_structure,
             guid_kernels.slot_reference, model.saturate, model.rk4_plant_step,
             model.body_velocity, model.world_velocity, model.rk4_plant_step_with_current,

@@ -113,7 +113,8 @@ I_AROW = 13         # the run's row of the loss draws' and the deliveries' table
 I_GUIDE = 14        # formation.guidance: GUIDE_KINDS
 I_CSIG = 15         # communication_trigger.signal: SIGNALS
 I_COMP = 16         # current_compensation: COMP_VEHICLES (0: none)
-NI = 17
+I_NAV = 17          # navigation_filter: 0 none, 1 ekf
+NI = 18
 # layout of a run's float parameter row
 (F_DT, F_A, F_B, F_C, F_D, F_KAPPA, F_T1M, F_T2M, F_KH, F_PDT) = range(10)
 F_AC = 10           # actuator trigger (97): C0, C1, D0, D1
@@ -131,7 +132,10 @@ F_ADYN = 82         # dynamic actuator trigger: theta, a, b (dynamic_constants),
 F_CDYN = 86         # dynamic communication trigger: the same
 F_OBS = 90          # current observer: a, b, c, tau1_max, R, q_nu, q_c, min_speed, dt,
                     # initial_std (auv_control.current_observer.CurrentObserver)
-NF = 100
+F_NAV = 100         # navigation filter: odometry variances (6), q_u, q_v, q_r, q_c,
+                    # initial_std, the controller's a, b, c, d, kappa, the tracker's
+                    # sonar variances (3) and q_xy, q_psi (auv_control.navigation)
+NF = 121
 # per run and vehicle float outputs
 (O_MT1, O_MT2, O_MC1, O_MC2, O_EX, O_EY, O_EP, O_XD, O_YD, O_LSUM, O_LMAX) = range(11)
 O_X = 11            # final state, 6
@@ -206,6 +210,8 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
         x, y, son, son_raw, w, ref, cs, cmd, held, v_fd, hv, h_sample = vehicle_state(x0[r])
         eta = np.full((x0.shape[1], 2), act[10])      # dynamic actuator trigger's eta
         obs = observer_state(ints[r, I_COMP], f, x0.shape[1])
+        nav, trk = navigation_state(ints[r, I_NAV], f, x0.shape[1])
+        navigating = ints[r, I_NAV] == 1
         bc, wire, gm = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, False), (0.0, 0.0, 0.0, 0.0)
         ceta = (com[8], com[8], com[8])               # dynamic link trigger's eta (u, v, r)
         chan, link_st = link_state(ints[r], f, nv, u_tab)
@@ -220,6 +226,8 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
             if sensor[0]:
                 draw_sensors(nv, gens, sensor[1], w)
             measure(k, nv, x, y, son, son_raw, w, sensor)
+            if navigating:
+                navigate(nv, y, nav, f)
             if nv > 1:
                 if ints[r, I_CSIG] == 1:            # the leader's reference velocity
                     vel = (table[k, 3], table[k, 4], table[k, 5])
@@ -234,9 +242,9 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
                                   fx, fy, fz, lc, enc, u_r)
                 else:
                     wire = ideal_link(fired, nv, bc, wire, hv)
-                guide(nv, y, son, hv, v_fd, g_r, ref, ints[r, I_GUIDE])
+                guide(nv, y, son, hv, v_fd, g_r, ref, ints[r, I_GUIDE], navigating, trk, f)
             control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, evf_r, keep,
-                    ints[r, I_COMP], obs, f)
+                    ints[r, I_COMP], obs, f, navigating, nav)
             record(k, n, nv, x, ref, cmd, held, g_r, sensor[0], settle, ctl[0], plant[5],
                    plant[6], reach, o_f_r, o_sat_r, o_late, r)
             if k == n:
@@ -330,6 +338,35 @@ def observer_state(comp, f, V):
             for m in range(14):
                 obs[i, m] = prior[m]
     return obs
+
+
+@_stage
+def navigation_state(on, f, V):
+    """nav (V * NAV_SIZE): every vehicle's filter buffer (:func:`auv_control.kernels.
+    nav_prior`); trk (V, 9): every follower's tracker of the leader
+    (:func:`~auv_control.kernels.tracker_prior`)."""
+    nav = np.zeros(V * ctrl_kernels.NAV_SIZE)
+    trk = np.zeros((V, 9))
+    if on:
+        prior = ctrl_kernels.tracker_prior()
+        for i in range(V):
+            ctrl_kernels.nav_prior(nav, i * ctrl_kernels.NAV_SIZE, f[F_NAV + 10])
+            for m in range(9):
+                trk[i, m] = prior[m]
+    return nav, trk
+
+
+@_stage
+def navigate(nv, y, nav, f):
+    """1b. Navigation filter: every vehicle's update with its odometry ``y[i]``, whose
+    estimate then replaces it (what the vehicle's broadcaster, guidance and controller
+    read; :meth:`auv_control.controller.VehicleController.navigate`)."""
+    for i in range(nv):
+        o = i * ctrl_kernels.NAV_SIZE
+        for m in range(6):
+            ctrl_kernels.nav_update(nav, o, m, y[i, m], f[F_NAV + m])
+        for m in range(6):
+            y[i, m] = nav[o + m]
 
 
 @_stage
@@ -511,26 +548,39 @@ def acoustic_link(k, fired, x, bc, hv, h_sample, fmap_r, o_dl, o_ndl_r, pdt, cha
 
 
 @_stage
-def guide(nv, y, son, hv, v_fd, g, ref, kind):
+def guide(nv, y, son, hv, v_fd, g, ref, kind, navigating, trk, f):
     """3. Follower guidance: ``ref[i]`` of every follower at step k, ``v_fd`` to k + 1.
 
     ``kind`` 0 (LOS): :func:`auv_formation.kernels.slot_and_los` from the sonar pose and
     the follower's measured position, :func:`~auv_formation.kernels.virtual_structure`
     from the leader velocity it holds; 1 (slot):
     :func:`~auv_formation.kernels.slot_reference` from the same. g (V, 8): the guidance
-    constants; psi_d round-tripped as the reference message carries it.
+    constants; psi_d round-tripped as the reference message carries it. With the
+    navigation filter the leader's pose is the follower's tracker's (``trk[i]``: updated
+    with the sonar, predicted with the held leader velocity after the guidance;
+    :class:`auv_formation.guidance.FollowerGuidance`).
     """
     for i in range(1, nv):
+        xl, yl, pl = son[i, 0], son[i, 1], son[i, 2]
+        if navigating:
+            t = ctrl_kernels.tracker_update(
+                (trk[i, 0], trk[i, 1], trk[i, 2], trk[i, 3], trk[i, 4], trk[i, 5], trk[i, 6],
+                 trk[i, 7], trk[i, 8]), xl, yl, pl, f[F_NAV + 16], f[F_NAV + 17],
+                f[F_NAV + 18])
+            xl, yl, pl = t[0], t[1], t[2]
+            t = ctrl_kernels.tracker_predict(t, hv[i, 0], hv[i, 1], hv[i, 2], g[i, 7],
+                                             f[F_NAV + 19], f[F_NAV + 20])
+            for m in range(9):
+                trk[i, m] = t[m]
         if kind == 1:
             s = guid_kernels.slot_reference(
-                son[i, 0], son[i, 1], son[i, 2], y[i, 0], y[i, 1], hv[i, 0], hv[i, 1],
+                xl, yl, pl, y[i, 0], y[i, 1], hv[i, 0], hv[i, 1],
                 hv[i, 2], v_fd[i], g[i, 0], g[i, 1], g[i, 5], g[i, 6], g[i, 7])
             x_fd, y_fd, psi_fd, u_fd, udot_fd, vdot_fd, v_next = (s[0], s[1], s[2], s[3],
                                                                    s[6], s[7], s[11])
         else:
             x_fd, y_fd, psi_fd, _, _ = guid_kernels.slot_and_los(
-                son[i, 0], son[i, 1], son[i, 2], y[i, 0], y[i, 1], g[i, 0], g[i, 1],
-                g[i, 2], g[i, 3])
+                xl, yl, pl, y[i, 0], y[i, 1], g[i, 0], g[i, 1], g[i, 2], g[i, 3])
             u_fd, vdot_fd, udot_fd, v_next = guid_kernels.virtual_structure(
                 hv[i, 0], hv[i, 1], hv[i, 2], v_fd[i], g[i, 4], g[i, 5], g[i, 6], g[i, 7])
         rf = (x_fd, y_fd, measurement.roundtrip_yaw(psi_fd), u_fd, v_fd[i], hv[i, 2],
@@ -542,7 +592,7 @@ def guide(nv, y, son, hv, v_fd, g, ref, kind):
 
 @_stage
 def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags_r, keep,
-            comp, obs, f):
+            comp, obs, f, navigating, nav):
     """4. Controllers: ``cmd`` and the held ``held`` of every vehicle at step k.
 
     The leader (single AUV) takes its reference from the tabulated schedule ``table[k]``
@@ -572,12 +622,16 @@ def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags
              obs[i, 7], obs[i, 8], obs[i, 9], obs[i, 10], obs[i, 11], obs[i, 12],
              obs[i, 13])
         if water:
-            o = ctrl_kernels.observer_update(o, st[3], st[4], f[F_OBS + 4])
-            wr = ctrl_kernels.water_reference(rf, o[2], o[3], obs[i, 14], f[F_OBS + 7],
+            if navigating:                  # the filter's current
+                c_x, c_y = nav[i * ctrl_kernels.NAV_SIZE + 6], nav[i * ctrl_kernels.NAV_SIZE + 7]
+            else:
+                o = ctrl_kernels.observer_update(o, st[3], st[4], f[F_OBS + 4])
+                c_x, c_y = o[2], o[3]
+            wr = ctrl_kernels.water_reference(rf, c_x, c_y, obs[i, 14], f[F_OBS + 7],
                                               f[F_OBS + 1], f[F_OBS + 2], f[F_OBS + 8])
             obs[i, 14] = wr[9]
             rf = (wr[0], wr[1], wr[2], wr[3], wr[4], wr[5], wr[6], wr[7], wr[8])
-            st = ctrl_kernels.water_state(st, o[2], o[3])
+            st = ctrl_kernels.water_state(st, c_x, c_y)
         if rf[5] != cs[i, 5]:              # h_decay only when r_d changes (as the scalar)
             cs[i, 5] = rf[5]
             cs[i, 6] = ctrl_kernels.h_decay(k_h, rf[5], dt)
@@ -620,7 +674,16 @@ def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags
         if ak == 3:
             eta[i, 0] = ctrl_kernels.dynamic_eta(eta[i, 0], out[0], held[i, 0], C0, D0, aa, ab)
             eta[i, 1] = ctrl_kernels.dynamic_eta(eta[i, 1], out[1], held[i, 1], C1, D1, aa, ab)
-        if water:
+        if navigating:
+            o_n = i * ctrl_kernels.NAV_SIZE
+            ctrl_kernels.nav_jacobian(nav, o_n, f[F_NAV + 11], f[F_NAV + 12], f[F_NAV + 13],
+                                      f[F_NAV + 14], f[F_NAV + 15], dt)
+            ctrl_kernels.nav_mean(nav, o_n, held[i, 0], held[i, 1], f[F_T1M], f[F_T2M],
+                                  f[F_NAV + 11], f[F_NAV + 12], f[F_NAV + 13],
+                                  f[F_NAV + 14], f[F_NAV + 15], dt)
+            ctrl_kernels.nav_covariance(nav, o_n, dt, f[F_NAV + 6], f[F_NAV + 7],
+                                        f[F_NAV + 8], f[F_NAV + 9])
+        elif water:
             o = ctrl_kernels.observer_predict(o, y[i, 2], y[i, 5], held[i, 0], f[F_OBS + 3],
                                               f[F_OBS], f[F_OBS + 1], f[F_OBS + 2],
                                               f[F_OBS + 8], f[F_OBS + 5], f[F_OBS + 6])

@@ -17,6 +17,7 @@ import numpy as np
 from auv_control.controller import VehicleController
 from auv_control.reference import ScheduledReference
 from auv_formation.guidance import FollowerGuidance
+from auv_control.current_observer import CurrentObserver
 from auv_sim import batch_loop as loop
 from auv_sim.model import VehicleParams
 from auv_sim.scenario import Scenario, ScenarioError
@@ -238,8 +239,18 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
         ints[loop.I_CSIG] = loop.SIGNALS[sc.communication_trigger.signal]
         for i, g in enumerate(guids, start=1):
             guid[i] = (g.offset[0], g.offset[1], g.k_D1, g.k_D2, g.L2, g.b, g.c, g.dt)
+    nav = ctrls[0].navigation
+    if nav is not None:
+        nf = sc.navigation_filter
+        ints[loop.I_NAV] = 1
+        tr = guids[0] if guids else None
+        flts[loop.F_NAV:loop.F_NAV + 21] = (
+            nav.R + nav.q + (nf.initial_std,) + nav.coeffs
+            + (tr._tracker_R + tr._tracker_q if tr is not None else (0.0,) * 5))
     obs = next((c.observer for c in ctrls if c.observer is not None), None)
-    if obs is not None:
+    if sc.current_compensation.kind != 'none':
+        obs = CurrentObserver(sc.current_compensation, sc.model.a, sc.model.b, sc.model.c,
+                              sc.limits.surge_force_limit, sc.dt)
         ints[loop.I_COMP] = loop.COMP_VEHICLES[sc.current_compensation.vehicles]
         flts[loop.F_OBS:loop.F_OBS + 10] = (obs.a, obs.b, obs.c, obs.tau1_max, obs.R,
                                             obs.q_nu, obs.q_c, obs.min_speed, obs.dt,

@@ -219,6 +219,22 @@ def test_current_compensation_bit_for_bit(preset, overrides):
     assert _compare(sc, r) == 0.0
 
 
+@pytest.mark.parametrize('preset,overrides', [
+    ('formation_etc', ['navigation_filter.kind=ekf', NOISE]),
+    ('formation_etc', ['navigation_filter.kind=ekf', NOISE, COMPENSATE % 'all',
+                       'current={kind: constant, speed: 0.2, direction: 1.0}']),
+    ('formation_etc', ['navigation_filter.kind=ekf', 'formation.guidance=slot']),
+    ('track_etc', ['navigation_filter.kind=ekf', NOISE, CURRENT_GM,
+                   'plant_model.scale=1.05']),
+])
+def test_navigation_filter_bit_for_bit(preset, overrides):
+    # the vehicles' extended Kalman filters and the followers' trackers of the leader are
+    # the scalar objects' kernels on the same flat buffers: every bit agrees
+    sc = load_scenario(preset, overrides + ['duration=20', 'actuator_trigger.kind=relative'])
+    r = run_batch([sc], keep_events=True, final_states=True)[0]
+    assert _compare(sc, r) == 0.0
+
+
 def test_acoustic_runs_split_into_calls_within_the_table_budget(monkeypatch):
     # a budget of one acoustic run's tables (loss draws, deliveries): every acoustic run
     # gets a call of its own, the ideal one joins the call before it; the results are the

@@ -100,7 +100,9 @@ def _filter_to_dict(f) -> dict:
             'odometry': dict(zip(('x', 'y', 'psi', 'u', 'v', 'r'), map(float, f.odometry))),
             'acceleration_noise': dict(zip(('u', 'v', 'r'),
                                            map(float, f.acceleration_noise))),
-            'current_walk': float(f.current_walk), 'initial_std': float(f.initial_std)}
+            'current_walk': float(f.current_walk), 'initial_std': float(f.initial_std),
+            'sonar': dict(zip(('x', 'y', 'psi'), map(float, f.sonar))),
+            'leader_process': dict(zip(('position', 'heading'), map(float, f.leader_process)))}
 
 
 def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:

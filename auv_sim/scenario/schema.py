@@ -154,7 +154,11 @@ class NavigationFilterConfig:
     sigma, or 1e-3 where that is 0); acceleration_noise: the velocity model's noise on
     (u, v, r), m/s^2 and rad/s^2 per sqrt(Hz) (>= 0); current_walk: the current's random
     walk, m/s per sqrt(s) (>= 0); initial_std: the current's sigma before the first
-    measurement, m/s (> 0).
+    measurement, m/s (> 0). A follower also tracks the leader's pose from its sonar
+    (:func:`auv_control.kernels.tracker_update`): sonar: the sigmas it assumes for
+    (x m, y m, psi rad) (a channel left out: the sensor noise's, or 1e-3);
+    leader_process: how fast the leader may leave the last broadcast's motion, position
+    m per sqrt(s) and heading rad per sqrt(s) (> 0).
     """
 
     kind: str = 'none'
@@ -162,6 +166,8 @@ class NavigationFilterConfig:
     acceleration_noise: tuple[float, float, float] = (0.003, 0.003, 0.0003)
     current_walk: float = 1e-3
     initial_std: float = 0.5
+    sonar: tuple[float, float, float] = (1e-3,) * 3
+    leader_process: tuple[float, float] = (0.01, 0.0005)
 
 
 @dataclass(frozen=True)

@@ -259,11 +259,16 @@ def _navigation_filter(ctx: KeyContext, tree, sensor_noise) -> NavigationFilterC
     does not give are the sensor noise's (1e-3 where that is 0)."""
     d = NavigationFilterConfig()
     noise = tuple(s if s > 0.0 else 1e-3 for s in sensor_noise.odometry_std)
+    sonar = tuple(s if s > 0.0 else 1e-3 for s in sensor_noise.sonar_std)
     if tree is None:
-        return replace(d, odometry=noise)
+        return replace(d, odometry=noise, sonar=sonar)
     t = check_mapping(ctx, 'navigation_filter', tree,
                       ('kind', 'odometry', 'acceleration_noise', 'current_walk',
-                       'initial_std'))
+                       'initial_std', 'sonar', 'leader_process'))
+    son = check_mapping(ctx, 'navigation_filter.sonar', t.get('sonar') or {},
+                        ('x', 'y', 'psi'))
+    lp = check_mapping(ctx, 'navigation_filter.leader_process', t.get('leader_process') or {},
+                       ('position', 'heading'))
     odo = check_mapping(ctx, 'navigation_filter.odometry', t.get('odometry') or {},
                         ODOMETRY_CHANNELS)
     acc = check_mapping(ctx, 'navigation_filter.acceleration_noise',
@@ -282,7 +287,14 @@ def _navigation_filter(ctx: KeyContext, tree, sensor_noise) -> NavigationFilterC
                                   t.get('current_walk', d.current_walk), low=0.0),
         initial_std=check_number(ctx, 'navigation_filter.initial_std',
                                  t.get('initial_std', d.initial_std), low=0.0,
-                                 low_open=True))
+                                 low_open=True),
+        sonar=tuple(check_number(ctx, f'navigation_filter.sonar.{k}', son.get(k, sonar[i]),
+                                 low=0.0, low_open=True)
+                    for i, k in enumerate(('x', 'y', 'psi'))),
+        leader_process=tuple(check_number(ctx, f'navigation_filter.leader_process.{k}',
+                                          lp.get(k, d.leader_process[i]), low=0.0,
+                                          low_open=True)
+                             for i, k in enumerate(('position', 'heading'))))
 
 
 def _channel(ctx: KeyContext, tree):
