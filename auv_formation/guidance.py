@@ -1,4 +1,5 @@
-"""Follower guidance: slot (112), LOS heading (113)-(116), virtual structure (122).
+"""Follower guidance: slot (112), LOS heading (113)-(116) or integral LOS, virtual
+structure (122).
 
 For follower i with offset L = (L_x, L_y) in the leader's body frame, at step k:
 
@@ -26,6 +27,44 @@ a virtual AUV at the slot, heading along the slot's course less its drift angle,
 speeds of (122) for the rigid slot's exact speed and r_fd = r_l, so that a formation whose
 leader stops (and says so) is point-stabilized.
 
+``formation.guidance: ilos`` replaces the LOS heading (115) by integral LOS (ILOS;
+:func:`auv_formation.kernels.ilos_heading`), the slot and the virtual-structure speeds
+(122) staying as in LOS:
+
+- ``psi_fd = psi_l - atan((e_y + sigma y_int) / Delta)``, Delta of (116);
+- ``y_int' = Delta e_y / ((e_y + sigma y_int)^2 + Delta^2)``, y_int(0) = 0, advanced to
+  step k + 1 by one RK4 step with e_y and Delta held;
+- sigma >= 0 (m/s; ``formation.ilos.sigma``): y_int is in s, sigma y_int in m. The
+  denominator is the law's own anti-windup: y_int integrates slowly while the follower is
+  far off its line. sigma = 0 is (115) to the last bit.
+
+Borhaug, Pavlov and Pettersen, "Integral LOS control for path following of underactuated
+marine surface vessels in the presence of constant ocean currents", Proc. 47th IEEE CDC,
+2008, pp. 4984-4991; the same law in Caharija et al., "Integral line-of-sight guidance and
+control of underactuated marine vehicles: theory, simulations, and experiments", IEEE
+Trans. Control Systems Technology 24(5), 2016, pp. 1623-1642. What was checked: both
+equations above, with sigma > 0 and Delta > 0 the law's only stated requirements, as
+Pettersen's encyclopedia entry "Underactuated marine control systems" (Encyclopedia of
+Systems and Control, Springer) prints them, citing Borhaug et al. (2008); the same two
+equations in Fossen's MSS toolbox (``ILOSpsi``, after Borhaug et al. 2008). What could not
+be checked here (neither paper's full text was at hand): the explicit gain bounds of
+Caharija et al.'s theorem, of the form 0 < sigma < U_rd - V_max with a lower bound on
+Delta in terms of U_rd + V_max + sigma and of the sway dynamics (U_rd the relative surge
+speed, V_max the current's speed bound), quoted here from memory, not from the paper. The
+paper's analysis is path following of one fixed straight line with a heading autopilot;
+here the line is the slot's, it moves and turns with the leader, and the follower's
+controller tracks the whole slot reference (position too), so its guarantees do not carry
+over.
+
+The closed-form steady state (a test checks it): on a straight line with speed U through
+the water along the heading and a current V_y across the line (|V_y| < U), the cross-track
+rate U sin(psi - gamma) + V_y vanishes at e_y = 0 with tan(psi - gamma) =
+-sigma y_int / Delta, so ``sigma y_int -> Delta V_y / sqrt(U^2 - V_y^2)``: the heading
+crabs into the current and e_y -> 0, where LOS keeps e_y = Delta V_y / sqrt(U^2 - V_y^2).
+Linearized about it (k_D2 = 0), e_y'' + (U / Delta) e_y' + (U sigma / Delta^2) e_y = 0:
+damping ratio sqrt(U / sigma) / 2, critical at sigma = U / 4 (the default 0.25 m/s at the
+formation's 1 m/s).
+
 The arithmetic is :mod:`auv_formation.kernels` (one copy: scalar engine, node and batched
 engine).
 """
@@ -34,7 +73,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from auv_control.reference import Reference
-from auv_formation.kernels import slot_and_los, slot_reference, virtual_structure
+from auv_formation.kernels import (ilos_heading, slot_and_los, slot_reference,
+                                   virtual_structure)
 from auv_sim.validation import AuvEtcError
 
 
@@ -79,7 +119,8 @@ def los_heading(leader_pose, follower_xy, offset, k_D1: float, k_D2: float
 
 
 class FollowerGuidance:
-    """Guidance of one follower; holds the desired-sway state v_fd.
+    """Guidance of one follower; holds the desired-sway state v_fd and, with
+    ``guidance: ilos``, the integral state y_int (s).
 
     Parameters
     ----------
@@ -106,12 +147,17 @@ class FollowerGuidance:
         self.dt = float(scenario.dt)
         self.L2 = self.offset[0] ** 2 + self.offset[1] ** 2
         self.kind = scenario.guidance
+        self.sigma = float(scenario.ilos.sigma)
+        if not self.sigma >= 0.0 or self.sigma == float('inf'):
+            raise GuidanceError(f'formation.ilos.sigma: need a finite sigma >= 0, got '
+                                f'{self.sigma!r}')
         self.v_fd = 0.0
+        self.y_int = 0.0
         self._k_next = 0
 
     def step(self, k: int, own_measured_state, leader_measured_pose,
              leader_velocity_hat=(0.0, 0.0, 0.0)) -> GuidanceOutput:
-        """Guidance of step k, then v_fd advances to step k + 1.
+        """Guidance of step k, then v_fd (and y_int) advance to step k + 1.
 
         Parameters
         ----------
@@ -144,9 +190,14 @@ class FollowerGuidance:
             self.v_fd = r[11]
             self._k_next = k + 1
             return r[:11] + (u_l, v_l, r_l)
-        x_fd, y_fd, psi_fd, e_x, e_y = slot_and_los(
-            xl, yl, pl, own_measured_state[0], own_measured_state[1], Lx, Ly, self.k_D1,
-            self.k_D2)
+        if self.kind == 'ilos':
+            x_fd, y_fd, psi_fd, e_x, e_y, self.y_int = ilos_heading(
+                xl, yl, pl, own_measured_state[0], own_measured_state[1], Lx, Ly, self.k_D1,
+                self.k_D2, self.sigma, self.y_int, self.dt)
+        else:
+            x_fd, y_fd, psi_fd, e_x, e_y = slot_and_los(
+                xl, yl, pl, own_measured_state[0], own_measured_state[1], Lx, Ly, self.k_D1,
+                self.k_D2)
         u_l, v_l, r_l = leader_velocity_hat
         v_fd = self.v_fd
         u_fd, vdot_fd, udot_fd, self.v_fd = virtual_structure(u_l, v_l, r_l, v_fd, self.L2,

@@ -1,4 +1,5 @@
-"""The follower guidance's equations (112)-(116), (122), written once as scalar kernels.
+"""The follower guidance's equations (112)-(116), (122) and integral LOS, written once as
+scalar kernels.
 
 Plain Python on floats and tuples, like :mod:`auv_control.kernels` (read its docstring):
 :class:`auv_formation.guidance.FollowerGuidance` (scalar engine, guidance node) calls these
@@ -12,6 +13,40 @@ import math
 # module-level names: a call skips the attribute lookup (~20 ns; ~5 % of a run)
 _cos, _sin, _atan, _atan2 = math.cos, math.sin, math.atan, math.atan2
 _sqrt = math.sqrt
+
+
+def slot_errors(xl: float, yl: float, pl: float, xf: float, yf: float, Lx: float,
+                Ly: float) -> tuple:
+    """Slot (112) and LOS errors (113)/(114) of one follower.
+
+    Parameters
+    ----------
+    xl, yl, pl : float
+        Leader pose (m, m, rad) as the sonar sees it.
+    xf, yf : float
+        Follower position, m.
+    Lx, Ly : float
+        Offset in the leader frame, m.
+
+    Returns
+    -------
+    (x_fd, y_fd, e_x, e_y) : tuple of 4 float
+        Slot (world frame, m) and the follower's position error in the leader frame, m.
+    """
+    cl, sl = _cos(pl), _sin(pl)
+    x_fd = xl + cl * Lx - sl * Ly
+    y_fd = yl + sl * Lx + cl * Ly
+    dx, dy = xf - xl, yf - yl
+    e_x = cl * dx + sl * dy - Lx
+    e_y = -sl * dx + cl * dy - Ly
+    return x_fd, y_fd, e_x, e_y
+
+
+def los_delta(e_x: float, e_y: float, k_D1: float, k_D2: float) -> float:
+    """The look-ahead distance (116): Delta = k_D1 + k_D2 sgn(e_x - e_y) (sgn(0) = 0), m."""
+    diff = e_x - e_y
+    sgn = 1.0 if diff > 0.0 else (-1.0 if diff < 0.0 else 0.0)
+    return k_D1 + k_D2 * sgn
 
 
 def slot_and_los(xl: float, yl: float, pl: float, xf: float, yf: float, Lx: float,
@@ -34,15 +69,81 @@ def slot_and_los(xl: float, yl: float, pl: float, xf: float, yf: float, Lx: floa
     (x_fd, y_fd, psi_fd, e_x, e_y) : tuple of 5 float
         Slot (m), desired heading (rad), LOS errors (114) in the leader frame (m).
     """
-    cl, sl = _cos(pl), _sin(pl)
-    x_fd = xl + cl * Lx - sl * Ly
-    y_fd = yl + sl * Lx + cl * Ly
-    dx, dy = xf - xl, yf - yl
-    e_x = cl * dx + sl * dy - Lx
-    e_y = -sl * dx + cl * dy - Ly
-    diff = e_x - e_y
-    sgn = 1.0 if diff > 0.0 else (-1.0 if diff < 0.0 else 0.0)
-    return x_fd, y_fd, pl - _atan(e_y / (k_D1 + k_D2 * sgn)), e_x, e_y
+    x_fd, y_fd, e_x, e_y = slot_errors(xl, yl, pl, xf, yf, Lx, Ly)
+    return x_fd, y_fd, pl - _atan(e_y / los_delta(e_x, e_y, k_D1, k_D2)), e_x, e_y
+
+
+def ilos_rate(e_y: float, y_int: float, sigma: float, delta: float) -> float:
+    """The integral state's rate of integral LOS.
+
+    Parameters
+    ----------
+    e_y : float
+        Cross-track error (114), m.
+    y_int : float
+        Integral state, s.
+    sigma : float
+        Integral gain, m/s.
+    delta : float
+        Look-ahead distance (116), m.
+
+    Returns
+    -------
+    float
+        ``Delta e_y / ((e_y + sigma y_int)^2 + Delta^2)``, dimensionless (s/s).
+    """
+    z = e_y + sigma * y_int
+    return delta * e_y / (z * z + delta * delta)
+
+
+def ilos_heading(xl: float, yl: float, pl: float, xf: float, yf: float, Lx: float,
+                 Ly: float, k_D1: float, k_D2: float, sigma: float, y_int: float,
+                 dt: float) -> tuple:
+    """Slot (112) and integral-LOS heading (``formation.guidance: ilos``) of one follower;
+    the integral state advanced over the step.
+
+    ``psi_fd = psi_l - atan((e_y + sigma y_int) / Delta)``, Delta of (116), and
+    ``y_int' = Delta e_y / ((e_y + sigma y_int)^2 + Delta^2)``:
+    :mod:`auv_formation.guidance` documents the law and its sources. y_int goes to step
+    k + 1 by one RK4 step with e_y and Delta held (they are the step's measurements); with
+    e_y = 0 it stays exactly where it is. sigma = 0 gives (115) to the last bit
+    (``e_y + 0 * y_int`` is e_y). The step has a closed form, RK4's reference in the tests:
+    z = e_y + sigma y_int solves ``z^3 / 3 + Delta^2 z = sigma Delta e_y t + C``, i.e.
+    ``z = 2 Delta sinh(asinh(Q / (2 Delta^3)) / 3)`` with Q = z_k^3 + 3 Delta^2 z_k +
+    3 sigma Delta e_y dt; RK4 is kept (as for v_fd) since it needs no division by sigma.
+
+    Parameters
+    ----------
+    xl, yl, pl : float
+        Leader pose (m, m, rad) as the sonar sees it.
+    xf, yf : float
+        Follower position, m.
+    Lx, Ly : float
+        Offset in the leader frame, m.
+    k_D1, k_D2 : float
+        LOS gains of (116), k_D1 > k_D2 >= 0, m.
+    sigma : float
+        Integral gain, m/s (>= 0).
+    y_int : float
+        Integral state at step k, s.
+    dt : float
+        Step, s.
+
+    Returns
+    -------
+    (x_fd, y_fd, psi_fd, e_x, e_y, y_int_next) : tuple of 6 float
+        Slot (m), desired heading (rad), errors (114) in the leader frame (m), and the
+        integral state at step k + 1 (s).
+    """
+    x_fd, y_fd, e_x, e_y = slot_errors(xl, yl, pl, xf, yf, Lx, Ly)
+    delta = los_delta(e_x, e_y, k_D1, k_D2)
+    psi_fd = pl - _atan((e_y + sigma * y_int) / delta)
+    k1 = ilos_rate(e_y, y_int, sigma, delta)
+    k2 = ilos_rate(e_y, y_int + 0.5 * dt * k1, sigma, delta)
+    k3 = ilos_rate(e_y, y_int + 0.5 * dt * k2, sigma, delta)
+    k4 = ilos_rate(e_y, y_int + dt * k3, sigma, delta)
+    return (x_fd, y_fd, psi_fd, e_x, e_y,
+            y_int + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
 
 
 def virtual_structure(u_l: float, v_l: float, r_l: float, v_fd: float, L2: float,

@@ -15,8 +15,9 @@ the very functions the engine and the ROS nodes call, compiled with numba:
 
 - :func:`auv_control.kernels.control_step` and the trigger rules of
   :mod:`auv_control.kernels`;
-- :func:`auv_formation.kernels.slot_and_los` and
-  :func:`~auv_formation.kernels.virtual_structure`;
+- :func:`auv_formation.kernels.slot_and_los`,
+  :func:`~auv_formation.kernels.ilos_heading`, :func:`~auv_formation.kernels.slot_reference`
+  and :func:`~auv_formation.kernels.virtual_structure`;
 - :func:`auv_sim.model.saturate` and :func:`auv_sim.model.rk4_plant_step`;
 - :func:`auv_sim.measurement.roundtrip_yaw`;
 - the summary's per-step equations of the chattering and the slot demand,
@@ -117,9 +118,11 @@ _KERNELS = (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay, ctrl_kernels.g_transi
             ctrl_kernels.joint_fires, ctrl_kernels.periodic_fires,
             ctrl_kernels.dynamic_slack, ctrl_kernels.dynamic_fires,
             ctrl_kernels.dynamic_eta, ctrl_kernels.joint_dynamic_fires,
-            guid_kernels.slot_and_los, guid_kernels.virtual_structure,
-            guid_kernels.slot_reference, model.saturate, model.rk4_plant_step,
-            model.body_velocity, model.world_velocity, model.rk4_plant_step_with_current,
+            guid_kernels.slot_errors, guid_kernels.los_delta, guid_kernels.slot_and_los,
+            guid_kernels.ilos_rate, guid_kernels.ilos_heading,
+            guid_kernels.virtual_structure, guid_kernels.slot_reference, model.saturate,
+            model.rk4_plant_step, model.body_velocity, model.world_velocity,
+            model.rk4_plant_step_with_current,
             measurement.quaternion_from_yaw, measurement.yaw_from_quaternion,
             measurement.roundtrip_yaw, measurement.measure, current.gauss_markov_update,
             current.gauss_markov_current, sensors.perturb, sensors.sonar_lost,
@@ -240,7 +243,7 @@ def compile_batch():
 def _warm_up(sim) -> None:
     """Compile ``sim`` for the argument types :func:`run_batch` passes (no run)."""
     sim(np.zeros((0, loop.NI), np.int64), np.zeros((0, loop.NF)), np.zeros((0, 1, 6)),
-        np.zeros((0, 1, 8)), np.zeros((1, 1, 9)), pack.generators([]),
+        np.zeros((0, 1, loop.NG)), np.zeros((1, 1, 9)), pack.generators([]),
         np.zeros((0, 1), np.int64), np.zeros((0, 0)), 0.0, False,
         *pack.outputs(0, 1, 0, False), *pack.link_outputs(0, 1, 0, 0))
 

@@ -9,7 +9,8 @@ of "Discrete-time semantics" in docs/design.md, in that order:
    then the leader-velocity link delivers to the followers: :func:`ideal_link` (one
    step late) or :func:`acoustic_link` (the half-duplex modem of
    :mod:`auv_sim.sea.channel.kernels`);
-3. :func:`guide` (formations): each follower's slot, LOS heading and virtual structure;
+3. :func:`guide` (formations): each follower's slot, LOS (or integral-LOS) heading and
+   virtual structure, or its slot reference;
 4. :func:`control`: every vehicle's controller and its actuator trigger (97);
    then :func:`record`: the summary's statistics of the step (the engine's RunRecord,
    folded as it goes);
@@ -21,7 +22,7 @@ of "Discrete-time semantics" in docs/design.md, in that order:
 counters). Every equation is a shared kernel's, the one the scalar engine, the ROS
 nodes or the scalar summary call: :func:`auv_sim.measurement.measure`, :func:`auv_sim.sea.sensors.perturb`,
 :func:`auv_control.kernels.control_step` and the trigger rules,
-:func:`auv_formation.kernels.slot_and_los` and ``virtual_structure``,
+:func:`auv_formation.kernels.slot_and_los`, ``ilos_heading`` and ``virtual_structure``,
 :func:`auv_sim.model.rk4_plant_step` (``_with_current``), the link's ``link_offer``,
 ``link_advance``, ``link_resolve``; the summary's chattering and slot demand
 (:mod:`auv_sim.results.kernels`). A stage only moves numbers between the run's arrays
@@ -62,6 +63,7 @@ cs        (V, 12)   controller state: (delta, deltadot, h, g, gdot), r_d of the 
 cmd       (V, 5)    continuous command (tau1 m/s^2, tau2 rad/s^2), errors (49) (m, m, rad)
 held      (V, 2)    held command tau_hat (unsaturated)
 v_fd      (V,)      follower's desired sway state (122) (m/s)
+y_int     (V,)      follower's integral-LOS state (s; guidance ilos, else 0)
 hv        (V, 3)    leader velocity (u, v, r) the follower holds (last delivered)
 h_sample  (V,)      sample step of it (-1: none)
 eta       (V, 2)    the dynamic actuator trigger's eta per channel at t_k (kind dynamic)
@@ -95,7 +97,7 @@ from auv_sim.sea.channel import kernels as lk
 #: Trigger kinds as the loop sees them (``ints[r, I_AK]``, ``ints[r, I_CK]``).
 ACT_KINDS = {'continuous': 0, 'relative': 1, 'periodic': 2, 'dynamic': 3}
 COM_KINDS = {'continuous': 0, 'joint': 1, 'periodic': 2, 'dynamic': 3}
-GUIDE_KINDS = {'los': 0, 'slot': 1}
+GUIDE_KINDS = {'los': 0, 'slot': 1, 'ilos': 2}
 SIGNALS = {'measured': 0, 'reference': 1}
 
 # layout of a run's integer parameter row
@@ -136,6 +138,9 @@ O_PC, O_PH, O_SC, O_TV = 19, 21, 23, 25
 # a follower's slot demand: steps over the reachable values, max squared speed, max |r_l|
 O_DN, O_DS2, O_DR = 27, 28, 29
 NO = 30
+# a follower's guidance constants (guid[r, i]): L_x, L_y (m), k_D1, k_D2 (m), L2 (m^2), b,
+# c, dt (s) (FollowerGuidance's), sigma (m/s, integral LOS)
+NG = 9
 
 
 def _stage(fn):
@@ -158,8 +163,9 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
         Float parameters of each run (layout ``F_*``), taken from the scalar objects.
     x0 : ndarray, shape (R, V, 6)
         Initial states.
-    guid : ndarray, shape (R, V, 8)
-        Follower i's guidance constants (L_x m, L_y m, k_D1, k_D2, L2, b, c, dt s).
+    guid : ndarray, shape (R, V, NG)
+        Follower i's guidance constants (L_x m, L_y m, k_D1 m, k_D2 m, L2 m^2, b, c,
+        dt s, sigma m/s) (layout ``NG``).
     refs : ndarray, shape (n_ref, N + 1, 9)
         The leader's reference of every step (row ``ints[r, I_REF]``).
     gens : numba.typed.List of numpy.random.Generator
@@ -196,7 +202,8 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
         plant, ctl = plant_constants(f), controller_constants(f)
         reach = res_kernels.reachable(plant[0], plant[3], plant[5], plant[6])
         act, com = actuator_constants(ints[r], f), communication_constants(ints[r], f)
-        x, y, son, son_raw, w, ref, cs, cmd, held, v_fd, hv, h_sample = vehicle_state(x0[r])
+        (x, y, son, son_raw, w, ref, cs, cmd, held, v_fd, hv, h_sample,
+         y_int) = vehicle_state(x0[r])
         eta = np.full((x0.shape[1], 2), act[10])      # dynamic actuator trigger's eta
         bc, wire, gm = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, False), (0.0, 0.0, 0.0, 0.0)
         ceta = (com[8], com[8], com[8])               # dynamic link trigger's eta (u, v, r)
@@ -226,7 +233,7 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
                                   fx, fy, fz, lc, enc, u_r)
                 else:
                     wire = ideal_link(fired, nv, bc, wire, hv)
-                guide(nv, y, son, hv, v_fd, g_r, ref, ints[r, I_GUIDE])
+                guide(nv, y, son, hv, v_fd, y_int, g_r, ref, ints[r, I_GUIDE])
             control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, evf_r, keep)
             record(k, n, nv, x, ref, cmd, held, g_r, sensor[0], settle, ctl[0], plant[5],
                    plant[6], reach, o_f_r, o_sat_r, o_late, r)
@@ -307,7 +314,7 @@ def vehicle_state(x0r):
     cs[:, 7] = np.nan                  # no transition of (59) cached
     return (x0r.copy(), np.zeros((V, 6)), np.zeros((V, 3)), np.zeros((V, 3)),
             np.zeros((V, 10)), np.zeros((V, 9)), cs, np.zeros((V, 5)), np.zeros((V, 2)),
-            np.zeros(V), np.zeros((V, 3)), np.full(V, -1, np.int64))
+            np.zeros(V), np.zeros((V, 3)), np.full(V, -1, np.int64), np.zeros(V))
 
 
 @_stage
@@ -480,14 +487,17 @@ def acoustic_link(k, fired, x, bc, hv, h_sample, fmap_r, o_dl, o_ndl_r, pdt, cha
 
 
 @_stage
-def guide(nv, y, son, hv, v_fd, g, ref, kind):
-    """3. Follower guidance: ``ref[i]`` of every follower at step k, ``v_fd`` to k + 1.
+def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind):
+    """3. Follower guidance: ``ref[i]`` of every follower at step k, ``v_fd`` (and
+    ``y_int``) to k + 1.
 
     ``kind`` 0 (LOS): :func:`auv_formation.kernels.slot_and_los` from the sonar pose and
     the follower's measured position, :func:`~auv_formation.kernels.virtual_structure`
     from the leader velocity it holds; 1 (slot):
-    :func:`~auv_formation.kernels.slot_reference` from the same. g (V, 8): the guidance
-    constants; psi_d round-tripped as the reference message carries it.
+    :func:`~auv_formation.kernels.slot_reference` from the same; 2 (integral LOS):
+    :func:`~auv_formation.kernels.ilos_heading` (``y_int`` its state) and the virtual
+    structure. g (V, NG): the guidance constants; psi_d round-tripped as the reference
+    message carries it.
     """
     for i in range(1, nv):
         if kind == 1:
@@ -497,9 +507,14 @@ def guide(nv, y, son, hv, v_fd, g, ref, kind):
             x_fd, y_fd, psi_fd, u_fd, udot_fd, vdot_fd, v_next = (s[0], s[1], s[2], s[3],
                                                                    s[6], s[7], s[11])
         else:
-            x_fd, y_fd, psi_fd, _, _ = guid_kernels.slot_and_los(
-                son[i, 0], son[i, 1], son[i, 2], y[i, 0], y[i, 1], g[i, 0], g[i, 1],
-                g[i, 2], g[i, 3])
+            if kind == 2:
+                x_fd, y_fd, psi_fd, _, _, y_int[i] = guid_kernels.ilos_heading(
+                    son[i, 0], son[i, 1], son[i, 2], y[i, 0], y[i, 1], g[i, 0], g[i, 1],
+                    g[i, 2], g[i, 3], g[i, 8], y_int[i], g[i, 7])
+            else:
+                x_fd, y_fd, psi_fd, _, _ = guid_kernels.slot_and_los(
+                    son[i, 0], son[i, 1], son[i, 2], y[i, 0], y[i, 1], g[i, 0], g[i, 1],
+                    g[i, 2], g[i, 3])
             u_fd, vdot_fd, udot_fd, v_next = guid_kernels.virtual_structure(
                 hv[i, 0], hv[i, 1], hv[i, 2], v_fd[i], g[i, 4], g[i, 5], g[i, 6], g[i, 7])
         rf = (x_fd, y_fd, measurement.roundtrip_yaw(psi_fd), u_fd, v_fd[i], hv[i, 2],
@@ -583,7 +598,7 @@ def record(k, n, nv, x, ref, cmd, held, g, noisy, settle, dt, t1m, t2m, reach, o
     tau, variation of tau_hat between consecutive settled steps). Per follower: its
     distance (m) to the slot (112) summed and maxed from ``settle`` on, the slot at step
     n: the guidance's, or with noisy sensors the true one behind the leader's true pose
-    (``slot_from_pose``; g (V, 8) the guidance constants, offsets first); at every step
+    (``slot_from_pose``; g (V, NG) the guidance constants, offsets first); at every step
     its slot's demand from the leader's true velocity against ``reach`` (u_max m/s,
     r_max rad/s). The equations: :mod:`auv_sim.results.kernels`.
     """

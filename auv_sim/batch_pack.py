@@ -42,7 +42,7 @@ def pack_call(batch: list, keep: bool) -> tuple:
     Returns
     -------
     tuple
-        (ints (R, NI), flts (R, NF), x0 (R, V, 6), guid (R, V, 8), gens (typed list),
+        (ints (R, NI), flts (R, NF), x0 (R, V, 6), guid (R, V, NG), gens (typed list),
         fmap (R, V), u_tab (n_acoustic, n_u), outputs, link outputs), V the most
         vehicles of a run.
     """
@@ -196,8 +196,8 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
     Returns
     -------
     tuple
-        (ints (NI,), flts (NF,), x0 (V, 6), guid (V, 8)): layouts ``I_*``, ``F_*`` of
-        :mod:`auv_sim.batch_loop`; the generator rows and the acoustic row are
+        (ints (NI,), flts (NF,), x0 (V, 6), guid (V, NG)): layouts ``I_*``, ``F_*``,
+        ``NG`` of :mod:`auv_sim.batch_loop`; the generator rows and the acoustic row are
         :func:`pack_call`'s.
     """
     ctrls = [VehicleController(sc, v.name) for v in sc.vehicles]
@@ -224,7 +224,7 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
     if any(c._consts != consts for c in ctrls):
         raise BatchUnsupported(f'{sc.name}: vehicles with different controller constants')
     flts[loop.F_CONSTS:loop.F_CONSTS + 20] = consts
-    guid = np.zeros((V, 8))
+    guid = np.zeros((V, loop.NG))
     if guids:
         from auv_formation.broadcaster import LeaderBroadcaster
         com = LeaderBroadcaster(sc).trigger
@@ -237,7 +237,8 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
         ints[loop.I_GUIDE] = loop.GUIDE_KINDS[guids[0].kind]
         ints[loop.I_CSIG] = loop.SIGNALS[sc.communication_trigger.signal]
         for i, g in enumerate(guids, start=1):
-            guid[i] = (g.offset[0], g.offset[1], g.k_D1, g.k_D2, g.L2, g.b, g.c, g.dt)
+            guid[i] = (g.offset[0], g.offset[1], g.k_D1, g.k_D2, g.L2, g.b, g.c, g.dt,
+                       g.sigma)
     if sc.current.kind == 'constant':
         ints[loop.I_CUR] = 1
         flts[loop.F_VC], flts[loop.F_BC] = OceanCurrent(sc.current, sc.dt).step()

@@ -47,6 +47,8 @@ Complete YAML layout (``auv-etc show NAME`` prints one)::
       min_interval: 0.0
     formation:
       los: {k_D1: 3.0, k_D2: 1.0}    # (116) Delta = k_D1 + k_D2 * sgn(e_x - e_y), m
+      guidance: los                  # los (the thesis's) | slot | ilos (integral LOS)
+      ilos: {sigma: 0.25}            # ilos: integral gain, m/s (>= 0; 0: the LOS heading)
     channel:                         # leader-velocity link (auv_sim.sea.channel): ideal | acoustic
       kind: ideal                    # ideal: next step, exact, lossless (the thesis's link)
       modem: micromodem_rate0        # acoustic: preset of bit_rate, frame_bytes, preamble
@@ -78,15 +80,15 @@ from auv_sim.scenario.files import (THESIS_BASE, apply_override, load_yaml, pres
 from auv_sim.scenario.load import (MergedTree, load_scenario, scenario_from_dict,
                                    scenario_to_dict)
 from auv_sim.scenario.schema import (ActuatorTriggerConfig, CommunicationTriggerConfig,
-                                     GainsConfig, LimitsConfig, LosConfig, ModelConfig,
-                                     ReferenceConfig, Scenario, ScenarioWarning,
-                                     VehicleConfig)
+                                     GainsConfig, IlosConfig, LimitsConfig, LosConfig,
+                                     ModelConfig, ReferenceConfig, Scenario,
+                                     ScenarioWarning, VehicleConfig)
 from auv_sim.scenario.sections import MODEL_RTOL, model_from_physical
 from auv_sim.validation import AuvEtcError, ScenarioError, key_context
 
 __all__ = ['THESIS_BASE', 'MODEL_RTOL', 'ActuatorTriggerConfig', 'AuvEtcError',
-           'CommunicationTriggerConfig', 'GainsConfig', 'LimitsConfig', 'LosConfig',
-           'MergedTree', 'ModelConfig', 'ReferenceConfig', 'Scenario', 'ScenarioError',
-           'ScenarioWarning', 'VehicleConfig', 'apply_override', 'key_context', 'load_scenario',
-           'load_yaml', 'model_from_physical', 'preset_names', 'resolve_preset',
-           'scenario_from_dict', 'scenario_to_dict']
+           'CommunicationTriggerConfig', 'GainsConfig', 'IlosConfig', 'LimitsConfig',
+           'LosConfig', 'MergedTree', 'ModelConfig', 'ReferenceConfig', 'Scenario',
+           'ScenarioError', 'ScenarioWarning', 'VehicleConfig', 'apply_override',
+           'key_context', 'load_scenario', 'load_yaml', 'model_from_physical',
+           'preset_names', 'resolve_preset', 'scenario_from_dict', 'scenario_to_dict']

@@ -84,7 +84,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
                                   'eta0': float(c.eta0)},
         'formation': {'los': {'k_D1': float(scenario.los.k_D1),
                               'k_D2': float(scenario.los.k_D2)},
-                      'guidance': scenario.guidance},
+                      'guidance': scenario.guidance,
+                      'ilos': {'sigma': float(scenario.ilos.sigma)}},
         'channel': _channel_to_dict(scenario.channel),
         'current': scenario.current.to_dict(),
         'plant_model': None if scenario.plant_model is None else

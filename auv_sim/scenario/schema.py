@@ -98,9 +98,25 @@ class LosConfig:
     k_D2: float = 1.0
 
 
+@dataclass(frozen=True)
+class IlosConfig:
+    """``formation.ilos``: the integral gain of integral LOS (``formation.guidance: ilos``,
+    :func:`auv_formation.kernels.ilos_heading`).
+
+    sigma is in m/s (sigma y_int is a distance, y_int a time); 0 gives the thesis's LOS.
+    The default, 0.25 m/s, damps the linearized cross-track loop critically at the
+    formation's speed (zeta = sqrt(U / sigma) / 2 = 1 at U = 1 m/s) and keeps
+    sigma < U - V_c for currents up to 0.75 m/s (:mod:`auv_formation.guidance`).
+    """
+
+    sigma: float = 0.25
+
+
 #: ``formation.guidance``: the thesis's LOS heading and virtual-structure speeds
-#: (113)-(122), or the slot as a full reference (:func:`auv_formation.kernels.slot_reference`).
-GUIDANCE_KINDS = ('los', 'slot')
+#: (113)-(122), the slot as a full reference (:func:`auv_formation.kernels.slot_reference`),
+#: or integral LOS with the virtual-structure speeds
+#: (:func:`auv_formation.kernels.ilos_heading`).
+GUIDANCE_KINDS = ('los', 'slot', 'ilos')
 
 
 @dataclass(frozen=True)
@@ -117,6 +133,7 @@ class Scenario:
     communication_trigger: CommunicationTriggerConfig = CommunicationTriggerConfig()
     los: LosConfig = LosConfig()
     guidance: str = 'los'                            # formation.guidance: GUIDANCE_KINDS
+    ilos: IlosConfig = IlosConfig()                  # formation.ilos (guidance: ilos)
     description: str = ''
     source: str = ''                                 # file the scenario came from
     record_every: int = 1                            # engine keeps every n-th row (and N)

@@ -13,7 +13,8 @@ from dataclasses import replace
 from auv_sim.sea.channel import ChannelConfig
 from auv_sim.sea.current import CurrentConfig
 from auv_sim.scenario.schema import (ActuatorTriggerConfig, CommunicationTriggerConfig,
-                                     GUIDANCE_KINDS, GainsConfig, LimitsConfig, LosConfig,
+                                     GUIDANCE_KINDS, GainsConfig, IlosConfig, LimitsConfig,
+                                     LosConfig,
                                      ModelConfig, ReferenceConfig, SIGNALS, Scenario,
                                      ScenarioWarning, VehicleConfig)
 from auv_sim.scenario.shapes import expand_shape
@@ -206,7 +207,7 @@ def _communication(ctx: KeyContext, tree) -> CommunicationTriggerConfig:
 
 
 def _guidance(ctx: KeyContext, tree) -> str:
-    """``formation.guidance``: 'los' (the thesis's, default) or 'slot'."""
+    """``formation.guidance``: 'los' (the thesis's, default), 'slot' or 'ilos'."""
     if tree is None or tree.get('guidance') is None:
         return 'los'
     return check_string(ctx, 'formation.guidance', tree['guidance'], GUIDANCE_KINDS)
@@ -215,7 +216,7 @@ def _guidance(ctx: KeyContext, tree) -> str:
 def _los(ctx: KeyContext, tree) -> LosConfig:
     if tree is None:
         return LosConfig()
-    f = check_mapping(ctx, 'formation', tree, ('los', 'guidance', 'shape'))
+    f = check_mapping(ctx, 'formation', tree, ('los', 'guidance', 'shape', 'ilos'))
     if f.get('los') is None:
         return LosConfig()
     los = check_mapping(ctx, 'formation.los', f['los'], ('k_D1', 'k_D2'))
@@ -226,6 +227,16 @@ def _los(ctx: KeyContext, tree) -> LosConfig:
         ctx.fail('formation.los.k_D2', los.get('k_D2', d.k_D2),
                  f'must be < k_D1 = {k_d1:g} so that Delta = k_D1 + k_D2*sgn(.) stays > 0')
     return LosConfig(k_D1=k_d1, k_D2=k_d2)
+
+
+def _ilos(ctx: KeyContext, tree) -> IlosConfig:
+    """``formation.ilos``: {sigma: integral gain, m/s, >= 0}; read (and checked) whatever
+    the guidance."""
+    if tree is None or tree.get('ilos') is None:
+        return IlosConfig()
+    i = check_mapping(ctx, 'formation.ilos', tree['ilos'], ('sigma',))
+    return IlosConfig(sigma=check_number(ctx, 'formation.ilos.sigma',
+                                         i.get('sigma', IlosConfig().sigma), low=0.0))
 
 
 def _channel(ctx: KeyContext, tree):
@@ -353,6 +364,7 @@ def _validate(tree, ctx: KeyContext, default_name: str) -> Scenario:
                  'a communication trigger needs a formation (leader and followers)')
     los = _los(ctx, tree.get('formation'))
     guidance = _guidance(ctx, tree.get('formation'))
+    ilos = _ilos(ctx, tree.get('formation'))
     record_every = tree.get('record_every', 1)
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         ctx.fail('record_every', record_every, 'must be an integer >= 1 (keep every n-th step)')
@@ -368,6 +380,6 @@ def _validate(tree, ctx: KeyContext, default_name: str) -> Scenario:
                     name=name, dt=dt, duration=duration, model=model, limits=limits,
                     gains=gains, reference=reference, vehicles=vehicles,
                     actuator_trigger=actuator, communication_trigger=communication, los=los,
-                    guidance=guidance,
+                    guidance=guidance, ilos=ilos,
                     description=description, source=ctx.source if ctx.source != '<scenario>'
                     else '')
