@@ -105,7 +105,8 @@ __all__ = ['BatchUnsupported', 'check_supported', 'compile_batch', 'run_batch',
 SUPPORTED_FIELDS = frozenset({
     'name', 'dt', 'duration', 'model', 'limits', 'gains', 'reference', 'vehicles',
     'actuator_trigger', 'communication_trigger', 'los', 'description', 'source',
-    'record_every', 'plant_model', 'raw', 'current', 'sensor_noise', 'channel', 'guidance'})
+    'record_every', 'plant_model', 'raw', 'current', 'sensor_noise', 'channel', 'guidance',
+    'ilos'})
 
 #: Runs per compiled call (bounds the per-call arrays; the event flags of
 #: ``keep_events`` take (vehicles x 2 + 1) x (N + 1) bytes a run).

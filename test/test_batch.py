@@ -199,6 +199,35 @@ def test_current_and_sensor_noise_bit_for_bit(preset, overrides):
     assert _compare(sc, r) == 0.0
 
 
+ILOS = ['formation.guidance=ilos']
+
+
+@pytest.mark.parametrize('preset,overrides', [
+    ('formation_etc', ILOS + ['current={kind: constant, speed: 0.2, '
+                              'direction: 1.5707963267948966}']),
+    ('formation_etc', ILOS + ['formation.ilos.sigma=0.3', 'formation.los.k_D2=0',
+                              CURRENT_GM, NOISE]),
+    # the acoustic link, mismatch, noise and a current of the sea preset; three followers
+    ('formation_etc_sea', ILOS + ['vehicles.follower_3={initial_state: [5.0, 18.0, 0.7, '
+                                  '0.0, 0.0, 0.0], offset: [-10.0, 0.0]}']),
+])
+def test_integral_los_bit_for_bit(preset, overrides):
+    # formation.guidance: ilos, its integral state y_int per follower and sigma in the
+    # guidance row: the scalar engine's states to the last bit, in one call with a LOS and
+    # a slot run of the same sea
+    sc = load_scenario(preset, overrides + ['duration=40', 'actuator_trigger.kind=relative'])
+    others = [load_scenario(preset, overrides + ['duration=40', f'formation.guidance={g}'])
+              for g in ('los', 'slot')]
+    results = run_batch([others[0], sc, others[1]], keep_events=True, final_states=True)
+    for run, r in zip([others[0], sc, others[1]], results):
+        assert _compare(run, r) == 0.0
+    rec = run_scenario(sc)
+    for name, v in rec.vehicles.items():
+        assert results[1]['final_state'][name] == list(v.state[-1]), name
+    # ILOS did steer differently from LOS
+    assert results[1]['final_state']['follower_1'] != results[0]['final_state']['follower_1']
+
+
 def test_acoustic_runs_split_into_calls_within_the_table_budget(monkeypatch):
     # a budget of one acoustic run's tables (loss draws, deliveries): every acoustic run
     # gets a call of its own, the ideal one joins the call before it; the results are the

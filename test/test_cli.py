@@ -98,6 +98,15 @@ def test_sim_out_holds_the_current(tmp_path):
      "key 'communication_trigger.signal' = 'odometry'"),
     (('sim', 'stabilize_smooth_etc', '--set', 'gains.omega_g=0'),
      "key 'gains.omega_g' = 0: must be > 0"),
+    # integral LOS's gain
+    (('sim', 'formation_etc', '--set', 'formation.guidance=ilos', '--set',
+      'formation.ilos.sigma=-0.05'), "key 'formation.ilos.sigma' = -0.05: must be >= 0"),
+    (('sim', 'formation_etc', '--set', 'formation.ilos.sigma=.nan'),
+     "key 'formation.ilos.sigma' = nan: must be finite"),
+    (('run', 'formation_etc', '--set', 'formation.ilos.sigma=[0.1]'),
+     "key 'formation.ilos.sigma' = [0.1]: must be a number"),
+    (('sim', 'formation_etc', '--set', 'formation.ilos={sigma: 0.1, tau: 2}'),
+     "key 'formation.ilos.tau' = 2: unknown key"),
     (('sim', 'no_such_scenario'), 'no such scenario preset'),
     (('sim', 'track', '--out', 'x.txt'), 'unsupported suffix'),
     (('sim',), 'SCENARIO'),
@@ -134,6 +143,22 @@ def test_list_and_show():
     assert p.returncode == 0 and 'formation_etc' in p.stdout
     p = run('show', 'track', '--set', 'dt=0.02')
     assert p.returncode == 0 and 'dt: 0.02' in p.stdout
+
+
+def test_show_round_trips_integral_los(tmp_path):
+    from dataclasses import replace
+
+    from auv_sim.scenario import load_scenario
+
+    sets = ['formation.guidance=ilos', 'formation.ilos.sigma=0.125']
+    p = run('show', 'formation_etc', *[x for s in sets for x in ('--set', s)])
+    assert p.returncode == 0, p.stderr
+    assert 'guidance: ilos' in p.stdout and 'ilos: {sigma: 0.125}' in p.stdout
+    shown = tmp_path / 'shown.yaml'
+    shown.write_text(p.stdout)
+    again = load_scenario(str(shown))
+    assert (again.guidance, again.ilos.sigma) == ('ilos', 0.125)
+    assert again == replace(load_scenario('formation_etc', sets), source=again.source)
 
 
 def test_progress_only_after_delay():

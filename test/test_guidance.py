@@ -195,3 +195,122 @@ def test_reference_signal_fires_where_the_plan_changes(tmp_path):
     rec = run_scenario(sc)
     assert rec.formation.broadcast_steps.tolist() == expected      # [0, 10000, 10048, ...]
     assert len(expected) == 6
+
+
+# -- formation.guidance: ilos (integral LOS, Borhaug et al. 2008) --------------------------
+def _ideal_vehicle_on_the_slot_line(U, V_y, sigma, k_D1=3.0, dt=0.05, T=1500.0):
+    """The kernel in a closed loop with an ideal kinematic vehicle: heading = psi_fd at
+    every step, speed U through the water along it, a current V_y across the slot line
+    (leader fixed at the origin heading along x, offset (-5, 2): the line y = 2); k_D2 = 0,
+    so Delta = k_D1. Returns the last (e_y, y_int)."""
+    from auv_formation.kernels import ilos_heading
+
+    leader, (Lx, Ly) = (0.0, 0.0, 0.0), (-5.0, 2.0)
+    x, y, y_int = -5.0, 4.0, 0.0                      # 2 m off the line, at rest in y_int
+    for _ in range(int(round(T / dt))):
+        _, _, psi, _, e_y, y_int = ilos_heading(*leader, x, y, Lx, Ly, k_D1, 0.0, sigma,
+                                                y_int, dt)
+        x += dt * U * math.cos(psi)
+        y += dt * (U * math.sin(psi) + V_y)
+    return e_y, y_int
+
+
+@pytest.mark.parametrize('V_y, U, sigma', [(0.2, 1.0, 0.25), (-0.3, 1.0, 0.1),
+                                           (0.5, 1.5, 0.5), (0.1, 0.5, 0.05),
+                                           (-0.6, 1.0, 0.3)])
+def test_ilos_steady_state_in_a_cross_current_is_the_papers(V_y, U, sigma):
+    """At equilibrium the cross-track rate U sin(psi - gamma) + V_y is 0 with
+    tan(psi - gamma) = -sigma y_int / Delta: e_y -> 0 and
+    sigma y_int -> Delta V_y / sqrt(U^2 - V_y^2) (the crab angle into the current)."""
+    delta = 3.0
+    e_y, y_int = _ideal_vehicle_on_the_slot_line(U, V_y, sigma, k_D1=delta)
+    np.testing.assert_allclose(e_y, 0.0, atol=1e-9)
+    np.testing.assert_allclose(sigma * y_int, delta * V_y / math.sqrt(U * U - V_y * V_y),
+                               rtol=1e-8)
+    # LOS (sigma = 0) keeps that very distance as its cross-track error instead
+    e_los, _ = _ideal_vehicle_on_the_slot_line(U, V_y, 0.0, k_D1=delta, T=300.0)
+    np.testing.assert_allclose(e_los, delta * V_y / math.sqrt(U * U - V_y * V_y), rtol=1e-8)
+
+
+def test_ilos_single_step_by_hand():
+    """Leader at the origin heading along x, no offset, follower at (1, 2): e = (1, 2),
+    sgn(e_x - e_y) = -1 so Delta = 3 - 1 = 2; sigma = 0.5, y_int = 2: z = 3."""
+    from auv_formation.kernels import ilos_heading
+
+    sigma, y0, dt = 0.5, 2.0, 0.1
+    x_fd, y_fd, psi, e_x, e_y, y1 = ilos_heading(0.0, 0.0, 0.0, 1.0, 2.0, 0.0, 0.0, 3.0,
+                                                 1.0, sigma, y0, dt)
+    assert (x_fd, y_fd, e_x, e_y) == (0.0, 0.0, 1.0, 2.0)
+    np.testing.assert_allclose(psi, -math.atan(3.0 / 2.0), rtol=1e-15)
+
+    def rate(yi):                           # Delta e_y / ((e_y + sigma y_int)^2 + Delta^2)
+        return 2.0 * 2.0 / ((2.0 + sigma * yi) ** 2 + 4.0)
+    assert rate(y0) == 4.0 / 13.0
+    k1 = rate(y0)
+    k2 = rate(y0 + dt / 2 * k1)
+    k3 = rate(y0 + dt / 2 * k2)
+    k4 = rate(y0 + dt * k3)
+    np.testing.assert_allclose(y1, y0 + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), rtol=1e-15)
+    # and the exact step with e_y held: z = e_y + sigma y_int solves
+    # z^3 + 3 Delta^2 z = z_0^3 + 3 Delta^2 z_0 + 3 sigma Delta e_y dt, z = 2 Delta sinh(theta)
+    q = 3.0 ** 3 + 3 * 4.0 * 3.0 + 3 * sigma * 2.0 * 2.0 * dt
+    z1 = 2 * 2.0 * math.sinh(math.asinh(q / (2 * 2.0 ** 3)) / 3)
+    np.testing.assert_allclose(y1, (z1 - 2.0) / sigma, rtol=1e-9)
+    assert abs(y1 - (z1 - 2.0) / sigma) < 1e-8 * (y1 - y0)   # RK4's error: tiny of the step
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_ilos_with_sigma_zero_is_los_bit_for_bit(seed):
+    from auv_formation.kernels import ilos_heading, slot_and_los
+
+    rng = np.random.default_rng(seed)
+    y_int = 0.0
+    for _ in range(200):
+        args = tuple(float(v) for v in rng.normal(size=7) * 10)
+        got = ilos_heading(*args, 3.0, 1.0, 0.0, y_int, 0.01)
+        assert got[:5] == slot_and_los(*args, 3.0, 1.0)
+        y_int = got[5]
+    assert y_int != 0.0                     # the state moved; it weighs nothing at sigma = 0
+
+
+def test_ilos_with_sigma_zero_runs_the_thesis_formation_bit_for_bit():
+    from auv_sim.engine import run_scenario
+
+    sea = ['duration=30', 'current={kind: constant, speed: 0.2, direction: 1.5707963267948966}',
+           'actuator_trigger.kind=relative']
+    los = run_scenario(load_scenario('formation_etc', sea))
+    ilos = run_scenario(load_scenario('formation_etc', sea + [
+        'formation.guidance=ilos', 'formation.ilos.sigma=0']))
+    for name, v in los.vehicles.items():
+        np.testing.assert_array_equal(ilos.vehicles[name].state, v.state, err_msg=name)
+        np.testing.assert_array_equal(ilos.vehicles[name].reference, v.reference)
+    np.testing.assert_array_equal(ilos.formation.broadcast_steps, los.formation.broadcast_steps)
+
+
+def test_follower_guidance_holds_the_integral_state():
+    sc = load_scenario('formation_etc', ['formation.guidance=ilos', 'formation.ilos.sigma=0.4'])
+    g = FollowerGuidance(sc, 'follower_1')
+    assert (g.kind, g.sigma, g.y_int) == ('ilos', 0.4, 0.0)
+    leader = (15.0, 15.0, 0.7)
+    xs, ys = slot_position(leader, g.offset)
+    # 1 m to the left of the slot line (leader frame y): y_int grows, psi_fd turns right
+    own = (xs - math.sin(0.7), ys + math.cos(0.7))
+    first = g.step(0, own, leader, (1.0, 0.0, 0.0))
+    np.testing.assert_allclose(first.los_error, (0.0, 1.0), atol=1e-12)
+    assert g.y_int > 0.0
+    for k in range(1, 100):
+        before = g.y_int
+        out = g.step(k, own, leader, (1.0, 0.0, 0.0))
+    # psi_fd = psi_l - atan((e_y + sigma y_int) / Delta), Delta = 3 - 1: further right as
+    # y_int grows
+    assert out.reference.psi_d < first.reference.psi_d < 0.7
+    np.testing.assert_allclose(out.reference.psi_d,
+                               0.7 - math.atan((out.los_error[1] + 0.4 * before) / 2.0),
+                               rtol=1e-14)
+    # the virtual-structure speeds are LOS's (122)
+    assert (out.reference.u_d, out.reference.v_d, out.reference.r_d) == (1.0, 0.0, 0.0)
+    bad = load_scenario('formation_etc')
+    from dataclasses import replace
+    from auv_sim.scenario import IlosConfig
+    with pytest.raises(GuidanceError, match='formation.ilos.sigma'):
+        FollowerGuidance(replace(bad, ilos=IlosConfig(-1.0)), 'follower_1')

@@ -51,7 +51,9 @@ THESIS_SECTIONS = {
     'communication_trigger': {'kind': 'continuous', 'A': [0.01, 0.005, 0.005],
                               'B': [0.005, 0.005, 0.005], 'period': 1.0, 'min_interval': 0.0,
                               'signal': 'measured', 'theta': 1.0, 'decay': 1.0, 'eta0': 0.0},
-    'formation': {'los': {'k_D1': 3.0, 'k_D2': 1.0}, 'guidance': 'los'},
+    # ilos: integral LOS's gain (m/s), unused by the thesis's guidance (los)
+    'formation': {'los': {'k_D1': 3.0, 'k_D2': 1.0}, 'guidance': 'los',
+                  'ilos': {'sigma': 0.05}},
     # the thesis's link: next step, exact, lossless (issue 10's default)
     'channel': {'kind': 'ideal', 'modem': None, 'bit_rate': 80.0, 'frame_bytes': 32,
                 'preamble': 0.0, 'processing_delay': 0.3, 'sound_speed': 1500.0,
@@ -159,6 +161,15 @@ def test_override_exponent_without_dot_is_a_float():
     ('formation.guidance=pursuit', "'formation.guidance' = 'pursuit'",
      'must be one of los, slot'),
     ('formation.guidance=1', "'formation.guidance' = 1", 'must be a string'),
+    # integral LOS
+    ('formation.guidance=ILOS', "'formation.guidance' = 'ILOS'",
+     'must be one of los, slot, ilos'),
+    ('formation.ilos.sigma=-0.1', "'formation.ilos.sigma' = -0.1", 'must be >= 0'),
+    ('formation.ilos.sigma=.inf', "'formation.ilos.sigma' = inf", 'must be finite'),
+    ('formation.ilos.sigma=fast', "'formation.ilos.sigma' = 'fast'", 'must be a number'),
+    ('formation.ilos.sigma=null', "'formation.ilos.sigma' = None", 'must be a number'),
+    ('formation.ilos.gain=1', "'formation.ilos.gain' = 1", 'unknown key'),
+    ('formation.ilos=0.1', "'formation.ilos' = 0.1", 'must be a mapping'),
     ('communication_trigger.signal=odometry', "'communication_trigger.signal' = 'odometry'",
      'must be one of measured, reference'),
     ('gains.omega_g=0', "'gains.omega_g' = 0", 'must be > 0'),

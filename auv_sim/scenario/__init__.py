@@ -48,7 +48,7 @@ Complete YAML layout (``auv-etc show NAME`` prints one)::
     formation:
       los: {k_D1: 3.0, k_D2: 1.0}    # (116) Delta = k_D1 + k_D2 * sgn(e_x - e_y), m
       guidance: los                  # los (the thesis's) | slot | ilos (integral LOS)
-      ilos: {sigma: 0.25}            # ilos: integral gain, m/s (>= 0; 0: the LOS heading)
+      ilos: {sigma: 0.05}            # ilos: integral gain, m/s (>= 0; 0: the LOS heading)
     channel:                         # leader-velocity link (auv_sim.sea.channel): ideal | acoustic
       kind: ideal                    # ideal: next step, exact, lossless (the thesis's link)
       modem: micromodem_rate0        # acoustic: preset of bit_rate, frame_bytes, preamble

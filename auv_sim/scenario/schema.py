@@ -104,12 +104,14 @@ class IlosConfig:
     :func:`auv_formation.kernels.ilos_heading`).
 
     sigma is in m/s (sigma y_int is a distance, y_int a time); 0 gives the thesis's LOS.
-    The default, 0.25 m/s, damps the linearized cross-track loop critically at the
-    formation's speed (zeta = sqrt(U / sigma) / 2 = 1 at U = 1 m/s) and keeps
-    sigma < U - V_c for currents up to 0.75 m/s (:mod:`auv_formation.guidance`).
+    The default, 0.05 m/s, is the best of 0.02-0.5 m/s on formation_etc in calm water and
+    in 0.2 m/s currents (constant from four directions, Gauss-Markov) with the thesis's
+    switching Delta (116); it keeps the papers' sigma < U - V_c for currents up to
+    0.95 m/s at the formation's 1 m/s, and is over-damped in the linearized loop (damping
+    ratio sqrt(U / sigma) / 2 = 2.2). :mod:`auv_formation.guidance` has the figures.
     """
 
-    sigma: float = 0.25
+    sigma: float = 0.05
 
 
 #: ``formation.guidance``: the thesis's LOS heading and virtual-structure speeds
