@@ -78,3 +78,42 @@ def test_graph_equals_engine_in_a_current_with_mismatch_and_noise(tmp_path):
         odom = np.array([r[1] for r in rows[f'/{name}/odom']])     # stamp, x, y, qz, qw, u..
         np.testing.assert_array_equal(odom[:, [1, 2, 5, 6, 7]], expected[:, [0, 1, 3, 4, 5]])
         assert np.abs(odom[:, 1] - ev.state[:, 0]).max() > 0.1     # noise of sigma 0.1 m
+
+
+#: Integral LOS in a cross current with noisy sensors (the sonar's dropouts hold a pose the
+#: integral keeps integrating on), the ideal link.
+ILOS = ('duration=10', 'formation.guidance=ilos', 'formation.ilos.sigma=0.2',
+        'current={kind: constant, speed: 0.2, direction: 1.5707963267948966}',
+        'actuator_trigger.kind=relative',
+        'sensor_noise={odometry: {x: 0.1, y: 0.1, psi: 0.01}, sonar: {x: 0.5, y: 0.5, '
+        'psi: 0.02, dropout: 0.2}, seed: 6}')
+
+
+def test_graph_equals_engine_with_integral_los(tmp_path):
+    # the guidance node runs FollowerGuidance, y_int and all: the engine's record bit for
+    # bit (references, commands, events, broadcasts)
+    out = tmp_path / 'run'
+    graphrun.run('formation_etc', out, *ILOS)
+    scenario = load_scenario('formation_etc', list(ILOS))
+    assert scenario.guidance == 'ilos'
+    engine = run_scenario(scenario)
+    graph = record_from_bag(out / 'bag')
+    assert graph.steps == engine.steps == 1000
+    for name, ev in engine.vehicles.items():
+        gv = graph.vehicles[name]
+        np.testing.assert_array_equal(gv.state[:, [0, 1, 3, 4, 5]], ev.state[:, [0, 1, 3, 4, 5]],
+                                      err_msg=f'{name} true state')
+        np.testing.assert_allclose(gv.state[:, 2], ev.state[:, 2], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(gv.reference, ev.reference, err_msg=name)
+        np.testing.assert_array_equal(gv.tau_held, ev.tau_held, err_msg=name)
+        for ch in ev.events:
+            np.testing.assert_array_equal(gv.events[ch], ev.events[ch], err_msg=f'{name} {ch}')
+    ef, gf = engine.formation, graph.formation
+    np.testing.assert_array_equal(gf.broadcast_steps, ef.broadcast_steps)
+    for f, link in ef.followers.items():
+        np.testing.assert_array_equal(gf.followers[f].leader_velocity_used,
+                                      link.leader_velocity_used)
+    # and the heading is not LOS's: the integral moved it
+    los = run_scenario(load_scenario('formation_etc', list(ILOS) + ['formation.ilos.sigma=0']))
+    assert not np.array_equal(los.vehicles['follower_1'].reference[:, 2],
+                              engine.vehicles['follower_1'].reference[:, 2])
