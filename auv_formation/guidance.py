@@ -67,14 +67,16 @@ damping ratio sqrt(U / sigma) / 2, critical at sigma = U / 4.
 The switching Delta of (116) and the integral do not mix well: where e_x - e_y changes
 sign Delta jumps between k_D1 - k_D2 and k_D1 + k_D2, and with a crab angle
 atan(sigma y_int / Delta) held by the integral, psi_fd jumps with it. On formation_etc in
-a 0.2 m/s current follower_1 then has bursts of error (up to 1.1 m at sigma = 0.25 m/s,
+a 0.2 m/s current towards pi/2 follower_1 then has bursts of error (up to 1.1 m at sigma = 0.25 m/s,
 where its mean error after 150 s is 0.30 m against LOS's 0.20 m); with k_D2 = 0 (a constant
 Delta, the papers') the same runs are smooth and the error falls as sigma grows up to
 0.5 m/s. Hence the default sigma = 0.05 m/s (:class:`auv_sim.scenario.IlosConfig`): with
 the thesis's k_D1 = 3 m, k_D2 = 1 m it gave the lowest mean error after 150 s summed over
 both followers and six seas (calm, 0.2 m/s constant currents towards 0, pi/4, pi/2, pi,
 a Gauss-Markov current): 1.80 m against LOS's 2.94 m, the largest error after 150 s
-0.36 m against 0.49 m.
+0.36 m against 0.49 m. Most of that gain is there in calm water too (0.21 and 0.28 m with
+LOS, 0.12 and 0.16 m with ILOS): the integral also takes out the offset LOS keeps on the
+formation's circle, not only a current's.
 
 The arithmetic is :mod:`auv_formation.kernels` (one copy: scalar engine, node and batched
 engine).

@@ -1,4 +1,5 @@
-"""Follower guidance node, one per follower: slot, LOS heading, virtual structure.
+"""Follower guidance node, one per follower: slot, LOS (or integral-LOS) heading, virtual
+structure; or the slot reference (:class:`auv_formation.guidance.FollowerGuidance`).
 
 Inputs: ``/<f>/odom`` (own measured state), ``/<f>/sonar/leader_pose`` (leader pose, free,
 every step), ``/formation/leader_velocity`` (broadcasts, event-triggered) and the
