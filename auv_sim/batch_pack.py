@@ -43,7 +43,7 @@ def pack_call(batch: list, keep: bool) -> tuple:
     Returns
     -------
     tuple
-        (ints (R, NI), flts (R, NF), x0 (R, V, 6), guid (R, V, 8), gens (typed list),
+        (ints (R, NI), flts (R, NF), x0 (R, V, 6), guid (R, V, NG), gens (typed list),
         fmap (R, V), u_tab (n_acoustic, n_u), outputs, link outputs), V the most
         vehicles of a run.
     """
@@ -197,8 +197,8 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
     Returns
     -------
     tuple
-        (ints (NI,), flts (NF,), x0 (V, 6), guid (V, 8)): layouts ``I_*``, ``F_*`` of
-        :mod:`auv_sim.batch_loop`; the generator rows and the acoustic row are
+        (ints (NI,), flts (NF,), x0 (V, 6), guid (V, NG)): layouts ``I_*``, ``F_*``,
+        ``NG`` of :mod:`auv_sim.batch_loop`; the generator rows and the acoustic row are
         :func:`pack_call`'s.
     """
     ctrls = [VehicleController(sc, v.name) for v in sc.vehicles]
@@ -225,7 +225,7 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
     if any(c._consts != consts for c in ctrls):
         raise BatchUnsupported(f'{sc.name}: vehicles with different controller constants')
     flts[loop.F_CONSTS:loop.F_CONSTS + 20] = consts
-    guid = np.zeros((V, 8))
+    guid = np.zeros((V, loop.NG))
     if guids:
         from auv_formation.broadcaster import LeaderBroadcaster
         com = LeaderBroadcaster(sc).trigger
@@ -238,7 +238,8 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
         ints[loop.I_GUIDE] = loop.GUIDE_KINDS[guids[0].kind]
         ints[loop.I_CSIG] = loop.SIGNALS[sc.communication_trigger.signal]
         for i, g in enumerate(guids, start=1):
-            guid[i] = (g.offset[0], g.offset[1], g.k_D1, g.k_D2, g.L2, g.b, g.c, g.dt)
+            guid[i] = (g.offset[0], g.offset[1], g.k_D1, g.k_D2, g.L2, g.b, g.c, g.dt,
+                       g.sigma)
     nav = ctrls[0].navigation
     if nav is not None:
         nf = sc.navigation_filter
@@ -247,7 +248,6 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
         flts[loop.F_NAV:loop.F_NAV + 21] = (
             nav.R + nav.q + (nf.initial_std,) + nav.coeffs
             + (tr._tracker_R + tr._tracker_q if tr is not None else (0.0,) * 5))
-    obs = next((c.observer for c in ctrls if c.observer is not None), None)
     if sc.current_compensation.kind != 'none':
         obs = CurrentObserver(sc.current_compensation, sc.model.a, sc.model.b, sc.model.c,
                               sc.limits.surge_force_limit, sc.dt)

@@ -98,9 +98,27 @@ class LosConfig:
     k_D2: float = 1.0
 
 
+@dataclass(frozen=True)
+class IlosConfig:
+    """``formation.ilos``: the integral gain of integral LOS (``formation.guidance: ilos``,
+    :func:`auv_formation.kernels.ilos_heading`).
+
+    sigma is in m/s (sigma y_int is a distance, y_int a time); 0 gives the thesis's LOS.
+    The default, 0.05 m/s, is the best of 0.02-0.5 m/s on formation_etc in calm water and
+    in 0.2 m/s currents (constant from four directions, Gauss-Markov) with the thesis's
+    switching Delta (116); it keeps the papers' sigma < U - V_c for currents up to
+    0.95 m/s at the formation's 1 m/s, and is over-damped in the linearized loop (damping
+    ratio sqrt(U / sigma) / 2 = 2.2). :mod:`auv_formation.guidance` has the figures.
+    """
+
+    sigma: float = 0.05
+
+
 #: ``formation.guidance``: the thesis's LOS heading and virtual-structure speeds
-#: (113)-(122), or the slot as a full reference (:func:`auv_formation.kernels.slot_reference`).
-GUIDANCE_KINDS = ('los', 'slot')
+#: (113)-(122), the slot as a full reference (:func:`auv_formation.kernels.slot_reference`),
+#: or integral LOS with the virtual-structure speeds
+#: (:func:`auv_formation.kernels.ilos_heading`).
+GUIDANCE_KINDS = ('los', 'slot', 'ilos')
 
 
 #: ``current_compensation.kind``: the thesis's laws (none) or a current observer with
@@ -184,6 +202,7 @@ class Scenario:
     communication_trigger: CommunicationTriggerConfig = CommunicationTriggerConfig()
     los: LosConfig = LosConfig()
     guidance: str = 'los'                            # formation.guidance: GUIDANCE_KINDS
+    ilos: IlosConfig = IlosConfig()                  # formation.ilos (guidance: ilos)
     description: str = ''
     source: str = ''                                 # file the scenario came from
     record_every: int = 1                            # engine keeps every n-th row (and N)

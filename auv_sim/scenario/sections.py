@@ -15,7 +15,8 @@ from auv_sim.sea.current import CurrentConfig
 from auv_sim.scenario.schema import (COMPENSATED_VEHICLES, COMPENSATION_KINDS,
                                      ActuatorTriggerConfig, CommunicationTriggerConfig,
                                      CurrentCompensationConfig, FILTER_KINDS,
-                                     GUIDANCE_KINDS, NavigationFilterConfig, GainsConfig, LimitsConfig, LosConfig,
+                                     GUIDANCE_KINDS, GainsConfig, IlosConfig,
+                                     LimitsConfig, LosConfig, NavigationFilterConfig,
                                      ModelConfig, ReferenceConfig, SIGNALS, Scenario,
                                      ScenarioWarning, VehicleConfig)
 from auv_sim.scenario.shapes import expand_shape
@@ -209,7 +210,7 @@ def _communication(ctx: KeyContext, tree) -> CommunicationTriggerConfig:
 
 
 def _guidance(ctx: KeyContext, tree) -> str:
-    """``formation.guidance``: 'los' (the thesis's, default) or 'slot'."""
+    """``formation.guidance``: 'los' (the thesis's, default), 'slot' or 'ilos'."""
     if tree is None or tree.get('guidance') is None:
         return 'los'
     return check_string(ctx, 'formation.guidance', tree['guidance'], GUIDANCE_KINDS)
@@ -218,7 +219,7 @@ def _guidance(ctx: KeyContext, tree) -> str:
 def _los(ctx: KeyContext, tree) -> LosConfig:
     if tree is None:
         return LosConfig()
-    f = check_mapping(ctx, 'formation', tree, ('los', 'guidance', 'shape'))
+    f = check_mapping(ctx, 'formation', tree, ('los', 'guidance', 'shape', 'ilos'))
     if f.get('los') is None:
         return LosConfig()
     los = check_mapping(ctx, 'formation.los', f['los'], ('k_D1', 'k_D2'))
@@ -229,6 +230,16 @@ def _los(ctx: KeyContext, tree) -> LosConfig:
         ctx.fail('formation.los.k_D2', los.get('k_D2', d.k_D2),
                  f'must be < k_D1 = {k_d1:g} so that Delta = k_D1 + k_D2*sgn(.) stays > 0')
     return LosConfig(k_D1=k_d1, k_D2=k_d2)
+
+
+def _ilos(ctx: KeyContext, tree) -> IlosConfig:
+    """``formation.ilos``: {sigma: integral gain, m/s, >= 0}; read (and checked) whatever
+    the guidance."""
+    if tree is None or tree.get('ilos') is None:
+        return IlosConfig()
+    i = check_mapping(ctx, 'formation.ilos', tree['ilos'], ('sigma',))
+    return IlosConfig(sigma=check_number(ctx, 'formation.ilos.sigma',
+                                         i.get('sigma', IlosConfig().sigma), low=0.0))
 
 
 def _current_compensation(ctx: KeyContext, tree) -> CurrentCompensationConfig:
@@ -422,6 +433,7 @@ def _validate(tree, ctx: KeyContext, default_name: str) -> Scenario:
                  'a communication trigger needs a formation (leader and followers)')
     los = _los(ctx, tree.get('formation'))
     guidance = _guidance(ctx, tree.get('formation'))
+    ilos = _ilos(ctx, tree.get('formation'))
     record_every = tree.get('record_every', 1)
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         ctx.fail('record_every', record_every, 'must be an integer >= 1 (keep every n-th step)')
@@ -442,6 +454,6 @@ def _validate(tree, ctx: KeyContext, default_name: str) -> Scenario:
                     name=name, dt=dt, duration=duration, model=model, limits=limits,
                     gains=gains, reference=reference, vehicles=vehicles,
                     actuator_trigger=actuator, communication_trigger=communication, los=los,
-                    guidance=guidance,
+                    guidance=guidance, ilos=ilos,
                     description=description, source=ctx.source if ctx.source != '<scenario>'
                     else '')
