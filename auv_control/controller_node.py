@@ -23,7 +23,7 @@ from auv_control.reference import Reference
 from auv_sim.bags import cdr
 from auv_sim import graph_plan
 from auv_sim.graph.lockstep_node import LockstepNode, run_node, stamp_of, step_of
-from auv_sim.measurement import yaw_from_quaternion
+from auv_sim.measurement import quaternion_from_yaw, yaw_from_quaternion
 
 
 class ControllerNode(LockstepNode):
@@ -41,6 +41,13 @@ class ControllerNode(LockstepNode):
         self._odom_decode = cdr.odometry_decoder()
         self._ref_decode = cdr.reference_decoder()
         self.make_status(graph_plan.CONTROLLER_STATUS)
+        self.nav_pub = None
+        if self.controller.navigation is not None:
+            # the estimate of step k, for this vehicle's guidance or broadcaster, before
+            # the law (which, for a follower, waits for the guidance's reference)
+            self.nav_pub = self.plan_pub(graph_plan.navigation_topic(v), Odometry)
+            self.nav_enc = cdr.OdometryEncoder('world', f'{v}/base_link')
+        self.navigated = {}
         self.odom = {}
         self.refs = {}
         self.k = 0
@@ -62,18 +69,34 @@ class ControllerNode(LockstepNode):
             x, y, yaw_from_quaternion(qz, qw), u, v, r, udot, vdot, rdot)
         self.poll()
 
+    def _navigate(self, k: int) -> None:
+        """The navigation filter's update with odometry k, published (filter on)."""
+        est = self.controller.navigate(k, self.odom.pop(k))
+        self.navigated[k] = est
+        sec, nsec = stamp_of(k, self.dt_ns)
+        qz, qw = quaternion_from_yaw(est[2])
+        self.nav_pub.publish(self.nav_enc.pack(sec, nsec, est[0], est[1], qz, qw, est[3],
+                                               est[4], est[5]))
+
     def wait_for(self):
-        # a follower's reference of step k comes after the plant's odometry of step k
+        # a follower's reference of step k comes after the plant's odometry of step k;
+        # with the navigation filter, the odometry first (the estimate goes out first)
         k = self.k
+        have_state = k in (self.navigated if self.nav_pub is not None else self.odom)
+        if not have_state:
+            return [self.odom_sub]
         if self.is_follower and k not in self.refs:
             return [self.ref_sub]
-        if k not in self.odom:
-            return [self.odom_sub]
         return None
 
     def act(self) -> None:
         k = self.k
-        if k not in self.odom:
+        if self.nav_pub is not None:
+            if k not in self.navigated:
+                if k not in self.odom:
+                    return
+                self._navigate(k)
+        elif k not in self.odom:
             return
         if self.is_follower:
             if k not in self.refs:
@@ -81,7 +104,7 @@ class ControllerNode(LockstepNode):
             ref = self.refs.pop(k)
         else:
             ref = None
-        meas = self.odom.pop(k)
+        meas = self.navigated.pop(k) if self.nav_pub is not None else self.odom.pop(k)
         out = self.controller.step(k, meas, ref)
         held = out.tau_held
         ev_u, ev_r = out.events

@@ -42,7 +42,8 @@ class BroadcasterNode(LockstepNode):
         self.make_status(graph_plan.BROADCASTER_STATUS)
         self.odom = {}
         self.k = 0
-        self.plan_sub(f'/{leader}/odom', Odometry, self._odom_cb)
+        # the leader's odometry, or its navigation filter's estimate
+        self.plan_sub(graph_plan.state_topic(sc, leader), Odometry, self._odom_cb)
 
     def _odom_cb(self, data) -> None:
         sec, nsec, _x, _y, _z, _qx, _qy, _qz, _qw, u, v, _w, _p, _q, r = \

@@ -62,7 +62,9 @@ class GuidanceNode(LockstepNode):
         self.bcounts = {}         # broadcaster step -> cumulative broadcasts
         self.broadcasts = []      # (u, v, r) in the order received (= sampling order)
         self.k = 0
-        self.odom_sub = self.plan_sub(f'/{f}/odom', Odometry, self._odom_cb)
+        # its odometry, or its navigation filter's estimate
+        self.odom_sub = self.plan_sub(graph_plan.state_topic(self.scenario, f), Odometry,
+                                      self._odom_cb)
         self.sonar_sub = self.plan_sub(f'/{f}/sonar/leader_pose', PoseStamped,
                                        self._sonar_cb)
         self.acoustic = graph_plan.acoustic(self.scenario)

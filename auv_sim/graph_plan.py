@@ -170,6 +170,20 @@ def graph_nodes(scenario: Scenario, recording: bool = True) -> list[GraphNode]:
     return nodes
 
 
+def navigation_topic(vehicle: str) -> str:
+    """``/<v>/navigation``: the vehicle's navigation filter estimate (nav_msgs/Odometry),
+    published by its controller node (``navigation_filter:`` on)."""
+    return f'/{vehicle}/navigation'
+
+
+def state_topic(scenario: Scenario, vehicle: str) -> str:
+    """Where the vehicle's broadcaster and guidance read its own state: its navigation
+    filter's estimate when the filter is on, else its odometry."""
+    if scenario.navigation_filter.kind != 'none':
+        return navigation_topic(vehicle)
+    return f'/{vehicle}/odom'
+
+
 def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpec]:
     """Every topic of the run: type, publisher, subscribers (recorder last)."""
     rec = ('recorder',) if recording else ()
@@ -185,14 +199,20 @@ def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpe
     add('/clock', CLOCK, 'plant', ())
     sea = acoustic(scenario)
     for v in scenario.vehicles:
-        subs = [plan_node_name('controller', v.name)]
+        # the vehicle's own state for its broadcaster (leader) and guidance (follower)
+        readers = []
         if formation and v.name == leader:
-            subs.append('leader_broadcaster')
+            readers.append('leader_broadcaster')
         if v.name in followers:
-            subs.append(plan_node_name('guidance', v.name))
+            readers.append(plan_node_name('guidance', v.name))
+        navigated = state_topic(scenario, v.name) != f'/{v.name}/odom'
+        subs = [plan_node_name('controller', v.name)] + ([] if navigated else readers)
         if sea and truth_topic(scenario, v.name).endswith('/odom'):
             subs.append(CHANNEL_NODE)
         add(f'/{v.name}/odom', ODOM, 'plant', subs)
+        if navigated:
+            add(navigation_topic(v.name), ODOM, plan_node_name('controller', v.name),
+                readers)
     for f in followers:
         add(f'/{f}/sonar/leader_pose', POSE, 'plant', [plan_node_name('guidance', f)])
     if scenario.sensor_noise.enabled:

@@ -143,3 +143,65 @@ def test_graph_equals_engine_with_integral_los(tmp_path):
     los = run_scenario(load_scenario('formation_etc', list(ILOS) + ['formation.ilos.sigma=0']))
     assert not np.array_equal(los.vehicles['follower_1'].reference[:, 2],
                               engine.vehicles['follower_1'].reference[:, 2])
+
+
+#: The navigation filter at sea: every vehicle's EKF in its controller node, the
+#: followers' trackers of the leader in their guidance nodes, the acoustic link.
+NAVIGATED = ('duration=10', 'actuator_trigger.kind=relative',
+             'navigation_filter.kind=ekf',
+             'current={kind: constant, speed: 0.2, direction: 1.5707963267948966}',
+             'current_compensation={kind: observer, vehicles: leader}',
+             'sensor_noise={odometry: {x: 0.1, y: 0.1, psi: 0.01, u: 0.02, v: 0.02, '
+             'r: 0.002}, sonar: {x: 0.5, y: 0.5, psi: 0.02, dropout: 0.05}, seed: 2}',
+             'channel={kind: acoustic, modem: modem_500, loss: {model: bernoulli, p: 0.1}, '
+             'seed: 2}')
+
+
+def test_graph_equals_engine_with_the_navigation_filter(tmp_path):
+    # the controller nodes publish /<v>/navigation before their law; the broadcaster
+    # and the guidance nodes read it instead of the odometry: the engine's record bit
+    # for bit, and the estimates in the bag are the engine's filters' own
+    out = tmp_path / 'run'
+    graphrun.run('formation_etc', out, *NAVIGATED)
+    scenario = load_scenario('formation_etc', list(NAVIGATED))
+    engine = run_scenario(scenario)
+    graph = record_from_bag(out / 'bag')
+    assert graph.steps == engine.steps == 1000
+    for name, ev in engine.vehicles.items():
+        gv = graph.vehicles[name]
+        np.testing.assert_array_equal(gv.state[:, [0, 1, 3, 4, 5]], ev.state[:, [0, 1, 3, 4, 5]],
+                                      err_msg=f'{name} true state')
+        np.testing.assert_array_equal(gv.reference, ev.reference, err_msg=name)
+        np.testing.assert_array_equal(gv.tau_held, ev.tau_held, err_msg=name)
+        np.testing.assert_array_equal(gv.tau_continuous, ev.tau_continuous, err_msg=name)
+        for ch in ev.events:
+            np.testing.assert_array_equal(gv.events[ch], ev.events[ch], err_msg=f'{name} {ch}')
+    np.testing.assert_array_equal(graph.formation.broadcast_steps,
+                                  engine.formation.broadcast_steps)
+    # /<v>/navigation carries the filter's estimates: replay the filters on the bag's
+    # odometry and compare (x, y, u, v, r) bit for bit
+    from auv_control.controller import VehicleController
+    with open_bag(out / 'bag') as bag:
+        topics = {f'/{n}/{t}': _odometry() for n in engine.vehicles
+                  for t in ('odom', 'navigation')}
+        rows, _ = read_topics(bag, topics)
+    for name in engine.vehicles:
+        ctrl = VehicleController(scenario, name)
+        odom = [r[1] for r in rows[f'/{name}/odom']]
+        nav = np.array([r[1] for r in rows[f'/{name}/navigation']])
+        assert len(nav) == 1001
+        held = graph.vehicles[name].tau_held
+        est = []
+        for k, o in enumerate(odom):
+            from auv_sim.measurement import yaw_from_quaternion
+            e = ctrl.navigate(k, (o[1], o[2], yaw_from_quaternion(o[3], o[4]), o[5], o[6],
+                                  o[7]))
+            est.append(e)
+            ctrl.navigation.predict(*held[k])
+        est = np.array(est)
+        np.testing.assert_array_equal(nav[:, [1, 2, 5, 6, 7]], est[:, [0, 1, 3, 4, 5]])
+        # and it filtered: the estimate is nearer the truth than the odometry
+        truth = engine.vehicles[name].state
+        raw = np.array(odom)[:, [1, 2]]
+        assert (np.abs(est[200:, :2] - truth[200:, :2]).mean()
+                < 0.5 * np.abs(raw[200:] - truth[200:, :2]).mean())
