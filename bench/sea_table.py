@@ -1,5 +1,6 @@
 """Print the table of formation_etc at sea (Markdown): the thesis's ideal link against
-acoustic modems, packet loss, a current, and trigger settings fitted to the modem.
+acoustic modems, packet loss, a current, trigger settings fitted to the modem, and the
+remedies of issue 18 (current compensation, integral LOS, the navigation filter).
 
 Usage: ``python bench/sea_table.py [--workers N] [--write-readme]``.
 Every number is computed here by the in-process engine (full 400 s runs, the graph gives
@@ -13,6 +14,8 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
+import numpy as np
+
 from auv_sim.engine import run_scenario
 from auv_sim.scenario import load_scenario
 from auv_sim.results.summary import summarize
@@ -22,6 +25,11 @@ from readme_block import write_block  # bench/, beside this script
 MICRO = ['channel.kind=acoustic', 'channel.modem=micromodem_rate0']
 #: A 0.2 m/s current flowing to +y (beta_c = pi/2): across the first 100 s of the path.
 CURRENT = ['current.kind=constant', 'current.speed=0.2', 'current.direction=1.5707963267948966']
+
+COMPENSATED = ['current_compensation.kind=observer']
+ILOS = ['formation.guidance=ilos']
+RELATIVE = ['actuator_trigger.kind=relative']
+FILTER = ['navigation_filter.kind=ekf']
 
 #: (row label, preset, overrides)
 CONDITIONS = [
@@ -41,6 +49,20 @@ CONDITIONS = [
         'communication_trigger.min_interval=3.2']),
     ('80 bps, 10 % loss, min_interval = 3.2 s', 'formation_etc_acoustic', [
         'communication_trigger.min_interval=3.2']),
+    # the remedies (issue 18)
+    ('ideal link, 0.2 m/s current, leader compensated', 'formation_etc',
+     CURRENT + COMPENSATED),
+    ('ideal link, 0.2 m/s current, leader compensated, integral LOS', 'formation_etc',
+     CURRENT + COMPENSATED + ILOS),
+    ('ideal sea, actuator trigger on (the reference for the filter)', 'formation_etc',
+     RELATIVE),
+    ('formation_etc_sea, actuator trigger on', 'formation_etc_sea', RELATIVE),
+    ('formation_etc_sea, actuator trigger on, navigation filter', 'formation_etc_sea',
+     RELATIVE + FILTER),
+    ('formation_etc_sea, actuator trigger on, filter, leader compensated',
+     'formation_etc_sea', RELATIVE + FILTER + COMPENSATED),
+    ('formation_etc_sea_compensated (the above and integral LOS)',
+     'formation_etc_sea_compensated', []),
 ]
 
 
@@ -52,33 +74,38 @@ def row(condition) -> dict:
     followers = list(record.formation.followers)
     ch = s['communication'].get('channel')
     lv = s['communication']['leader_velocity']
+    lead = record.vehicles[scenario.leader.name]
+    dist = np.hypot(*(lead.state[:, :2] - lead.reference[:, :2]).T)
     out = {'label': label, 'offered': lv['messages'],
+           'leader': (float(dist[-1]), float(dist[lead.t >= 150.0].mean())),
            'sent': ch['sent'] if ch else lv['messages'],
            'delivered': [ch['delivered'][f] if ch else
                          s['formation'][f]['broadcasts_received'] for f in followers],
            'mean': [s['formation'][f]['mean_error_m_after_150s'] for f in followers],
            'max': [s['formation'][f]['max_error_m_after_150s'] for f in followers],
-           'updates': sum(len(v.events[c]) for v in record.vehicles.values()
-                          for c in v.events),
+           'updates': [sum(len(v.events[c]) for c in v.events)
+                       for v in record.vehicles.values()],
            'busy': ch['busy_fraction'] if ch else None,
            'age': [ch['held_age_s'][f]['mean'] for f in followers] if ch else None}
     return out
 
 
 def table(rows) -> str:
-    head = ('| condition | offered | sent | delivered (f1 / f2) | mean error after 150 s '
-            '(f1 / f2) [m] | max error after 150 s (f1 / f2) [m] | mean held age (f1 / f2) '
-            '[s] | modem busy | actuator updates (all vehicles) |')
-    lines = [head, '|' + '---|' * 9]
+    head = ('| condition | offered | sent | delivered (f1 / f2) | leader to its reference, '
+            'final / mean after 150 s [m] | mean error after 150 s (f1 / f2) [m] | max error '
+            'after 150 s (f1 / f2) [m] | mean held age (f1 / f2) [s] | modem busy | '
+            'actuator updates (leader / f1 / f2) |')
+    lines = [head, '|' + '---|' * 10]
     for r in rows:
         age = '-' if r['age'] is None else ' / '.join(f'{a:.2f}' for a in r['age'])
         busy = '-' if r['busy'] is None else f"{100 * r['busy']:.0f} %"
         lines.append(
             f"| {r['label']} | {r['offered']} | {r['sent']} | "
             f"{' / '.join(map(str, r['delivered']))} | "
+            f"{' / '.join(f'{x:.3f}' for x in r['leader'])} | "
             f"{' / '.join(f'{x:.4f}' for x in r['mean'])} | "
             f"{' / '.join(f'{x:.4f}' for x in r['max'])} | {age} | {busy} | "
-            f"{r['updates']} |")
+            f"{' / '.join(map(str, r['updates']))} |")
     return '\n'.join(lines)
 
 

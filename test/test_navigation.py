@@ -1,0 +1,236 @@
+"""The navigation filter (auv_control.navigation) and the followers' tracker of the leader.
+
+The kernels against matrix algebra written from their docstrings, the Jacobian against
+finite differences of the plant's own right-hand side, the filter's consistency (NEES
+within its chi-square bounds) on seeded runs of the model it assumes, and the issue-18
+goal on formation_etc_sea with the actuator trigger on.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from auv_control.controller import ControllerError, VehicleController
+from auv_control.kernels import (NAV_SIZE, nav_covariance, nav_jacobian, nav_mean, nav_prior,
+                                 nav_update, tracker_predict, tracker_prior, tracker_update,
+                                 wrap_angle)
+from auv_control.navigation import NavigationFilter
+from auv_sim.engine import run_scenario
+from auv_sim.model import (VehicleParams, model_rhs_with_current,
+                           rk4_plant_step_with_current)
+from auv_sim.results.summary import summarize
+from auv_sim.scenario import load_scenario
+from auv_sim.scenario.schema import ModelConfig, NavigationFilterConfig
+
+MODEL = ModelConfig(a=0.179, b=0.561, c=0.604, d=0.126, kappa=-8.32e-4)
+COEFFS = (MODEL.a, MODEL.b, MODEL.c, MODEL.d, MODEL.kappa)
+PARAMS = VehicleParams.from_normalized(*COEFFS, (6.0, 3.0))
+
+
+def _buffer(s, P):
+    nav = [0.0] * NAV_SIZE
+    nav[:8] = list(s)
+    nav[8:72] = list(np.asarray(P).ravel())
+    return nav
+
+
+def _s_P(nav):
+    return np.array(nav[:8]), np.array(nav[8:72]).reshape(8, 8)
+
+
+def _random(gen):
+    L = gen.normal(size=(8, 8))
+    s = gen.normal(size=8) * [5, 5, 1, 1, 0.3, 0.1, 0.2, 0.2]
+    s[2] = 0.5
+    return s, L @ L.T / 8 + 0.05 * np.eye(8)
+
+
+@pytest.mark.parametrize('m', range(6))
+def test_one_channel_update_is_the_kalman_update(m):
+    gen = np.random.default_rng(m)
+    s, P = _random(gen)
+    nav = _buffer(s, P)
+    y, R = float(s[m] + gen.normal()), 0.04
+    nav_update(nav, 0, m, y, R)
+    H = np.zeros((1, 8))
+    H[0, m] = 1.0
+    S = H @ P @ H.T + R
+    K = (P @ H.T / S).ravel()
+    e = y - s[m]
+    s1, P1 = _s_P(nav)
+    expected = s + K * e
+    np.testing.assert_allclose(s1, expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(P1, P - np.outer(K, K) * S, rtol=1e-12, atol=1e-12)
+
+
+def test_the_heading_innovation_is_wrapped():
+    nav = [0.0] * NAV_SIZE
+    nav_prior(nav, 0, 0.5)
+    nav[2] = 3.1
+    nav[8 + 2 * 9] = 1.0                   # P_psi = 1
+    nav_update(nav, 0, 2, -3.1, 1.0)       # 0.083 rad away across the cut, not 6.2
+    assert nav[2] == pytest.approx(wrap_angle(3.1 + 0.5 * wrap_angle(-3.1 - 3.1)))
+    assert abs(nav[2]) > 3.1
+
+
+def test_the_jacobian_is_the_models():
+    # F = I + dt A, A = d f / d s by central differences of the plant's own right-hand
+    # side in a current (the current as a state: f's (c_x, c_y) rows are 0)
+    gen = np.random.default_rng(3)
+    dt = 0.01
+    for _ in range(5):
+        s, _ = _random(gen)
+        tau = (0.7, -0.2)
+
+        def f(z):
+            V, beta = math.hypot(z[6], z[7]), math.atan2(z[7], z[6])
+            return np.r_[model_rhs_with_current(0.0, z[:6], tau, PARAMS, (V, beta)), 0, 0]
+
+        A = np.empty((8, 8))
+        for j in range(8):
+            h = 1e-6 * max(1.0, abs(s[j]))
+            e = np.zeros(8)
+            e[j] = h
+            A[:, j] = (f(s + e) - f(s - e)) / (2 * h)
+        nav = _buffer(s, np.eye(8))
+        nav_jacobian(nav, 0, *COEFFS, dt)
+        F = np.array(nav[72:136]).reshape(8, 8)
+        np.testing.assert_allclose(F, np.eye(8) + dt * A, rtol=0, atol=1e-9)
+
+
+def test_the_covariance_prediction_is_F_P_Ft_plus_Q():
+    gen = np.random.default_rng(4)
+    s, P = _random(gen)
+    nav = _buffer(s, P)
+    nav_jacobian(nav, 0, *COEFFS, 0.01)
+    F = np.array(nav[72:136]).reshape(8, 8)
+    q = (1e-3, 2e-3, 3e-4, 1e-5)
+    nav_covariance(nav, 0, 0.01, *q)
+    Q = 0.01 * np.diag([0, 0, 0, q[0], q[1], q[2], q[3], q[3]])
+    np.testing.assert_allclose(_s_P(nav)[1], F @ P @ F.T + Q, rtol=1e-12, atol=1e-14)
+
+
+def test_the_mean_prediction_is_the_plants_step():
+    s = np.array([1.0, 2.0, 0.4, 1.0, -0.05, 0.02, 0.1, -0.15])
+    nav = _buffer(s, np.eye(8))
+    nav_mean(nav, 0, 9.0, -1.0, 6.0, 3.0, *COEFFS, 0.01)       # tau1 saturates at 6
+    # the current as (V_c, beta_c) = (sqrt(c_x^2 + c_y^2), atan2(c_y, c_x))
+    x = rk4_plant_step_with_current(tuple(s[:6].tolist()), 6.0, -1.0, 0.01, *COEFFS,
+                                    math.sqrt(0.1 * 0.1 + 0.15 * 0.15),
+                                    math.atan2(-0.15, 0.1))
+    assert tuple(nav[:6]) == x and tuple(nav[6:8]) == (0.1, -0.15)
+
+
+def test_the_tracker_is_a_kalman_filter():
+    gen = np.random.default_rng(5)
+    L = gen.normal(size=(3, 3))
+    P = L @ L.T + 0.1 * np.eye(3)
+    s = np.array([3.0, -2.0, 0.8])
+    trk = tuple(s) + (P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2])
+
+    def unpack(t):
+        p = t[3:]
+        return np.array(t[:3]), np.array([[p[0], p[1], p[2]], [p[1], p[3], p[4]],
+                                          [p[2], p[4], p[5]]])
+    # update: the joint update with R diagonal
+    y = np.array([3.2, -2.1, 0.75])
+    R = np.diag([0.25, 0.16, 0.0004])
+    K = P @ np.linalg.inv(P + R)
+    s1, P1 = unpack(tracker_update(trk, *y, 0.25, 0.16, 0.0004))
+    np.testing.assert_allclose(s1, s + K @ (y - s), rtol=1e-12)
+    np.testing.assert_allclose(P1, P - K @ P, rtol=1e-10, atol=1e-13)
+    # prediction: Euler of the kinematics, F P F^T + Q
+    u, v, r, dt, q_xy, q_psi = 1.0, 0.1, 0.02, 0.01, 1e-4, 1e-6
+    s2, P2 = unpack(tracker_predict(trk, u, v, r, dt, q_xy, q_psi))
+    c, sn = math.cos(0.8), math.sin(0.8)
+    F = np.array([[1, 0, -dt * (u * sn + v * c)], [0, 1, dt * (u * c - v * sn)], [0, 0, 1]])
+    np.testing.assert_allclose(s2, s + dt * np.array([u * c - v * sn, u * sn + v * c, r]),
+                               rtol=1e-14)
+    np.testing.assert_allclose(P2, F @ P @ F.T + dt * np.diag([q_xy, q_xy, q_psi]),
+                               rtol=1e-12)
+    assert tracker_prior()[:3] == (0.0, 0.0, 0.0)
+
+
+def _chi2_bounds(n: int, z: float = 2.576) -> tuple[float, float]:
+    """Two-sided 99 % bounds of a chi-square with n degrees of freedom (Wilson-Hilferty)."""
+    h = 2.0 / (9.0 * n)
+    return n * (1 - h - z * math.sqrt(h)) ** 3, n * (1 - h + z * math.sqrt(h)) ** 3
+
+
+def test_the_filter_is_consistent_on_the_model_it_assumes():
+    # M seeded runs of the plant the filter assumes (its coefficients, a constant
+    # current, random-walk accelerations of the filter's densities on u, v, r, white
+    # odometry noise of its sigmas): sum over runs of the NEES ~ chi-square(8 M)
+    M, steps, dt = 30, 600, 0.01
+    sig = (0.1, 0.1, 0.01, 0.02, 0.02, 0.002)
+    acc = (0.01, 0.01, 0.001)
+    cfg = NavigationFilterConfig(kind='ekf', odometry=sig, acceleration_noise=acc,
+                                 current_walk=1e-4, initial_std=0.3)
+    gen = np.random.default_rng(11)
+    low, high = _chi2_bounds(8 * M)
+    nees = {300: 0.0, 600: 0.0}
+    for _ in range(M):
+        nf = NavigationFilter(cfg, MODEL, (6.0, 3.0), dt)
+        c = gen.normal(size=2) * 0.3
+        x = np.array([0.0, 0.0, 0.3, 1.0, 0.0, 0.01])
+        for k in range(steps + 1):
+            y = x + gen.normal(size=6) * sig
+            y[2] = wrap_angle(y[2])
+            est = nf.update(tuple(y))
+            if k in nees:
+                e = np.r_[np.array(est) - x, np.array(nf.current) - c]
+                e[2] = wrap_angle(e[2])
+                nees[k] += e @ np.linalg.solve(np.array(nf.covariance), e)
+            tau = (0.179, 0.0)                      # holds about 1 m/s
+            nf.predict(*tau)
+            x = np.array(rk4_plant_step_with_current(
+                tuple(x), *tau, dt, *COEFFS, math.hypot(*c), math.atan2(c[1], c[0])))
+            x[3:6] += gen.normal(size=3) * np.sqrt(np.array(acc) ** 2 * dt)
+            c = c + gen.normal(size=2) * math.sqrt(1e-8 * dt)
+    for k, total in nees.items():
+        assert low <= total <= high, (k, total / M)
+
+
+def test_step_before_navigate_is_refused():
+    sc = load_scenario('track', ['navigation_filter.kind=ekf'])
+    ctrl = VehicleController(sc, 'auv')
+    with pytest.raises(ControllerError, match='navigate'):
+        ctrl.step(0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    est = ctrl.navigate(0, (0.1, 0.2, 0.3, 0.0, 0.0, 0.0))
+    np.testing.assert_allclose(est, (0.1, 0.2, 0.3, 0, 0, 0), atol=1e-5)
+    ctrl.step(0, est)
+    with pytest.raises(ControllerError, match='navigate expected step 1'):
+        ctrl.navigate(2, est)
+
+
+def test_filter_off_changes_nothing():
+    sc = load_scenario('formation_etc', ['duration=20'])
+    assert sc.navigation_filter.kind == 'none'
+    ctrl = VehicleController(sc, 'leader')
+    assert ctrl.navigation is None and ctrl.navigate(0, (1.0,) * 6) == (1.0,) * 6
+
+
+# ---------------------------------------------------------------- the goal at sea
+
+def _costs(preset, overrides=()):
+    rec = run_scenario(load_scenario(preset, list(overrides)))
+    s = summarize(rec)
+    updates = {n: sum(len(e) for e in v.events.values()) for n, v in rec.vehicles.items()}
+    errors = {f: s['formation'][f]['mean_error_m_after_150s'] for f in rec.formation.followers}
+    return s['communication']['leader_velocity']['messages'], updates, errors
+
+
+def test_formation_etc_sea_compensated_meets_the_noise_goal():
+    # with the actuator trigger on: offers and every vehicle's updates at most twice the
+    # noise-free run's, formation errors no larger than formation_etc_sea's without the
+    # filter (the same triggers)
+    ideal = _costs('formation_etc', ['actuator_trigger.kind=relative'])
+    raw = _costs('formation_etc_sea', ['actuator_trigger.kind=relative'])
+    remedied = _costs('formation_etc_sea_compensated')
+    assert remedied[0] <= 2 * ideal[0] < raw[0]
+    for name, n in remedied[1].items():
+        assert n <= 2 * ideal[1][name] < raw[1][name], name
+    for f, err in remedied[2].items():
+        assert err <= raw[2][f], f
