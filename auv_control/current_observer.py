@@ -36,7 +36,7 @@ keeping heading into the current: an underactuated AUV cannot hold another headi
 """
 from __future__ import annotations
 
-from auv_control.kernels import (observer_predict, observer_prior, observer_update,
+from auv_control.estimator_kernels import (observer_predict, observer_prior, observer_update,
                                  water_reference, water_state)
 
 

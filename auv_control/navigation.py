@@ -35,7 +35,7 @@ it as measured).
 """
 from __future__ import annotations
 
-from auv_control.kernels import (NAV_SIZE, nav_covariance, nav_jacobian, nav_mean, nav_prior,
+from auv_control.estimator_kernels import (NAV_SIZE, nav_covariance, nav_jacobian, nav_mean, nav_prior,
                                  nav_update)
 
 

@@ -85,7 +85,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from auv_control.kernels import tracker_predict, tracker_prior, tracker_update
+from auv_control.estimator_kernels import tracker_predict, tracker_prior, tracker_update
 from auv_control.reference import Reference
 from auv_formation.kernels import (ilos_heading, slot_and_los, slot_reference,
                                    virtual_structure)

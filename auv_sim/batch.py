@@ -82,6 +82,7 @@ import numba
 import numpy as np
 from numba.extending import register_jitable
 
+from auv_control import estimator_kernels as est_kernels
 from auv_control import kernels as ctrl_kernels
 from auv_formation import kernels as guid_kernels
 from auv_sim import batch_loop as loop
@@ -119,12 +120,12 @@ _KERNELS = (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay, ctrl_kernels.g_transi
             ctrl_kernels.joint_fires, ctrl_kernels.periodic_fires,
             ctrl_kernels.dynamic_slack, ctrl_kernels.dynamic_fires,
             ctrl_kernels.dynamic_eta, ctrl_kernels.joint_dynamic_fires,
-            ctrl_kernels.virtual_sway, ctrl_kernels.observer_prior,
-            ctrl_kernels.observer_update, ctrl_kernels.observer_predict,
-            ctrl_kernels.water_state, ctrl_kernels.water_reference,
-            ctrl_kernels.nav_prior, ctrl_kernels.nav_update, ctrl_kernels.nav_jacobian,
-            ctrl_kernels.nav_mean, ctrl_kernels.nav_covariance, ctrl_kernels.tracker_prior,
-            ctrl_kernels.tracker_update, ctrl_kernels.tracker_predict,
+            ctrl_kernels.virtual_sway, est_kernels.observer_prior,
+            est_kernels.observer_update, est_kernels.observer_predict,
+            est_kernels.water_state, est_kernels.water_reference,
+            est_kernels.nav_prior, est_kernels.nav_update, est_kernels.nav_jacobian,
+            est_kernels.nav_mean, est_kernels.nav_covariance, est_kernels.tracker_prior,
+            est_kernels.tracker_update, est_kernels.tracker_predict,
             guid_kernels.slot_errors, guid_kernels.los_delta, guid_kernels.slot_and_los,
             guid_kernels.ilos_rate, guid_kernels.ilos_heading,
             guid_kernels.virtual_structure, guid_kernels.slot_reference, model.saturate,
@@ -142,7 +143,8 @@ _KERNELS = (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay, ctrl_kernels.g_transi
 
 #: Modules whose functions or constants the compiled loop contains: their sources make the
 #: cache's freshness stamp. This module too: it packs the rows whose layout the loop reads.
-_COMPILED_SOURCES = (sys.modules[__name__], loop, ctrl_kernels, guid_kernels, model,
+_COMPILED_SOURCES = (sys.modules[__name__], loop, ctrl_kernels, est_kernels, guid_kernels,
+                     model,
                      measurement, current, sensors, ch_encoding, link_kernels, res_kernels)
 _COMPILED = None
 _COMPILE_LOCK = threading.Lock()

@@ -88,6 +88,7 @@ import math
 import numpy as np
 from numba.extending import register_jitable
 
+from auv_control import estimator_kernels as est_kernels
 from auv_control import kernels as ctrl_kernels
 from auv_formation import kernels as guid_kernels
 from auv_sim import measurement, model
@@ -341,7 +342,7 @@ def observer_state(comp, f, V):
     :func:`auv_control.kernels.observer_prior`) and its water reference's sway v_w."""
     obs = np.zeros((V, 15))
     if comp:
-        prior = ctrl_kernels.observer_prior(f[F_OBS + 9])
+        prior = est_kernels.observer_prior(f[F_OBS + 9])
         for i in range(V):
             for m in range(14):
                 obs[i, m] = prior[m]
@@ -353,12 +354,12 @@ def navigation_state(on, f, V):
     """nav (V * NAV_SIZE): every vehicle's filter buffer (:func:`auv_control.kernels.
     nav_prior`); trk (V, 9): every follower's tracker of the leader
     (:func:`~auv_control.kernels.tracker_prior`)."""
-    nav = np.zeros(V * ctrl_kernels.NAV_SIZE)
+    nav = np.zeros(V * est_kernels.NAV_SIZE)
     trk = np.zeros((V, 9))
     if on:
-        prior = ctrl_kernels.tracker_prior()
+        prior = est_kernels.tracker_prior()
         for i in range(V):
-            ctrl_kernels.nav_prior(nav, i * ctrl_kernels.NAV_SIZE, f[F_NAV + 10])
+            est_kernels.nav_prior(nav, i * est_kernels.NAV_SIZE, f[F_NAV + 10])
             for m in range(9):
                 trk[i, m] = prior[m]
     return nav, trk
@@ -370,9 +371,9 @@ def navigate(nv, y, nav, f):
     estimate then replaces it (what the vehicle's broadcaster, guidance and controller
     read; :meth:`auv_control.controller.VehicleController.navigate`)."""
     for i in range(nv):
-        o = i * ctrl_kernels.NAV_SIZE
+        o = i * est_kernels.NAV_SIZE
         for m in range(6):
-            ctrl_kernels.nav_update(nav, o, m, y[i, m], f[F_NAV + m])
+            est_kernels.nav_update(nav, o, m, y[i, m], f[F_NAV + m])
         for m in range(6):
             y[i, m] = nav[o + m]
 
@@ -573,12 +574,12 @@ def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f):
     for i in range(1, nv):
         xl, yl, pl = son[i, 0], son[i, 1], son[i, 2]
         if navigating:
-            t = ctrl_kernels.tracker_update(
+            t = est_kernels.tracker_update(
                 (trk[i, 0], trk[i, 1], trk[i, 2], trk[i, 3], trk[i, 4], trk[i, 5], trk[i, 6],
                  trk[i, 7], trk[i, 8]), xl, yl, pl, f[F_NAV + 16], f[F_NAV + 17],
                 f[F_NAV + 18])
             xl, yl, pl = t[0], t[1], t[2]
-            t = ctrl_kernels.tracker_predict(t, hv[i, 0], hv[i, 1], hv[i, 2], g[i, 7],
+            t = est_kernels.tracker_predict(t, hv[i, 0], hv[i, 1], hv[i, 2], g[i, 7],
                                              f[F_NAV + 19], f[F_NAV + 20])
             for m in range(9):
                 trk[i, m] = t[m]
@@ -638,15 +639,15 @@ def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags
              obs[i, 13])
         if water:
             if navigating:                  # the filter's current
-                c_x, c_y = nav[i * ctrl_kernels.NAV_SIZE + 6], nav[i * ctrl_kernels.NAV_SIZE + 7]
+                c_x, c_y = nav[i * est_kernels.NAV_SIZE + 6], nav[i * est_kernels.NAV_SIZE + 7]
             else:
-                o = ctrl_kernels.observer_update(o, st[3], st[4], f[F_OBS + 4])
+                o = est_kernels.observer_update(o, st[3], st[4], f[F_OBS + 4])
                 c_x, c_y = o[2], o[3]
-            wr = ctrl_kernels.water_reference(rf, c_x, c_y, obs[i, 14], f[F_OBS + 7],
+            wr = est_kernels.water_reference(rf, c_x, c_y, obs[i, 14], f[F_OBS + 7],
                                               f[F_OBS + 1], f[F_OBS + 2], f[F_OBS + 8])
             obs[i, 14] = wr[9]
             rf = (wr[0], wr[1], wr[2], wr[3], wr[4], wr[5], wr[6], wr[7], wr[8])
-            st = ctrl_kernels.water_state(st, c_x, c_y)
+            st = est_kernels.water_state(st, c_x, c_y)
         if rf[5] != cs[i, 5]:              # h_decay only when r_d changes (as the scalar)
             cs[i, 5] = rf[5]
             cs[i, 6] = ctrl_kernels.h_decay(k_h, rf[5], dt)
@@ -690,16 +691,16 @@ def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags
             eta[i, 0] = ctrl_kernels.dynamic_eta(eta[i, 0], out[0], held[i, 0], C0, D0, aa, ab)
             eta[i, 1] = ctrl_kernels.dynamic_eta(eta[i, 1], out[1], held[i, 1], C1, D1, aa, ab)
         if navigating:
-            o_n = i * ctrl_kernels.NAV_SIZE
-            ctrl_kernels.nav_jacobian(nav, o_n, f[F_NAV + 11], f[F_NAV + 12], f[F_NAV + 13],
+            o_n = i * est_kernels.NAV_SIZE
+            est_kernels.nav_jacobian(nav, o_n, f[F_NAV + 11], f[F_NAV + 12], f[F_NAV + 13],
                                       f[F_NAV + 14], f[F_NAV + 15], dt)
-            ctrl_kernels.nav_mean(nav, o_n, held[i, 0], held[i, 1], f[F_T1M], f[F_T2M],
+            est_kernels.nav_mean(nav, o_n, held[i, 0], held[i, 1], f[F_T1M], f[F_T2M],
                                   f[F_NAV + 11], f[F_NAV + 12], f[F_NAV + 13],
                                   f[F_NAV + 14], f[F_NAV + 15], dt)
-            ctrl_kernels.nav_covariance(nav, o_n, dt, f[F_NAV + 6], f[F_NAV + 7],
+            est_kernels.nav_covariance(nav, o_n, dt, f[F_NAV + 6], f[F_NAV + 7],
                                         f[F_NAV + 8], f[F_NAV + 9])
         elif water:
-            o = ctrl_kernels.observer_predict(o, y[i, 2], y[i, 5], held[i, 0], f[F_OBS + 3],
+            o = est_kernels.observer_predict(o, y[i, 2], y[i, 5], held[i, 0], f[F_OBS + 3],
                                               f[F_OBS], f[F_OBS + 1], f[F_OBS + 2],
                                               f[F_OBS + 8], f[F_OBS + 5], f[F_OBS + 6])
             for m in range(14):

@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 
 from auv_control.current_observer import CurrentObserver
-from auv_control.kernels import (observer_predict, observer_prior, observer_update,
-                                 virtual_sway, water_reference, water_state)
+from auv_control.estimator_kernels import (observer_predict, observer_prior,
+                                           observer_update, water_reference, water_state)
+from auv_control.kernels import virtual_sway
 from auv_sim.engine import run_scenario
 from auv_sim.engine.stages import Stages
 from auv_sim.results.summary import summarize

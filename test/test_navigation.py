@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 from auv_control.controller import ControllerError, VehicleController
-from auv_control.kernels import (NAV_SIZE, nav_covariance, nav_jacobian, nav_mean, nav_prior,
-                                 nav_update, tracker_predict, tracker_prior, tracker_update,
-                                 wrap_angle)
+from auv_control.estimator_kernels import (NAV_SIZE, nav_covariance, nav_jacobian,
+                                           nav_mean, nav_prior, nav_update, tracker_predict,
+                                           tracker_prior, tracker_update)
+from auv_control.kernels import wrap_angle
 from auv_control.navigation import NavigationFilter
 from auv_sim.engine import run_scenario
 from auv_sim.model import (VehicleParams, model_rhs_with_current,
