@@ -8,6 +8,9 @@ goal on formation_etc_sea with the actuator trigger on.
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +27,9 @@ from auv_sim.model import (VehicleParams, model_rhs_with_current,
 from auv_sim.results.summary import summarize
 from auv_sim.scenario import load_scenario
 from auv_sim.scenario.schema import ModelConfig, NavigationFilterConfig
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_cli import EXE  # noqa: E402
 
 MODEL = ModelConfig(a=0.179, b=0.561, c=0.604, d=0.126, kappa=-8.32e-4)
 COEFFS = (MODEL.a, MODEL.b, MODEL.c, MODEL.d, MODEL.kappa)
@@ -235,3 +241,26 @@ def test_formation_etc_sea_compensated_meets_the_noise_goal():
         assert n <= 2 * ideal[1][name] < raw[1][name], name
     for f, err in remedied[2].items():
         assert err <= raw[2][f], f
+
+
+@pytest.mark.parametrize('setting,key', [
+    ('navigation_filter.kind=ukf', 'navigation_filter.kind'),
+    ('navigation_filter.odometry.u=0', 'navigation_filter.odometry.u'),
+    ('navigation_filter.odometry.w=0.1', 'navigation_filter.odometry'),
+    ('navigation_filter.acceleration_noise.r=-1', 'navigation_filter.acceleration_noise.r'),
+    ('navigation_filter.sonar.psi=0', 'navigation_filter.sonar.psi'),
+    ('navigation_filter.leader_process.heading=0', 'navigation_filter.leader_process.heading'),
+    ('navigation_filter.gain=2', 'navigation_filter'),
+])
+def test_bad_keys_exit_2_naming_the_key(setting, key):
+    p = subprocess.run([str(EXE), 'sim', 'formation_etc', '--set', setting],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and key in p.stderr, p.stderr
+
+
+def test_the_filter_takes_the_sensor_noise_sigmas_unless_told():
+    sc = load_scenario('formation_etc_sea_compensated', ['navigation_filter.odometry.x=0.3'])
+    assert sc.navigation_filter.odometry == (0.3, 0.1, 0.01, 0.02, 0.02, 0.002)
+    assert sc.navigation_filter.sonar == (0.5, 0.5, 0.02)
+    assert load_scenario('formation_etc', ['navigation_filter.kind=ekf']
+                         ).navigation_filter.odometry == (1e-3,) * 6
