@@ -27,7 +27,6 @@ import contextlib
 import importlib
 import json
 import sys
-import time
 import warnings
 
 from auv_sim.validation import AuvEtcError, ScenarioError
@@ -43,51 +42,7 @@ DELEGATED = {
 }
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 
-
-class Progress:
-    """Progress on stderr, shown only once a run has taken longer than ``delay`` seconds.
-
-    Callable as ``progress(done, total)`` (steps) or ``progress(fraction)``.
-    """
-
-    def __init__(self, label: str, stream=None, delay: float = 1.0, every: float = 0.5):
-        self.label = label
-        self.stream = stream if stream is not None else sys.stderr
-        self.delay = delay
-        self.every = every
-        self.start = time.monotonic()
-        self.last = None
-        self.shown = False
-        self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
-
-    def __call__(self, done, total=None) -> None:
-        now = time.monotonic()
-        elapsed = now - self.start
-        if elapsed < self.delay:
-            return
-        interval = self.every if self.tty else max(self.every, 5.0)
-        if self.last is not None and now - self.last < interval:
-            return
-        self.last = now
-        fraction = float(done) / float(total) if total else float(done)
-        fraction = min(max(fraction, 0.0), 1.0)
-        eta = elapsed * (1.0 - fraction) / fraction if fraction > 0 else float('nan')
-        text = f'{self.label}: {100 * fraction:5.1f} %  {elapsed:6.1f} s elapsed'
-        if eta == eta:  # not NaN
-            text += f', ~{eta:.0f} s left'
-        if self.tty:
-            self.stream.write('\r' + text)
-        else:
-            self.stream.write(text + '\n')
-        self.stream.flush()
-        self.shown = True
-
-    def finish(self) -> None:
-        if self.shown:
-            elapsed = time.monotonic() - self.start
-            end = '\r' if self.tty else ''
-            self.stream.write(f'{end}{self.label}: done in {elapsed:.1f} s' + ' ' * 20 + '\n')
-            self.stream.flush()
+from auv_sim.results.progress import Progress  # noqa: E402  (part of this module's API)
 
 
 def _warning_to_stderr(message, category, filename, lineno, file=None, line=None):
@@ -120,6 +75,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument('--json', action='store_true',
                      help='print exactly one JSON object on stdout instead of the table')
     sim.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
+    sim.add_argument('--animate', metavar='FILE',
+                     help='write an animation of the run (.gif, or .mp4 with ffmpeg)')
     sim.add_argument('--out', metavar='FILE',
                      help='save the full time series (.npz, or .csv)')
     sim.add_argument('--record-every', type=_positive_int, metavar='N',
@@ -156,6 +113,10 @@ def _sim(args) -> int:
     from auv_sim.results.export import SUFFIXES
     from auv_sim.scenario import load_scenario
 
+    if args.animate is not None and not args.animate.lower().endswith(('.gif', '.mp4')):
+        print(f'{PROG} sim: --animate {args.animate}: an animation is a .gif or an .mp4 '
+              'file', file=sys.stderr)
+        return EXIT_USAGE
     if args.out is not None and not args.out.lower().endswith(SUFFIXES):
         print(f'{PROG} sim: --out {args.out}: unsupported suffix (use .npz or .csv)',
               file=sys.stderr)
@@ -190,6 +151,15 @@ def _sim(args) -> int:
 
         with contextlib.redirect_stdout(sys.stderr):
             files['plots'] = [str(p) for p in plot_all(record, args.plots)]
+    if args.animate:
+        from auv_sim.results.animate import AnimationError, animate
+
+        try:
+            files['animation'] = str(animate(record, args.animate,
+                                             progress=Progress(f'animation {args.animate}')))
+        except AnimationError as err:
+            print(f'{PROG} sim: {err}', file=sys.stderr)
+            return EXIT_USAGE
     if args.out:
         from auv_sim.results.export import save_timeseries
 
@@ -208,6 +178,8 @@ def _sim(args) -> int:
         print(format_table(summary))
         for path in files.get('plots', []):
             print(f'plot: {path}')
+        if 'animation' in files:
+            print(f'animation: {files["animation"]}')
         if 'out' in files:
             print(f'time series: {files["out"]}')
     if failure is not None:

@@ -31,6 +31,10 @@ LEADER_VELOCITY_TOPIC = '/formation/leader_velocity'
 #: The ocean current the plant steps with (``current:``): TwistStamped, frame ``world``,
 #: linear x, y = its world velocity over [t_k, t_{k+1}), published by the plant every step.
 CURRENT_TOPIC = '/sim/current'
+#: Viewers' markers (``markers_period`` > 0): visualization_msgs/MarkerArray in frame
+#: ``world``, published by the plant every ``markers_period`` s of simulated time.
+MARKERS_TOPIC = '/sim/markers'
+MARKERS = 'visualization_msgs/msg/MarkerArray'
 #: Node of the acoustic link (``channel.kind: acoustic``) and its status topic.
 CHANNEL_NODE = 'acoustic_channel'
 
@@ -184,6 +188,12 @@ def state_topic(scenario: Scenario, vehicle: str) -> str:
     return f'/{vehicle}/odom'
 
 
+def markers_every(scenario: Scenario) -> int:
+    """Steps between two ``/sim/markers`` (0: none): ``markers_period / dt``, at least 1."""
+    period = scenario.markers_period
+    return max(1, int(round(period / scenario.dt))) if period > 0 else 0
+
+
 def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpec]:
     """Every topic of the run: type, publisher, subscribers (recorder last)."""
     rec = ('recorder',) if recording else ()
@@ -222,6 +232,8 @@ def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpe
             add(ground_truth_topic(v.name), ODOM, 'plant', [CHANNEL_NODE] if sea else [])
     if scenario.current.kind != 'none':
         add(CURRENT_TOPIC, TWIST, 'plant', ())
+    if markers_every(scenario):
+        add(MARKERS_TOPIC, MARKERS, 'plant', ())
     for v in scenario.vehicles:
         ctrl = plan_node_name('controller', v.name)
         add(f'/{v.name}/thruster/surge_force', WRENCH, ctrl, ['plant'])

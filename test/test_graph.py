@@ -25,8 +25,7 @@ from auv_sim.scenario import load_scenario  # noqa: E402
 
 PRESETS = ['stabilize', 'track', 'stabilize_etc', 'track_etc', 'formation', 'formation_etc',
            'stabilize_smooth_etc', 'formation_stabilize',     # issue 17
-           'formation_10',                                     # issue 19: 23 processes
-           'formation_etc_sea_compensated']                    # issue 18: every remedy
+           'formation_10']                                     # issue 19: 23 processes
 SHORT = 'duration=10'
 TOL = 1e-6
 

@@ -145,16 +145,10 @@ def test_graph_equals_engine_with_integral_los(tmp_path):
                               engine.vehicles['follower_1'].reference[:, 2])
 
 
-#: The navigation filter at sea: every vehicle's EKF in its controller node, the
-#: followers' trackers of the leader in their guidance nodes, the acoustic link.
-NAVIGATED = ('duration=10', 'actuator_trigger.kind=relative',
-             'navigation_filter.kind=ekf',
-             'current={kind: constant, speed: 0.2, direction: 1.5707963267948966}',
-             'current_compensation={kind: observer, vehicles: leader}',
-             'sensor_noise={odometry: {x: 0.1, y: 0.1, psi: 0.01, u: 0.02, v: 0.02, '
-             'r: 0.002}, sonar: {x: 0.5, y: 0.5, psi: 0.02, dropout: 0.05}, seed: 2}',
-             'channel={kind: acoustic, modem: modem_500, loss: {model: bernoulli, p: 0.1}, '
-             'seed: 2}')
+#: formation_etc_sea_compensated: every vehicle's EKF in its controller node, the followers'
+#: trackers of the leader and integral LOS in their guidance nodes, the leader's current
+#: compensation, the actuator trigger, and the sea (acoustic link, current, mismatch, noise).
+NAVIGATED = ('duration=10',)
 
 
 def test_graph_equals_engine_with_the_navigation_filter(tmp_path):
@@ -162,8 +156,8 @@ def test_graph_equals_engine_with_the_navigation_filter(tmp_path):
     # and the guidance nodes read it instead of the odometry: the engine's record bit
     # for bit, and the estimates in the bag are the engine's filters' own
     out = tmp_path / 'run'
-    graphrun.run('formation_etc', out, *NAVIGATED)
-    scenario = load_scenario('formation_etc', list(NAVIGATED))
+    graphrun.run('formation_etc_sea_compensated', out, *NAVIGATED)
+    scenario = load_scenario('formation_etc_sea_compensated', list(NAVIGATED))
     engine = run_scenario(scenario)
     graph = record_from_bag(out / 'bag')
     assert graph.steps == engine.steps == 1000

@@ -26,7 +26,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import graphrun  # noqa: E402
-from test_launcher_faults import make_launch, wait_for_steps  # noqa: E402
+from test_launcher_faults import (make_launch, ros2_workspace,  # noqa: E402,F401
+                                  wait_for_steps)
 
 from auv_sim.bags.bag import open_bag  # noqa: E402
 from auv_sim.graph.lifeline import LauncherWatch, is_ancestor  # noqa: E402

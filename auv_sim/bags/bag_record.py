@@ -396,7 +396,9 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
         dt_ns = graph_plan.dt_ns(scenario)
         n = scenario.steps
         plan = graph_plan.topic_plan(scenario, recording=True)
-        _check_topics(bag, [t for t in plan if t.endswith('/odom') or '/sim/' in t])
+        # the markers are for viewers (and may be excluded from a recording)
+        _check_topics(bag, [t for t in plan if (t.endswith('/odom') or '/sim/' in t)
+                            and t != graph_plan.MARKERS_TOPIC])
         msgs = rows if rows is not None else read_topics(bag, record_decoders(scenario))[0]
         vehicles = _vehicle_records(scenario, bag, msgs, path)
         formation = None

@@ -22,6 +22,8 @@ No ROS is started (no rclpy import). What is reported:
   when the bag holds the topics a run record needs.
 
 ``--plots DIR`` draws the figures of :func:`auv_sim.results.plots.plot_all` from the bag alone;
+``--animate FILE`` writes the film of the formation (:func:`auv_sim.results.animate.animate`,
+``.gif`` or ``.mp4``), with progress on stderr;
 ``--compare OTHER`` puts two runs side by side (cost saved, error paid), as a table and,
 with ``--plots DIR``, the figure ``DIR/compare.png``.
 
@@ -134,6 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
                    'folder auv-etc run printed')
     p.add_argument('--json', action='store_true', help='print one JSON object on stdout')
     p.add_argument('--plots', type=Path, metavar='DIR', help='write the figures into DIR')
+    p.add_argument('--animate', type=Path, metavar='FILE',
+                   help='write an animation of the formation (.gif, or .mp4 with ffmpeg)')
     p.add_argument('--compare', type=Path, metavar='OTHER_BAG',
                    help='second run (bag or run folder) to put side by side (B; the '
                    'first is A)')
@@ -153,6 +157,18 @@ def _plots(rep: BagReport, out_dir: Path) -> list[Path]:
         raise ReportError(f'cannot write figures into {out_dir}: {err}') from err
 
 
+def _animate(rep: BagReport, path: Path) -> Path:
+    if rep.record is None:
+        raise ReportError(f'{rep.path}: cannot animate: {rep.record_error}')
+    from auv_sim.results.progress import Progress
+    from auv_sim.results.animate import AnimationError, animate
+
+    try:
+        return animate(rep.record, path, progress=Progress(f'animation {path.name}'))
+    except (AnimationError, OSError) as err:
+        raise ReportError(str(err)) from err
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -168,9 +184,14 @@ def main(argv: list[str] | None = None) -> int:
                 scenario = load_scenario(ns.scenario)
             except AuvEtcError as err:
                 raise ReportError(str(err)) from err
+        if ns.animate is not None and ns.animate.suffix.lower() not in ('.gif', '.mp4'):
+            raise ReportError(f'--animate {ns.animate}: an animation is a .gif or an .mp4 '
+                              'file')
         rep = build_report(ns.bag, scenario)
         other = build_report(ns.compare, scenario) if ns.compare is not None else None
         written = []
+        if ns.animate is not None:
+            written.append(_animate(rep, ns.animate))
         if ns.plots is not None:
             written += _plots(rep, ns.plots / 'a' if other else ns.plots)
         cmp = None

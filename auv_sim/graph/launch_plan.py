@@ -193,15 +193,19 @@ def _domain(value: str) -> int | None:
 
 
 def environment_changes(domain_id: int, *, localhost_only: bool,
-                        base: dict | None = None) -> tuple[dict[str, str], list[str]]:
+                        base: dict | None = None, participants: int = 0,
+                        profile_dir: Path | None = None
+                        ) -> tuple[dict[str, str], list[str]]:
     """(variables to set, variables to unset) that turn ``base`` (default: this process's
-    environment) into the node environment: :func:`auv_sim.graph.ros_env.ros_environment`, or
+    environment) into the node environment: :func:`auv_sim.graph.ros_env.ros_environment`
+    (for ``participants``, a profile of their own in ``profile_dir`` when needed), or
     with ``localhost_only=False`` only ``ROS_DOMAIN_ID``."""
     from auv_sim.graph.ros_env import ros_environment
 
     base = dict(os.environ if base is None else base)
     if localhost_only:
-        target = ros_environment(domain_id, base)
+        target = ros_environment(domain_id, base, participants=participants,
+                                 profile_dir=profile_dir)
     else:
         target = dict(base, ROS_DOMAIN_ID=str(domain_id))
     set_env = {k: v for k, v in target.items() if base.get(k) != v}
@@ -262,7 +266,8 @@ def make_plan(scenario: str, *, overrides: str = '', out: str = '',
              for n in graph_plan.graph_nodes(sc, recording=True)]
     lease = lease_domain(pinned)
     set_env, unset = environment_changes(lease.domain_id, localhost_only=local,
-                                         base=base_env)
+                                         base=base_env, participants=len(nodes),
+                                         profile_dir=run_dir)
     return LaunchPlan(scenario=sc, run_dir=run_dir, bag_dir=bag_dir, nodes=nodes,
                       set_env=set_env, unset_env=unset, domain_id=lease.domain_id,
                       lease=lease)

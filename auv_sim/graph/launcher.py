@@ -255,7 +255,10 @@ class GraphRun:
     def _env(self) -> dict:
         from auv_sim.graph.ros_env import ros_environment
 
-        env = ros_environment(self.domain_id)
+        # composed: one process, one participant
+        env = ros_environment(self.domain_id,
+                              participants=1 if self.composed else len(self.nodes),
+                              profile_dir=self.run_dir)
         env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
         # every node watches this process: it stops when the launcher is gone
         env[lifeline.LAUNCHER_PID_ENV] = str(os.getpid())
@@ -309,6 +312,9 @@ class GraphRun:
                 started_at = now - prog.get('wall_since_step0', 0.0)
                 self.timing['startup_s'] = started_at - t0
             if prog.get('finished'):
+                # the CPU of every node over the run's steps, before the stop and the
+                # recorder's drain (the plant is a zombie or just done: its time is in)
+                self.timing['cpu_s'] = {c.name: c.cpu_seconds() for c in self.children}
                 if plant.wait(STOP_TIMEOUT) is None:
                     self.failure = 'plant finished but did not exit'
                     return EXIT_FAIL
@@ -501,6 +507,7 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         'startup_s': run.timing.get('startup_s'),
         'steps_wall_s': steps_wall,
         'real_time_factor': scenario.duration / steps_wall if steps_wall else None,
+        'cpu_per_step_us': cpu_per_step(run.timing.get('cpu_s'), scenario.steps + 1),
         'leader_velocity_counts': record.meta.get('leader_velocity_counts'),
         'topic_counts': record.meta.get('topic_counts'),
         'logs': str(run.log_dir),
@@ -524,6 +531,11 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         if lv:
             print('leader velocity messages: published {published}, in bag {in_bag}, '
                   'received {received}'.format(**lv))
+        cpu = graph['cpu_per_step_us']
+        if cpu:
+            print('CPU per step: ' + ', '.join(
+                f'{kind} {c["mean"]:.0f} us' + (f' (x{c["nodes"]})' if c['nodes'] > 1 else '')
+                for kind, c in cpu.items()))
         rtf = graph['real_time_factor']
         if rtf:
             print(f'graph: {scenario.steps + 1} steps in {steps_wall:.1f} s '
@@ -531,6 +543,26 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         for path in files.get('plots', []):
             print(f'plot: {path}')
     return EXIT_OK
+
+
+def node_kind(name: str) -> str:
+    """The kind of a node of the plan (``follower_3_controller`` -> ``controller``)."""
+    for kind in ('controller', 'guidance'):
+        if name.endswith('_' + kind):
+            return kind
+    return 'broadcaster' if name == 'leader_broadcaster' else name
+
+
+def cpu_per_step(cpu_s: dict | None, steps: int) -> dict | None:
+    """Per kind of node: the mean CPU per step of its nodes (us), their number, the total
+    (s); None when not measured. A composed run is one kind, ``composed``."""
+    if not cpu_s or any(v is None for v in cpu_s.values()):
+        return None
+    kinds: dict[str, list[float]] = {}
+    for name, sec in cpu_s.items():
+        kinds.setdefault(node_kind(name), []).append(sec)
+    return {k: {'mean': 1e6 * sum(v) / len(v) / steps, 'nodes': len(v), 'total_s': sum(v)}
+            for k, v in kinds.items()}
 
 
 def _jsonable(value):

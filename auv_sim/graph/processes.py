@@ -176,6 +176,12 @@ class Child:
         debugger (t)."""
         return any(state in (b'T', b't') for _, state in _group_states(self.pgid))
 
+    def cpu_seconds(self) -> float | None:
+        """CPU time (user + system, s) the group has used so far: every process of it,
+        zombies included, with what each has reaped of its own children (a node behind
+        ``ros2 run`` once the wrapper waited for it); None without /proc."""
+        return group_cpu_seconds(self.pgid)
+
     def kill_group(self) -> None:
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(self.pgid, signal.SIGKILL)
@@ -208,6 +214,25 @@ def _forking_affinity(cpus):
         yield True
     finally:
         os.sched_setaffinity(0, before)
+
+
+def group_cpu_seconds(pgid: int) -> float | None:
+    """utime + stime + cutime + cstime (/proc/PID/stat) of every process of group
+    ``pgid``, s; None without /proc. A reaped child's time is in its parent's c-fields only,
+    a live or zombie one's in its own, so nothing is counted twice."""
+    if not os.path.isdir('/proc'):
+        return None
+    ticks = 0
+    for entry in os.scandir('/proc'):
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = lifeline.stat_fields(entry.name)      # state ppid pgrp ... utime=11
+        except OSError:
+            continue
+        if len(fields) > 14 and int(fields[2]) == pgid:
+            ticks += sum(int(f) for f in fields[11:15])
+    return ticks / os.sysconf('SC_CLK_TCK')
 
 
 def _group_members(pgid: int) -> list[int]:

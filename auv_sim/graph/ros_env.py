@@ -19,9 +19,45 @@ AUTO_DOMAIN_RANGE = range(101, 230)
 _LOCK_DIR = Path(os.environ.get('AUV_ETC_DOMAIN_LOCK_DIR', '/tmp/auv_etc_domains'))
 
 
-def fastdds_profile() -> Path:
-    """The project's localhost-only Fast DDS profile."""
-    return config_dir() / 'fastdds_localhost.xml'
+def fastdds_profile(participants: int = 0, directory: Path | None = None) -> Path:
+    """The project's localhost-only Fast DDS profile, sized for a run of ``participants``.
+
+    Discovery goes by unicast to 127.0.0.1 only, and a participant announces itself to the
+    metatraffic ports of participant ids 0 .. maxInitialPeersRange - 1 alone: two
+    participants above that range never hear each other (SIMPLE discovery relays
+    nothing), so a run of more participants than the static file's range
+    (:data:`PROFILE_PEERS_RANGE`) gets a copy of it in ``directory`` whose range is
+    :func:`peers_range` of the run. Its initial announcements grow with the range (30 to
+    each port), so the static file keeps the small one for the runs it covers.
+    """
+    static = config_dir() / 'fastdds_localhost.xml'
+    need = peers_range(participants)
+    if need <= PROFILE_PEERS_RANGE:
+        return static
+    if directory is None:
+        raise ValueError(f'{participants} participants need a profile of their own: '
+                         'give the directory to write it to')
+    text = static.read_text()
+    old = f'<maxInitialPeersRange>{PROFILE_PEERS_RANGE}</maxInitialPeersRange>'
+    if old not in text:
+        raise RuntimeError(f'{static}: no {old}')
+    out = Path(directory) / f'fastdds_localhost_{need}.xml'
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text.replace(old, f'<maxInitialPeersRange>{need}</maxInitialPeersRange>'))
+    return out
+
+
+#: maxInitialPeersRange of config/fastdds_localhost.xml.
+PROFILE_PEERS_RANGE = 32
+#: Participant ids beyond a run's own: a participant id is the lowest free one on the
+#: host for the domain, so a user's ``ros2 topic echo`` or a replay joining the run, and
+#: the ports a killed participant still holds, take ids after the run's.
+PEERS_MARGIN = 16
+
+
+def peers_range(participants: int) -> int:
+    """maxInitialPeersRange for a run of ``participants`` DDS participants."""
+    return participants + PEERS_MARGIN
 
 
 class DomainLease:
@@ -67,11 +103,15 @@ def lease_domain(domain_id: int | None = None) -> DomainLease:
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {AUTO_DOMAIN_RANGE}')
 
 
-def ros_environment(domain_id: int, base: dict | None = None) -> dict:
-    """Child-process environment: the localhost-only profile and the given domain."""
+def ros_environment(domain_id: int, base: dict | None = None, *, participants: int = 0,
+                    profile_dir: Path | None = None) -> dict:
+    """Child-process environment: the localhost-only profile (:func:`fastdds_profile`
+    for ``participants``, written into ``profile_dir`` when the static one is too small)
+    and the given domain."""
     env = dict(os.environ if base is None else base)
-    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(fastdds_profile())
-    env['FASTDDS_DEFAULT_PROFILES_FILE'] = str(fastdds_profile())
+    profile = str(fastdds_profile(participants, profile_dir))
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
+    env['FASTDDS_DEFAULT_PROFILES_FILE'] = profile
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'

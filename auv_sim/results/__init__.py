@@ -5,5 +5,7 @@
 - :mod:`auv_sim.results.summary`: the summary every command prints (errors, events,
   communication, chattering, ...), from a RunRecord only;
 - :mod:`auv_sim.results.plots`: the figures, from a RunRecord only;
-- :mod:`auv_sim.results.export`: a RunRecord to ``.npz`` / ``.csv``.
+- :mod:`auv_sim.results.export`: a RunRecord to ``.npz`` / ``.csv``;
+- :mod:`auv_sim.results.animate`: a RunRecord to a film of the formation (GIF, MP4);
+- :mod:`auv_sim.results.progress`: progress of long work on stderr.
 """

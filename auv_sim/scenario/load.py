@@ -93,6 +93,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         'sensor_noise': scenario.sensor_noise.to_dict(),
         'current_compensation': asdict(scenario.current_compensation),
         'navigation_filter': _filter_to_dict(scenario.navigation_filter),
+        'markers_period': float(scenario.markers_period),
     }
 
 

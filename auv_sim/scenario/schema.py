@@ -214,6 +214,9 @@ class Scenario:
     sensor_noise: object = field(default_factory=SensorNoiseConfig)
     current_compensation: CurrentCompensationConfig = CurrentCompensationConfig()
     navigation_filter: NavigationFilterConfig = NavigationFilterConfig()
+    #: s of simulated time between two /sim/markers of the graph's plant (0: none); the
+    #: engine draws none
+    markers_period: float = 0.5
     raw: dict = field(default_factory=dict, compare=False, repr=False)  # validated YAML tree
 
     @property

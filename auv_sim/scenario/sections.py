@@ -27,7 +27,7 @@ from auv_sim.validation import (MISSING, KeyContext, ScenarioError, check_mappin
 _TOP_KEYS = ('scenario', 'description', 'dt', 'duration', 'model', 'limits', 'gains',
              'reference', 'vehicles', 'actuator_trigger', 'communication_trigger', 'formation',
              'record_every', 'channel', 'current', 'plant_model', 'sensor_noise',
-             'current_compensation', 'navigation_filter')
+             'current_compensation', 'navigation_filter', 'markers_period')
 _NORMALIZED = ('a', 'b', 'c', 'd', 'kappa')
 _PHYSICAL = ('m11', 'm22', 'm33', 'd11', 'd22', 'd33')
 _ACTUATOR_KINDS = ('continuous', 'relative', 'dynamic', 'periodic')
@@ -269,10 +269,15 @@ def _navigation_filter(ctx: KeyContext, tree, sensor_noise) -> NavigationFilterC
     """``navigation_filter:`` (:class:`NavigationFilterConfig`); the odometry sigmas it
     does not give are the sensor noise's (1e-3 where that is 0)."""
     d = NavigationFilterConfig()
-    noise = tuple(s if s > 0.0 else 1e-3 for s in sensor_noise.odometry_std)
-    sonar = tuple(s if s > 0.0 else 1e-3 for s in sensor_noise.sonar_std)
     if tree is None:
-        return replace(d, odometry=noise, sonar=sonar)
+        return d
+    # the sensor noise's sigmas where the filter runs (off, the defaults: a scenario's
+    # tree then says nothing it did not say)
+    kind = tree.get('kind', d.kind) if isinstance(tree, dict) else d.kind
+    noise, sonar = d.odometry, d.sonar
+    if kind != 'none':
+        noise = tuple(s if s > 0.0 else 1e-3 for s in sensor_noise.odometry_std)
+        sonar = tuple(s if s > 0.0 else 1e-3 for s in sensor_noise.sonar_std)
     t = check_mapping(ctx, 'navigation_filter', tree,
                       ('kind', 'odometry', 'acceleration_noise', 'current_walk',
                        'initial_std', 'sonar', 'leader_process'))
@@ -449,7 +454,9 @@ def _validate(tree, ctx: KeyContext, default_name: str) -> Scenario:
         ctx.fail('current_compensation.vehicles', compensation.vehicles,
                  'a single AUV is the leader: use vehicles: leader')
     navigation = _navigation_filter(ctx, tree.get('navigation_filter'), sensor_noise)
-    return Scenario(current_compensation=compensation, navigation_filter=navigation, record_every=record_every, channel=channel, current=current,
+    markers = check_number(ctx, 'markers_period', tree.get('markers_period', 0.5), low=0.0)
+    return Scenario(current_compensation=compensation, navigation_filter=navigation,
+                    markers_period=markers, record_every=record_every, channel=channel, current=current,
                     plant_model=plant_model, sensor_noise=sensor_noise,
                     name=name, dt=dt, duration=duration, model=model, limits=limits,
                     gains=gains, reference=reference, vehicles=vehicles,
