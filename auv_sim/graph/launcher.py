@@ -74,7 +74,18 @@ EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_HANGUP = 0, 1, 2, 130, 12
 #: Where the launcher's output goes once its terminal has hung up (in the run folder).
 HANGUP_LOG = 'launcher.log'
 
-STARTUP_TIMEOUT = 120.0   # s until step 0
+STARTUP_TIMEOUT = 120.0   # s until step 0, for up to STARTUP_PROCESSES processes
+#: Above this many processes the start-up time allowed grows with their square: SIMPLE
+#: discovery has every participant tell every other of each of its endpoints, and the
+#: processes import rclpy and discover each other on the same 2 CPUs.
+STARTUP_PROCESSES = 32
+
+
+def startup_timeout(processes: int) -> float:
+    """Seconds until step 0 a run of ``processes`` DDS participants is given:
+    :data:`STARTUP_TIMEOUT`, times (processes / :data:`STARTUP_PROCESSES`)^2 above that
+    many (a 50-follower run's 104 processes: 1268 s)."""
+    return STARTUP_TIMEOUT * max(1.0, processes / STARTUP_PROCESSES) ** 2
 STALL_TIMEOUT = 60.0      # s without a new step
 
 
@@ -218,6 +229,7 @@ class GraphRun:
 
         self.scenario = scenario
         self.stall_timeout = stall_timeout
+        self.startup_timeout = None     # set by start(): startup_timeout(processes)
         self.run_dir = Path(run_dir).resolve()  # nodes run with cwd = run_dir
         self.domain_id = domain_id
         self.composed = composed
@@ -265,6 +277,7 @@ class GraphRun:
         return env
 
     def start(self) -> None:
+        self.startup_timeout = startup_timeout(1 if self.composed else len(self.nodes))
         self.log_dir.mkdir(parents=True, exist_ok=True)
         env = self._env()
         if self.composed:
@@ -311,6 +324,10 @@ class GraphRun:
             if prog.get('started') and started_at is None:
                 started_at = now - prog.get('wall_since_step0', 0.0)
                 self.timing['startup_s'] = started_at - t0
+                # the CPU of start-up (imports, discovery), taken off the steps' below
+                self.timing['cpu_at_start'] = {c.name: c.cpu_seconds()
+                                               for c in self.children}
+                self.timing['step_at_start'] = prog.get('step', 0)
             if prog.get('finished'):
                 # the CPU of every node over the run's steps, before the stop and the
                 # recorder's drain (the plant is a zombie or just done: its time is in)
@@ -343,8 +360,8 @@ class GraphRun:
                 # stall_timeout before the SIGCONT: the first poll after it would give up
                 # before the graph had a chance to take a step)
                 waiting, last_change = False, now
-            elif started_at is None and now - t0 > STARTUP_TIMEOUT:
-                self.failure = (f'graph did not start within {STARTUP_TIMEOUT:.0f} s '
+            elif started_at is None and now - t0 > self.startup_timeout:
+                self.failure = (f'graph did not start within {self.startup_timeout:.0f} s '
                                 '(publishers/subscriptions not matched; see the plant log)')
                 self.failed_node = plant
                 return EXIT_FAIL
@@ -507,7 +524,9 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         'startup_s': run.timing.get('startup_s'),
         'steps_wall_s': steps_wall,
         'real_time_factor': scenario.duration / steps_wall if steps_wall else None,
-        'cpu_per_step_us': cpu_per_step(run.timing.get('cpu_s'), scenario.steps + 1),
+        'cpu_per_step_us': cpu_per_step(run.timing.get('cpu_s'),
+                                         run.timing.get('cpu_at_start'),
+                                         scenario.steps - run.timing.get('step_at_start', 0)),
         'leader_velocity_counts': record.meta.get('leader_velocity_counts'),
         'topic_counts': record.meta.get('topic_counts'),
         'logs': str(run.log_dir),
@@ -553,14 +572,18 @@ def node_kind(name: str) -> str:
     return 'broadcaster' if name == 'leader_broadcaster' else name
 
 
-def cpu_per_step(cpu_s: dict | None, steps: int) -> dict | None:
-    """Per kind of node: the mean CPU per step of its nodes (us), their number, the total
-    (s); None when not measured. A composed run is one kind, ``composed``."""
-    if not cpu_s or any(v is None for v in cpu_s.values()):
+def cpu_per_step(cpu_s: dict | None, cpu_start: dict | None, steps: int) -> dict | None:
+    """Per kind of node: the mean CPU per step of its nodes (us) from the launcher's first
+    sight of the run going (``cpu_start``, at the step it had then) to the last step
+    (``cpu_s``), their number, the total over the steps (s); None when not measured. A
+    composed run is one kind, ``composed``. The CPU is read from /proc at 0.1 s polls:
+    a short run's figure is rough."""
+    if (not cpu_s or not cpu_start or steps <= 0
+            or any(v is None for v in (*cpu_s.values(), *cpu_start.values()))):
         return None
     kinds: dict[str, list[float]] = {}
     for name, sec in cpu_s.items():
-        kinds.setdefault(node_kind(name), []).append(sec)
+        kinds.setdefault(node_kind(name), []).append(sec - cpu_start.get(name, 0.0))
     return {k: {'mean': 1e6 * sum(v) / len(v) / steps, 'nodes': len(v), 'total_s': sum(v)}
             for k, v in kinds.items()}
 
