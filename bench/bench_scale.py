@@ -2,7 +2,7 @@
 composed and the multi-process ROS 2 graph, with memory and bag size.
 
 Usage: ``python bench/bench_scale.py [--n 2 5 10 20 50] [--duration 10] [--skip-graph]
-[--figure docs/scale.png] [--json FILE]``.
+[--multi-max 30] [--figure docs/scale.png] [--json FILE]``.
 
 Every formation is formation_10's (both ETCs on) with ``formation.shape`` a 4 m grid of
 N followers in rows of at most 10. Per N it prints:
@@ -11,9 +11,9 @@ N followers in rows of at most 10. Per N it prints:
 - batch: runs per second of the compiled batched engine (8 runs of the scenario, compile
   excluded) and the peak memory the call adds (tracemalloc of its arrays);
 - composed / multi-process graph (``auv-etc run --json``): real-time factor over the
-  steps, start-up time, the sum of the run's processes' peak resident memory (sampled
-  every 0.2 s from /proc), bag size per simulated second, and the CPU per step of each kind
-  of node as ``auv-etc run`` reports it.
+  steps, start-up time, the peak of the run's processes' summed proportional set size
+  (PSS, sampled every 0.2 s from /proc), bag size per simulated second, and the CPU per
+  step of each kind of node as ``auv-etc run`` reports it.
 
 Figures are of one sitting on this machine (2 cores): compare ratios within a run, not
 against another day's numbers.
@@ -71,9 +71,11 @@ def batch_cost(n: int, duration: float, runs: int = 8) -> tuple[float, float]:
 
 
 def _rss_of_run(run_dir: str) -> int:
-    """Resident memory (bytes) of every process whose command line names ``run_dir``."""
+    """Proportional set size (bytes; /proc/PID/smaps_rollup's Pss: a page shared by n
+    processes counts 1/n in each, so shared libraries and the shared-memory segments are
+    not counted once per process) of every process whose command line names
+    ``run_dir``."""
     total = 0
-    page = os.sysconf('SC_PAGE_SIZE')
     for entry in os.scandir('/proc'):
         if not entry.name.isdigit():
             continue
@@ -81,8 +83,11 @@ def _rss_of_run(run_dir: str) -> int:
             with open(f'/proc/{entry.name}/cmdline', 'rb') as f:
                 if run_dir.encode() not in f.read():
                     continue
-            with open(f'/proc/{entry.name}/statm') as f:
-                total += int(f.read().split()[1]) * page
+            with open(f'/proc/{entry.name}/smaps_rollup') as f:
+                for line in f:
+                    if line.startswith('Pss:'):
+                        total += int(line.split()[1]) * 1024
+                        break
         except OSError:
             continue
     return total
@@ -127,20 +132,26 @@ def main(argv=None) -> int:
     ap.add_argument('--n', type=int, nargs='+', default=[2, 5, 10, 20, 50])
     ap.add_argument('--duration', type=float, default=10.0, help='simulated s per run')
     ap.add_argument('--skip-graph', action='store_true')
+    ap.add_argument('--multi-max', type=int, default=30,
+                    help='largest N run multi-process (default 30: at 50 followers, 104 '
+                         'processes, discovery does not finish on 2 cores; see the README)')
     ap.add_argument('--figure', type=Path)
     ap.add_argument('--json', type=Path)
+    ap.add_argument('--from-json', type=Path, help='print and draw the rows of a --json file')
     args = ap.parse_args(argv)
-    rows = []
-    for n in args.n:
+    rows = json.loads(args.from_json.read_text()) if args.from_json else []
+    for n in [] if args.from_json else args.n:
         r = {'n': n, 'engine_s_per_s': engine_cost(n, args.duration)}
         r['batch_runs_per_s'], r['batch_mib'] = batch_cost(n, args.duration)
         if not args.skip_graph:
             r['composed'] = graph_cost(n, args.duration, True)
-            r['multi'] = graph_cost(n, args.duration, False)
+            if n <= args.multi_max:
+                r['multi'] = graph_cost(n, args.duration, False)
         rows.append(r)
         print(json.dumps(r), file=sys.stderr)
     print('| N | engine [s per sim s] | batch [runs/s] | batch memory [MiB] | composed RTF | '
-          'multi-process RTF | multi start-up [s] | multi memory [MiB] | bag [MiB per sim s] | '
+          'multi-process RTF | multi start-up [s] | multi memory (PSS) [MiB] | '
+          'bag [MiB per sim s] | '
           'nothing lost |')
     print('|---|---|---|---|---|---|---|---|---|---|')
     for r in rows:
@@ -171,12 +182,14 @@ def main(argv=None) -> int:
             if pts:
                 ax[0].loglog(*zip(*pts), '^-', label=label)
         ax[0].axhline(1.0, color='k', lw=0.8, ls=':')
+        ax[0].set_xticks(ns, [str(n) for n in ns])
+        ax[0].minorticks_off()
         ax[0].set_xlabel('followers N')
         ax[0].set_ylabel('wall s per simulated s')
         ax[0].legend(fontsize=8)
         pts = [(r['n'], r['multi']['rss_mib']) for r in rows if r.get('multi', {}).get('rss_mib')]
         if pts:
-            ax[1].plot(*zip(*pts), 'o-', label='multi-process graph, resident MiB')
+            ax[1].plot(*zip(*pts), 'o-', label='multi-process graph, memory MiB (sum of PSS)')
         pts = [(r['n'], 100 * r['multi']['bag_mib_per_s']) for r in rows
                if r.get('multi', {}).get('bag_mib_per_s')]
         if pts:

@@ -80,6 +80,28 @@ def test_graph_equals_engine_in_a_current_with_mismatch_and_noise(tmp_path):
         assert np.abs(odom[:, 1] - ev.state[:, 0]).max() > 0.1     # noise of sigma 0.1 m
 
 
+def assert_same_run(graph, engine) -> None:
+    """The graph's record (from its bag) is the engine's bit for bit: true states (x, y,
+    u, v, r; psi through the quaternion), references, held and continuous commands,
+    events, broadcasts, the leader velocity each follower used."""
+    assert graph.steps == engine.steps
+    for name, ev in engine.vehicles.items():
+        gv = graph.vehicles[name]
+        np.testing.assert_array_equal(gv.state[:, [0, 1, 3, 4, 5]], ev.state[:, [0, 1, 3, 4, 5]],
+                                      err_msg=f'{name} true state')
+        np.testing.assert_allclose(gv.state[:, 2], ev.state[:, 2], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(gv.reference, ev.reference, err_msg=name)
+        np.testing.assert_array_equal(gv.tau_held, ev.tau_held, err_msg=name)
+        np.testing.assert_array_equal(gv.tau_continuous, ev.tau_continuous, err_msg=name)
+        for ch in ev.events:
+            np.testing.assert_array_equal(gv.events[ch], ev.events[ch], err_msg=f'{name} {ch}')
+    np.testing.assert_array_equal(graph.formation.broadcast_steps,
+                                  engine.formation.broadcast_steps)
+    for f, link in engine.formation.followers.items():
+        np.testing.assert_array_equal(graph.formation.followers[f].leader_velocity_used,
+                                      link.leader_velocity_used)
+
+
 COMPENSATED = ('duration=10', 'actuator_trigger.kind=relative',
                'current={kind: constant, speed: 0.2, direction: 1.5707963267948966}',
                'sensor_noise={odometry: {u: 0.02, v: 0.02}, seed: 4}',
@@ -94,16 +116,7 @@ def test_graph_equals_engine_with_current_compensation(tmp_path):
     engine = run_scenario(load_scenario('formation_etc', list(COMPENSATED)))
     graph = record_from_bag(out / 'bag')
     assert graph.steps == engine.steps == 1000
-    for name, ev in engine.vehicles.items():
-        gv = graph.vehicles[name]
-        np.testing.assert_array_equal(gv.state[:, [0, 1, 3, 4, 5]], ev.state[:, [0, 1, 3, 4, 5]],
-                                      err_msg=f'{name} true state')
-        np.testing.assert_array_equal(gv.tau_held, ev.tau_held, err_msg=name)
-        np.testing.assert_array_equal(gv.tau_continuous, ev.tau_continuous, err_msg=name)
-        for ch in ev.events:
-            np.testing.assert_array_equal(gv.events[ch], ev.events[ch], err_msg=f'{name} {ch}')
-    np.testing.assert_array_equal(graph.formation.broadcast_steps,
-                                  engine.formation.broadcast_steps)
+    assert_same_run(graph, engine)
 
 
 #: Integral LOS in a cross current with noisy sensors (the sonar's dropouts hold a pose the
@@ -125,20 +138,7 @@ def test_graph_equals_engine_with_integral_los(tmp_path):
     engine = run_scenario(scenario)
     graph = record_from_bag(out / 'bag')
     assert graph.steps == engine.steps == 1000
-    for name, ev in engine.vehicles.items():
-        gv = graph.vehicles[name]
-        np.testing.assert_array_equal(gv.state[:, [0, 1, 3, 4, 5]], ev.state[:, [0, 1, 3, 4, 5]],
-                                      err_msg=f'{name} true state')
-        np.testing.assert_allclose(gv.state[:, 2], ev.state[:, 2], rtol=0, atol=1e-12)
-        np.testing.assert_array_equal(gv.reference, ev.reference, err_msg=name)
-        np.testing.assert_array_equal(gv.tau_held, ev.tau_held, err_msg=name)
-        for ch in ev.events:
-            np.testing.assert_array_equal(gv.events[ch], ev.events[ch], err_msg=f'{name} {ch}')
-    ef, gf = engine.formation, graph.formation
-    np.testing.assert_array_equal(gf.broadcast_steps, ef.broadcast_steps)
-    for f, link in ef.followers.items():
-        np.testing.assert_array_equal(gf.followers[f].leader_velocity_used,
-                                      link.leader_velocity_used)
+    assert_same_run(graph, engine)
     # and the heading is not LOS's: the integral moved it
     los = run_scenario(load_scenario('formation_etc', list(ILOS) + ['formation.ilos.sigma=0']))
     assert not np.array_equal(los.vehicles['follower_1'].reference[:, 2],
@@ -161,17 +161,7 @@ def test_graph_equals_engine_with_the_navigation_filter(tmp_path):
     engine = run_scenario(scenario)
     graph = record_from_bag(out / 'bag')
     assert graph.steps == engine.steps == 1000
-    for name, ev in engine.vehicles.items():
-        gv = graph.vehicles[name]
-        np.testing.assert_array_equal(gv.state[:, [0, 1, 3, 4, 5]], ev.state[:, [0, 1, 3, 4, 5]],
-                                      err_msg=f'{name} true state')
-        np.testing.assert_array_equal(gv.reference, ev.reference, err_msg=name)
-        np.testing.assert_array_equal(gv.tau_held, ev.tau_held, err_msg=name)
-        np.testing.assert_array_equal(gv.tau_continuous, ev.tau_continuous, err_msg=name)
-        for ch in ev.events:
-            np.testing.assert_array_equal(gv.events[ch], ev.events[ch], err_msg=f'{name} {ch}')
-    np.testing.assert_array_equal(graph.formation.broadcast_steps,
-                                  engine.formation.broadcast_steps)
+    assert_same_run(graph, engine)
     # /<v>/navigation carries the filter's estimates: replay the filters on the bag's
     # odometry and compare (x, y, u, v, r) bit for bit
     from auv_control.controller import VehicleController
