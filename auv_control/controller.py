@@ -123,6 +123,8 @@ class VehicleController:
                                              scenario.limits.yaw_moment_limit), self.dt)
                            if scenario.navigation_filter.kind != 'none' else None)
         self._navigated = -1
+        if self.navigation is not None or self.observer is not None:
+            self.step_raw = self._step_estimating
         self.aux = AuxState()
         self._init_discretization()
         self._k_next = 0
@@ -165,18 +167,11 @@ class VehicleController:
 
     def step_raw(self, k: int, state, ref) -> tuple:
         """:meth:`step` returning a flat tuple ``(tau1, tau2, tau1_hat, tau2_hat, event_u,
-        event_r, x_e, y_e, psi_e)`` (the engine's fast path)."""
+        event_r, x_e, y_e, psi_e)`` (the engine's fast path). With the current observer or
+        the navigation filter the instance's ``step_raw`` is :meth:`_step_estimating`,
+        which wraps this one."""
         if k != self._k_next:
             raise ControllerError(f'{self.name}: expected step {self._k_next}, got {k}')
-        nav = self.navigation
-        if nav is not None and self._navigated != k:
-            raise ControllerError(f'{self.name}: step {k} needs navigate({k}) first '
-                                  f'(navigation filter on)')
-        observer = self.observer
-        if observer is not None:
-            measured = state
-            state, ref = observer.compensate(state, ref,
-                                             None if nav is None else nav.current)
         r_d = ref[5]
         if r_d != self._h_rd:
             self._h_rd = r_d
@@ -191,12 +186,28 @@ class VehicleController:
                                     self._h_factor, self._g_phi, self._consts)
         # actuator trigger (97)
         h1, h2, f1, f2 = self.trigger.update2(k, tau1, tau2)
-        if nav is not None:
-            nav.predict(h1, h2)
-        elif observer is not None:
-            observer.predict(measured, h1)
         self._k_next = k + 1
         return tau1, tau2, h1, h2, f1, f2, x_e, y_e, psi_e
+
+    def _step_estimating(self, k: int, state, ref) -> tuple:
+        """:meth:`step_raw` with the estimators: the law gets the water frame's state and
+        reference (current compensation: the observer updated with step k's (u, v), or
+        the navigation filter's current), then the estimator predicts to k + 1 with the
+        held commands."""
+        nav, observer = self.navigation, self.observer
+        if nav is not None and self._navigated != k:
+            raise ControllerError(f'{self.name}: step {k} needs navigate({k}) first '
+                                  f'(navigation filter on)')
+        measured = state
+        if observer is not None:
+            state, ref = observer.compensate(state, ref,
+                                             None if nav is None else nav.current)
+        out = VehicleController.step_raw(self, k, state, ref)
+        if nav is not None:
+            nav.predict(out[2], out[3])
+        else:
+            observer.predict(measured, out[2])
+        return out
 
     def navigate(self, k: int, measured_state) -> tuple:
         """Step k's state as this vehicle knows it: with the navigation filter on, its

@@ -171,6 +171,8 @@ class FollowerGuidance:
         self.tracker = tracker_prior() if nf.kind != 'none' else None
         self._tracker_R = (nf.sonar[0] ** 2, nf.sonar[1] ** 2, nf.sonar[2] ** 2)
         self._tracker_q = (nf.leader_process[0] ** 2, nf.leader_process[1] ** 2)
+        if self.tracker is None:
+            self.step_raw = self._guide
         self.y_int = 0.0
         self._k_next = 0
 
@@ -197,16 +199,12 @@ class FollowerGuidance:
                  leader_velocity_hat=(0.0, 0.0, 0.0)) -> tuple:
         """:meth:`step` returning one flat tuple (the engine's fast path):
         ``(x_fd, y_fd, psi_fd, u_fd, v_fd, r_fd, udot_fd, vdot_fd, rdot_fd, e_x, e_y, u_l,
-        v_l, r_l)``; the first nine are the :class:`Reference`, (x_fd, y_fd) the slot."""
-        if k != self._k_next:
-            raise GuidanceError(f'{self.name}: expected step {self._k_next}, got {k}')
-        trk = self.tracker
-        if trk is None:
-            return self._guide(k, own_measured_state, leader_measured_pose,
-                               leader_velocity_hat)
-        # navigation filter on: update with step k's sonar, guide from the estimate,
-        # predict to k + 1 with the leader velocity held over the step
-        trk = tracker_update(trk, leader_measured_pose[0], leader_measured_pose[1],
+        v_l, r_l)``; the first nine are the :class:`Reference`, (x_fd, y_fd) the slot.
+        With the navigation filter on, the leader's pose is the tracker's: updated with
+        step k's sonar, then predicted to k + 1 with the leader velocity held over the
+        step (the instance's ``step_raw`` is :meth:`_guide` itself without it, one call
+        less a step)."""
+        trk = tracker_update(self.tracker, leader_measured_pose[0], leader_measured_pose[1],
                              leader_measured_pose[2], *self._tracker_R)
         out = self._guide(k, own_measured_state, (trk[0], trk[1], trk[2]),
                           leader_velocity_hat)
@@ -215,8 +213,10 @@ class FollowerGuidance:
         return out
 
     def _guide(self, k: int, own_measured_state, leader_measured_pose,
-               leader_velocity_hat) -> tuple:
+               leader_velocity_hat=(0.0, 0.0, 0.0)) -> tuple:
         """The guidance of step k from the leader pose given."""
+        if k != self._k_next:
+            raise GuidanceError(f'{self.name}: expected step {self._k_next}, got {k}')
         xl, yl, pl = leader_measured_pose
         Lx, Ly = self.offset
         if self.kind == 'slot':

@@ -71,6 +71,7 @@ def run_steps(stages: Stages, recorder: Recorder,
     """
     N = stages.N
     measure, navigate = stages.measure, stages.navigate
+    navigating = stages.navigating
     broadcast, guide = stages.broadcast, stages.guide
     control, integrate, row = stages.control, stages.integrate, recorder.row
     k = k0 = 0
@@ -79,7 +80,8 @@ def run_steps(stages: Stages, recorder: Recorder,
         try:
             for j, k in enumerate(range(k0, k1)):
                 x, measured, sonar = measure(k)                        # 1.
-                measured = navigate(k, measured)                       # 1b.
+                if navigating:
+                    measured = navigate(k, measured)                   # 1b.
                 visible = broadcast(k, x, measured[0])                 # 2.
                 refs = guide(k, measured, sonar, visible)              # 3.
                 outs = control(k, measured, refs)                      # 4.

@@ -96,8 +96,10 @@ class Stages:
         self._limits = (p.tau1_max, p.tau2_max)
         self.controllers = [VehicleController(scenario, n) for n in self.names]
         self._control_steps = [c.step_raw for c in self.controllers]
-        self._navigate = ([c.navigate for c in self.controllers]
-                          if scenario.navigation_filter.kind != 'none' else None)
+        #: Whether the vehicles filter their odometry (stage 1b, :meth:`navigate`).
+        self.navigating = scenario.navigation_filter.kind != 'none'
+        self._navigate = ([c.navigate for c in self.controllers] if self.navigating
+                          else None)
         self._leader_reference = self.controllers[0].reference.at_raw
         formation = scenario.is_formation
         self.broadcaster = LeaderBroadcaster(scenario) if formation else None
