@@ -573,11 +573,9 @@ def node_kind(name: str) -> str:
 
 
 def cpu_per_step(cpu_s: dict | None, cpu_start: dict | None, steps: int) -> dict | None:
-    """Per kind of node: the mean CPU per step of its nodes (us) from the launcher's first
-    sight of the run going (``cpu_start``, at the step it had then) to the last step
-    (``cpu_s``), their number, the total over the steps (s); None when not measured. A
-    composed run is one kind, ``composed``. The CPU is read from /proc at 0.1 s polls:
-    a short run's figure is rough."""
+    """Per kind of node: mean CPU per step of its nodes (us) from the launcher's first sight
+    of the run going (``cpu_start``) to the last step (``cpu_s``), their number, the total
+    (s); None when not measured (a composed run: one kind). Read at 0.1 s polls."""
     if (not cpu_s or not cpu_start or steps <= 0
             or any(v is None for v in (*cpu_s.values(), *cpu_start.values()))):
         return None
