@@ -1,7 +1,8 @@
 """The viewers' markers (``/sim/markers``) and the Foxglove layout in docs/ (issue 19.5).
 
 One 10 s formation_etc_acoustic graph run with markers (the default, every 0.5 s) and one
-without (``markers_period=0``): the markers are in the bag at the planned steps, each
+without (``markers_period=0``), and a full-length single-vehicle run (the recorder's
+progress must not stall on them): the markers are in the bag at the planned steps, each
 vehicle's arrow at its true pose and each slot at the true slot; every topic the layout
 names is in the bag; and the two runs' records are the same bit for bit (the markers
 move nothing else).
@@ -55,8 +56,12 @@ def test_markers_at_their_steps_with_the_true_poses(runs):
     record = record_from_bag(runs[0] / 'bag')
     with open_bag(runs[0] / 'bag') as bag:
         decode = bag.decoder(graph_plan.MARKERS_TOPIC)
-        msgs = [decode(d) for _, _, d in bag.messages(graph_plan.MARKERS_TOPIC)]
+        raw = list(bag.messages(graph_plan.MARKERS_TOPIC))
+        msgs = [decode(d) for _, _, d in raw]
     assert len(msgs) == sc.steps // every + 1                   # steps 0, 50, ..., 1000
+    # logged at their step, as every message of the bag (the array has no header: its
+    # first marker's stamp)
+    assert [t for _, t, _ in raw] == [j * every * graph_plan.dt_ns(sc) for j in range(len(raw))]
     names = [v.name for v in sc.vehicles]
     for j, msg in enumerate(msgs):
         k = j * every
@@ -111,3 +116,13 @@ def test_a_bad_markers_period_exits_2_naming_the_key():
                         'markers_period=-1'], capture_output=True, text=True,
                        env=graphrun.env(), cwd=str(graphrun.REPO))
     assert p.returncode == 2 and 'markers_period' in p.stderr, p.stderr
+
+
+def test_a_run_of_one_vehicle_with_markers_goes_to_its_end(tmp_path):
+    # the recorder reports its progress by the stamps of the topics of every step; the
+    # markers' (an array: no header of its own) once read their sequence length as a
+    # stamp and stalled a one-vehicle run at step 700 (recorder "at step 200")
+    summary = graphrun.run('stabilize', tmp_path / 'run', 'duration=30')
+    assert summary['graph']['real_time_factor'] > 0
+    with open_bag(tmp_path / 'run' / 'bag') as bag:
+        assert bag.counts()[graph_plan.MARKERS_TOPIC] == 3000 // 50 + 1

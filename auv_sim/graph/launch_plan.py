@@ -107,7 +107,9 @@ def graph_parameters(scenario, *, bag_dir: Path, progress_file: Path | None = No
             f'{topic} {status} {index}' for topic, (status, index) in counters.items()]
     if multi:
         extra['recorder'].update(
-            progress_topics=[t for t in plan if t.startswith('/sim/')], scheduling='idle')
+            # the topics of every step (the markers come every markers_period only)
+            progress_topics=[t for t in plan if t.startswith('/sim/')
+                             and t != graph_plan.MARKERS_TOPIC], scheduling='idle')
     return extra
 
 

@@ -120,6 +120,9 @@ from auv_sim.graph.ros_env import SCHEDULING_POLICIES, set_process_scheduling
 STATUS_TOPIC = '/sim/recorder/status'
 _STAMP = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
+#: Where the stamp is (bytes into the CDR, after the 4-byte encapsulation) when not at 4:
+#: an array of stamped messages, at its first element's header.
+_STAMP_OFFSET = {'visualization_msgs/msg/MarkerArray': 8}
 
 
 def _import_type(msgtype: str):
@@ -293,18 +296,22 @@ class Recorder(Node):
         return progress_callback
 
     def _stamped_callback(self, topic: str):
-        """Write each message at its header stamp (= its publication step); returns it."""
+        """Write each message at its header stamp (= its publication step); returns it.
+        A message with no header of its own (visualization_msgs/MarkerArray) is written at
+        its first element's (the plant stamps every marker of a step alike): its header
+        follows the sequence's 4-byte length."""
         write = self.bag.write
         little = _STAMP.unpack_from
         big = _STAMP_BE.unpack_from
         cids = self._cids
         node = self
+        at = _STAMP_OFFSET.get(self.types[topic], 4)
 
         def callback(data: bytes) -> int:
             cid = cids.get(topic)
             if cid is None:
                 cid = node._add_channel(topic)
-            sec, nsec = (little if data[1] & 1 else big)(data, 4)
+            sec, nsec = (little if data[1] & 1 else big)(data, at)
             stamp = sec * 1_000_000_000 + nsec
             write(cid, stamp, data)
             return stamp
