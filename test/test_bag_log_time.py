@@ -107,7 +107,12 @@ def test_each_delivery_is_logged_at_its_arrival_step_computed_by_hand(run):
     for topic, items in msgs.items():
         if topic.endswith('/acoustic/leader_velocity'):
             continue
-        stamps = [cdr.stamp_ns(data) for _, data in items]
+        if topic == graph_plan.MARKERS_TOPIC:
+            # an array with no header: its first marker's stamp, after the 4-byte length
+            stamps = [int.from_bytes(data[8:12], 'little', signed=True) * 10**9
+                      + int.from_bytes(data[12:16], 'little') for _, data in items]
+        else:
+            stamps = [cdr.stamp_ns(data) for _, data in items]
         assert [log for log, _ in items] == stamps, topic
     with open_bag(out / 'bag') as bag:
         name, key = LOG_TIME_METADATA

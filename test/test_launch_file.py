@@ -401,8 +401,9 @@ def test_the_launch_ends_when_the_plant_exits_and_the_bag_is_complete(monkeypatc
     with open_bag(run / 'bag') as bag:
         assert bag.complete
         counts = bag.counts()
-    per_step = [t for t in counts if t.endswith('/odom') or (t.startswith('/sim/')
-                                                              and t != '/sim/recorder/status')]
+    # every step's topics (the markers come every markers_period)
+    per_step = [t for t in counts if t.endswith('/odom') or (
+        t.startswith('/sim/') and t not in ('/sim/recorder/status', '/sim/markers'))]
     assert per_step and all(counts[t] >= 301 for t in per_step), counts
     # the bag says which run it holds: summarised from the bag alone, no scenario.json
     (run / 'scenario.json').unlink()

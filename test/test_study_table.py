@@ -43,9 +43,10 @@ def test_parts_take_every_rows_keys_and_the_newest_copy_of_a_run_wins(tmp_path):
     assert pd.read_csv(tmp_path / 'table.csv')['m'].tolist() == [1.0, 7.0, 2.5]
 
 
-# runs of 20 s: the sweep lasts several seconds after its third part (with 5 s runs a fast
-# machine finished and compacted all 98 between two polls of the Ctrl-C test)
-DURATION = 'duration=20'
+# runs of 60 s: the sweep lasts several seconds after its third part (with 5 s runs a fast
+# machine finished and compacted all 98 between two polls of the Ctrl-C test; with 20 s
+# runs the CI machine once finished all 98 in 3.6 s, before the Ctrl-C)
+DURATION = 'duration=60'
 SWEEP = ['sweep', 'formation_etc', '--set', DURATION,
          '--grid', 'communication_trigger.A.0=0.005,0.01,0.02',
          '--random', 'vehicles.follower_1.initial_state.0=5:15', '--samples', '16',
