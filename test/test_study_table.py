@@ -1,5 +1,6 @@
 """auv_sim.study.table: parts written as batches finish, compaction, resume after Ctrl-C."""
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pyarrow.parquet as pq
+import pytest
 
 from auv_sim.study.spec import study_from_args
 from auv_sim.study.sweep import prepare, run_study
@@ -43,10 +45,9 @@ def test_parts_take_every_rows_keys_and_the_newest_copy_of_a_run_wins(tmp_path):
     assert pd.read_csv(tmp_path / 'table.csv')['m'].tolist() == [1.0, 7.0, 2.5]
 
 
-# runs of 60 s: the sweep lasts several seconds after its third part (with 5 s runs a fast
-# machine finished and compacted all 98 between two polls of the Ctrl-C test; with 20 s
-# runs the CI machine once finished all 98 in 3.6 s, before the Ctrl-C)
-DURATION = 'duration=60'
+# runs of 20 s: the sweep lasts several seconds after its third part (with 5 s runs a fast
+# machine finished and compacted all 98 between two polls of the Ctrl-C test)
+DURATION = 'duration=20'
 SWEEP = ['sweep', 'formation_etc', '--set', DURATION,
          '--grid', 'communication_trigger.A.0=0.005,0.01,0.02',
          '--random', 'vehicles.follower_1.initial_state.0=5:15', '--samples', '16',
@@ -59,11 +60,22 @@ def test_ctrl_c_keeps_every_finished_batch_and_the_same_command_resumes(tmp_path
     # Ctrl-C in a terminal: the kernel's tty driver sends SIGINT to every process of the
     # foreground process group, the sweep and its workers alike; killpg on a new session
     # does the same.
-    proc = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True,
-                            stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(StudyTable(out).part_paths()) < 3:
-        time.sleep(0.01)
+    # the Ctrl-C must land while the sweep runs: a sweep that finished before the poll saw
+    # its third part (the CI machine, inside the full suite, once did all 98 runs in
+    # 3.6 s unseen) is started again from nothing, up to three times
+    for attempt in range(3):
+        shutil.rmtree(out, ignore_errors=True)
+        proc = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True,
+                                stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60
+        while (time.monotonic() < deadline and proc.poll() is None
+               and len(StudyTable(out).part_paths()) < 3):
+            time.sleep(0.01)
+        if proc.poll() is None:
+            break
+        proc.communicate(timeout=60)
+    else:
+        pytest.fail('the sweep finished before the Ctrl-C three times')
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
