@@ -54,6 +54,10 @@ SWEEP = ['sweep', 'formation_etc', '--set', DURATION,
          '--seed', '4', '--baseline', 'periodic', '--engine', 'scalar', '--batch-size', '4']
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_keeps_every_finished_batch_and_the_same_command_resumes(tmp_path):
     out = tmp_path / 'study'
     cmd = [str(EXE), *SWEEP, '--out', str(out), '--workers', '2', '--quiet']
@@ -65,8 +69,12 @@ def test_ctrl_c_keeps_every_finished_batch_and_the_same_command_resumes(tmp_path
     # 3.6 s unseen) is started again from nothing, up to three times
     for attempt in range(3):
         shutil.rmtree(out, ignore_errors=True)
+        # SIGINT at its default in the child, as in a terminal: a test before this one
+        # may leave it ignored in pytest's process, and an ignored SIGINT is inherited
+        # (Python then installs no KeyboardInterrupt handler: the Ctrl-C did nothing)
         proc = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True,
-                                stderr=subprocess.PIPE, text=True)
+                                stderr=subprocess.PIPE, text=True,
+                                preexec_fn=_default_sigint)
         deadline = time.monotonic() + 60
         while (time.monotonic() < deadline and proc.poll() is None
                and len(StudyTable(out).part_paths()) < 3):
