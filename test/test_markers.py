@@ -1,4 +1,4 @@
-"""The viewers' markers (``/sim/markers``) and the Foxglove layout in docs/ (issue 19.5).
+"""The viewers' markers (``/sim/markers``) and the Foxglove layout in doc/figures/ (issue 19.5).
 
 One 10 s formation_etc_acoustic graph run with markers (the default, every 0.5 s) and one
 without (``markers_period=0``), and a full-length single-vehicle run (the recorder's
@@ -27,7 +27,7 @@ from auv_sim.bags.bag import open_bag  # noqa: E402
 from auv_sim.bags.bag_record import record_from_bag  # noqa: E402
 from auv_sim.scenario import load_scenario  # noqa: E402
 
-LAYOUT = Path(__file__).resolve().parents[1] / 'docs' / 'foxglove_layout.json'
+LAYOUT = Path(__file__).resolve().parents[1] / 'doc' / 'figures' / 'foxglove_layout.json'
 RUN = ('duration=10',)
 
 
