@@ -1,4 +1,4 @@
-"""Current compensation: a current observer and tracking in the water frame (issue 18).
+"""Current compensation: a current observer and tracking in the water frame.
 
 The thesis's laws know no current: in a 0.2 m/s cross current formation_etc's leader ends
 9.8 m from its reference (README "At sea"), because on the circle h of (58) has decayed and

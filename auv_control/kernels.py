@@ -88,7 +88,7 @@ _G_EIGEN_FORM = 0.5
 def g_transition(k_g: float, omega_g: float, u_d: float, dt: float) -> tuple:
     """Exact step of (59), g'' = -k_g u_d^2 g' - omega_g^2 g, with u_d held over the step.
 
-    The thesis's (59) has omega_g = 1 rad/s (``gains.omega_g``, issue 17: a slower
+    The thesis's (59) has omega_g = 1 rad/s (``gains.omega_g``; a slower
     excitation is the smooth-stabilization option). (59) is linear with u_d held:
     x = (g, g') obeys x' = A x, A = [[0, 1], [-w2, -lam]], w2 = omega_g^2,
     lam = k_g u_d^2, so x_{k+1} = e^{A dt} x_k exactly, for every lam: unconditionally

@@ -1,4 +1,4 @@
-"""Navigation filter: an extended Kalman filter per vehicle before its triggers (issue 18).
+"""Navigation filter: an extended Kalman filter per vehicle before its triggers.
 
 With noisy odometry the thesis's triggers measure the noise: formation_etc_sea's
 communication trigger offers 37,535 broadcasts in 40,001 steps, and with the actuator

@@ -4,7 +4,7 @@ At step k the broadcaster sees the leader's measured (u, v, r) (odometry twist);
 trigger fires (k = 0 always does) it returns the sampled tuple, which is what goes on
 ``/formation/leader_velocity``. The followers see it from step k + 1 on (design.md).
 
-``communication_trigger.signal: reference`` (issue 17) samples the velocity of the
+``communication_trigger.signal: reference`` samples the velocity of the
 leader's reference (48) instead, (u_d, v_d, r_d) of step k: what the leader means to do,
 not what its controller is doing about its errors. The followers measure the leader's pose
 by sonar anyway; from the link they need the formation's motion, and a reference is piecewise

@@ -21,7 +21,7 @@ numerical differentiation): ``rdot_fd = 0`` (r_l held), ``vdot_fd`` from (122), 
 ``udot_fd = d/dt sqrt(S - v_fd^2) = -v_fd vdot_fd / u_fd`` with S held (0 when u_fd = 0).
 The jumps of u_fd at broadcast instants are not differentiated.
 
-``formation.guidance: slot`` (issue 17) replaces the LOS heading and the virtual
+``formation.guidance: slot`` replaces the LOS heading and the virtual
 structure by the slot as a full reference (:func:`auv_formation.kernels.slot_reference`):
 a virtual AUV at the slot, heading along the slot's course less its drift angle, with the
 speeds of (122) for the rigid slot's exact speed and r_fd = r_l, so that a formation whose

@@ -46,7 +46,7 @@ engine), formation_etc_sea (acoustic link, current, mismatch, noisy sensors) abo
 (36x): the noise makes the triggers fire at almost every step, and every vehicle-step draws
 its sensors' normals.
 
-The sea (issue 10): ``plant_model``, ``current:`` (the plant steps with
+The sea: ``plant_model``, ``current:`` (the plant steps with
 :func:`auv_sim.model.rk4_plant_step_with_current`; a gauss_markov current's (V_c, beta_c)
 from :func:`~auv_sim.sea.current.gauss_markov_update` and the draws of :class:`OceanCurrent`'s
 own generator) and ``sensor_noise:`` (every vehicle's odometry and every follower's sonar

@@ -8,7 +8,7 @@ points (thresholds C, D, A, B and the followers' initial positions vary), as
 ``auv-etc sweep`` makes them. Printed: runs/s of each engine on one core and in W
 processes, their ratio, the JIT compile time (cold, into an empty cache, and loading the
 cache), and the largest |state difference| between the two engines on the runs both made.
-Goal (issue 11): >= 50 runs/s on this 2-core machine. Then the same for formation_etc_sea
+Target: >= 50 runs/s on this 2-core machine. Then the same for formation_etc_sea
 (acoustic link at 80 bps with 10 % loss, current, 5 % model mismatch, noisy odometry and
 sonar; channel and noise seeds vary per run), in one process. Takes about two minutes.
 """

@@ -1,7 +1,7 @@
 """Time the in-process engine on every preset: wall seconds and real-time factor.
 
 Usage: ``python bench/bench_engine.py [PRESET ...] [--repeat N]`` (best of N, default 3).
-Goal (issue 2): formation_etc (3 vehicles, 400 s, dt 0.01) at >= 500x real time.
+Target: formation_etc (3 vehicles, 400 s, dt 0.01) at >= 500x real time.
 """
 from __future__ import annotations
 

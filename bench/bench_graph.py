@@ -2,7 +2,7 @@
 recording on): multi-process (default), composed (one process), and the in-process engine.
 
 Usage: ``python bench/bench_graph.py [--set duration=100] [--skip-composed]``.
-Goal (issue 3): multi-process >= 10x real time (400 s in <= 40 s), bag <= 30 MB.
+Target: multi-process >= 10x real time (400 s in <= 40 s), bag <= 30 MB.
 The real-time factor counts step 0 .. N (the plant's own timing); startup (process start,
 discovery, matching) and shutdown (flush, bag close) are reported apart. For each graph run
 it also prints where the time goes: the CPU time per step of every process of the run,

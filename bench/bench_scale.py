@@ -1,4 +1,4 @@
-"""Cost against the number of followers N (issue 19): the engine, the batched engine, the
+"""Cost against the number of followers N: the engine, the batched engine, the
 composed and the multi-process ROS 2 graph, with memory and bag size.
 
 Usage: ``python bench/bench_scale.py [--n 2 5 10 20 50] [--duration 10] [--skip-graph]

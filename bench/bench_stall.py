@@ -13,7 +13,7 @@ in it, and the summary from the bag equals the engine's (``auv_sim.engine.run_sc
 ``--busy N`` runs N busy-loop processes meanwhile (the machine's other load).
 ``--fastdds-warnings`` has every node log Fast DDS's warnings (its log verbosity set to
 Warning through a ``sitecustomize`` on PYTHONPATH); a failed run then prints the
-shared-memory transport's lines. Goal (issue 15): 20 of 20 for the recorder, 5 of 5 for
+shared-memory transport's lines. Target: 20 of 20 for the recorder, 5 of 5 for
 every other kind, with and without ``--busy 2``. Prints figures; asserts nothing.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Beyond the thesis: its laws against this project's options, task by task (issue 17).
+"""Beyond the thesis: its laws against this project's options, task by task.
 
 Usage: ``python bench/beyond_thesis.py [--write-readme] [--figure PNG]``.
 
@@ -16,8 +16,8 @@ markers of README.md, ``--figure`` draws the stopping formation (thesis guidance
 Columns: broadcasts on the leader-velocity link; actuator updates of every vehicle (tau_u +
 tau_r, k = 0 included) in all and after 200 s; the error (a single AUV: final position
 and heading error to its goal or reference; a formation: each follower's distance to its
-slot (112), final and mean after 150 s); chattering after 200 s, the window of the issue's
-goal (sign changes a minute of tau1 / tau2 and total variation of tau_hat1 / tau_hat2, the
+slot (112), final and mean after 150 s); chattering after 200 s, once a stabilization has settled
+(sign changes a minute of tau1 / tau2 and total variation of tau_hat1 / tau_hat2, the
 summary's definitions (README, "Command line"), worst vehicle).
 """
 from __future__ import annotations
@@ -35,7 +35,7 @@ from readme_block import write_block  # bench/, beside this script
 SMOOTH = ['gains.omega_g=0.5', 'gains.C_delta=1.5', 'gains.k_delta=2.5']
 SLOT_REF = ['formation.guidance=slot', 'communication_trigger.signal=reference']
 STOP = ['reference={kind: goal, goal: [30, 20, 0.5], segments: null}']
-CHATTER_FROM = 200.0        # s: the issue's window for the smooth stabilization's goal
+CHATTER_FROM = 200.0        # s: a stabilization has settled by then (its excitation goes on)
 
 #: (task, setting, preset, overrides); the first of a task is the thesis's law.
 CASES = [

@@ -13,8 +13,8 @@ Exit 0 when all are equal, 1 otherwise (the differing arrays are listed).
 field REV_A has must still be byte-identical in REV_B (its JSON, with B's extra keys taken
 out, equal to A's byte for byte), and the extra keys are listed.
 
-This is how a refactoring of the equations (issue 11: one copy in auv_control.kernels and
-auv_formation.kernels) is shown not to change a single output.
+This is how a refactoring of the equations (such as keeping one copy of them, in
+auv_control.kernels and auv_formation.kernels) is shown not to change a single output.
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SNAPSHOT = r'''
 import json, sys, numpy as np
 from auv_sim.engine import run_scenario
-try:                        # the layout of issue 16 on, and before it
+try:                        # auv_sim laid out by concern, and older revisions
     from auv_sim.results.summary import summarize
 except ImportError:
     from auv_sim.summary import summarize

@@ -1,6 +1,6 @@
 """Print the table of formation_etc at sea (Markdown): the thesis's ideal link against
 acoustic modems, packet loss, a current, trigger settings fitted to the modem, and the
-remedies of issue 18 (current compensation, integral LOS, the navigation filter).
+remedies (current compensation, integral LOS, the navigation filter).
 
 Usage: ``python bench/sea_table.py [--workers N] [--write-readme]``.
 Every number is computed here by the in-process engine (full 400 s runs, the graph gives
@@ -49,7 +49,7 @@ CONDITIONS = [
         'communication_trigger.min_interval=3.2']),
     ('80 bps, 10 % loss, min_interval = 3.2 s', 'formation_etc_acoustic', [
         'communication_trigger.min_interval=3.2']),
-    # the remedies (issue 18)
+    # the remedies: current compensation, integral LOS, the navigation filter
     ('ideal link, 0.2 m/s current, leader compensated', 'formation_etc',
      CURRENT + COMPENSATED),
     ('ideal link, 0.2 m/s current, leader compensated, integral LOS', 'formation_etc',

@@ -1,4 +1,4 @@
-"""Issue 18.3: Girard's dynamic triggering against the thesis's static rules.
+"""Girard's dynamic triggering against the thesis's static rules.
 
 Usage: ``python bench/study_dynamic.py [--out DIR] [--write-readme]``.
 

@@ -1,5 +1,5 @@
 scenario: formation_10
-description: Ten followers in a wedge 5 m apart behind the leader, both ETCs on (issue 19)
+description: Ten followers in a wedge 5 m apart behind the leader, both ETCs on
 base: formation_etc.yaml          # the file beside this one: the leader, its path, the joint link trigger
 actuator_trigger:
   kind: relative                  # (97) with the thesis's C, D (thesis.yaml)

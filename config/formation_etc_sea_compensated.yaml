@@ -1,5 +1,5 @@
 scenario: formation_etc_sea_compensated
-description: formation_etc_sea with the remedies of issue 18 - the leader compensates the current (a current observer and tracking in the water frame), the followers steer by integral LOS, every vehicle filters its odometry (an EKF) and each follower tracks the leader's pose before the triggers, and the actuator trigger (97) is on
+description: formation_etc_sea with its remedies - the leader compensates the current (a current observer and tracking in the water frame), the followers steer by integral LOS, every vehicle filters its odometry (an EKF) and each follower tracks the leader's pose before the triggers, and the actuator trigger (97) is on
 base: formation_etc_sea.yaml      # 80 bps modem, 10 % loss, 0.2 m/s current, 5 % mismatch, noise
 actuator_trigger:
   kind: relative                  # (97) with the thesis's C, D

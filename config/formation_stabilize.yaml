@@ -1,5 +1,5 @@
 scenario: formation_stabilize
-description: Formation whose leader stabilizes to a goal, both ETCs on; followers take their slot as a full reference and the link carries the leader's reference velocity (issue 17)
+description: Formation whose leader stabilizes to a goal, both ETCs on; followers take their slot as a full reference and the link carries the leader's reference velocity
 base: formation_etc.yaml          # the file beside this one: vehicles, offsets, the joint trigger
 reference:                        # the leader stops at a goal (point stabilization)
   kind: goal

@@ -17,7 +17,7 @@ Step k = 0..N (N = scenario.steps, t_k = k dt), in this order:
 4. controller of every vehicle (law, actuator trigger, auxiliary states -> k + 1);
 5. plant: one RK4 step per vehicle holding sat(tau_hat_k) over [t_k, t_{k+1}); not at k = N.
 
-The non-ideal sea (issue 10; each off by default, and then the loop is today's, same
+The non-ideal sea (each off by default, and then the step is the one above, the same
 arithmetic in the same order):
 
 - ``current:`` the plant steps with :func:`auv_sim.model.rk4_plant_step_with_current`

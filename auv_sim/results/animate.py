@@ -1,4 +1,4 @@
-"""An animation of a run: the formation as it moves (issue 19), GIF or MP4.
+"""An animation of a run: the formation as it moves, GIF or MP4.
 
 :func:`animate` takes only a :class:`auv_sim.results.record.RunRecord` (of the engine, or
 read from a bag by :func:`auv_sim.bags.bag_record.record_from_bag`) and draws, frame by

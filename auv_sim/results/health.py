@@ -1,6 +1,6 @@
 """Two figures of a run beyond its errors: whether the followers' slots ask for more than
 the vehicles can do (feasibility), and how much the inputs chatter once the run has
-settled (issue 17, points 2 and 5).
+settled.
 
 The equations of a step are :mod:`auv_sim.results.kernels` (shared with the batched
 engine's loop); here they are folded over a record's rows, block by block, and turned into

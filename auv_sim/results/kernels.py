@@ -13,7 +13,7 @@ Both then give the same numbers to the last bit (``test/test_batch.py``): every
 operation here is correctly rounded, and what the callers fold them into (counts,
 maxima, a sum taken in step order) does not depend on how it is grouped.
 
-Feasibility (issue 17, point 2). A follower's slot (112) ``p_l + R(psi_l) L`` moves with
+Feasibility. A follower's slot (112) ``p_l + R(psi_l) L`` moves with
 the leader as a rigid body: its velocity in the leader frame is
 ``v_l + r_l x L = (u_l - r_l L_y, v_l + r_l L_x)`` and it turns with the leader at
 ``r_l``. Under saturated inputs the plant (40) reaches at most the steady surge at the
@@ -21,7 +21,7 @@ force limit (``u_dot = v r / c - a u + tau1`` with v = r = 0: ``u = tau1_max / a
 the steady yaw rate at the moment limit (``r_dot = kappa u v - d r + tau2`` with u v = 0:
 ``r = tau2_max / d``).
 
-Chattering (issue 17, point 5): a sign change of an input between consecutive steps,
+Chattering: a sign change of an input between consecutive steps,
 ``(tau_{k-1} < 0) != (tau_k < 0)`` (0 counts as positive), and its variation
 ``|tau_k - tau_{k-1}|``.
 """

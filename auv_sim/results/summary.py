@@ -1,7 +1,7 @@
 """Summaries of a run: the numbers ``auv-etc sim --json`` prints, and a readable table.
 
 Everything here takes a :class:`auv_sim.results.record.RunRecord` only, so the in-process engine,
-the ROS graph and a replayed bag give the same keys. The JSON layout (issue 2)::
+the ROS graph and a replayed bag give the same keys. The JSON layout::
 
     {"scenario": str, "dt": float, "duration": float, "steps": int,
      "vehicles": {name: {"final_error": [e_x, e_y, e_psi],          # m, m, rad, (49)

@@ -130,7 +130,7 @@ COMPENSATED_VEHICLES = ('leader', 'followers', 'all')
 
 @dataclass(frozen=True)
 class CurrentCompensationConfig:
-    """``current_compensation:`` (issue 18): :mod:`auv_control.current_observer`.
+    """``current_compensation:``, the current observer of :mod:`auv_control.current_observer`.
 
     kind: COMPENSATION_KINDS; vehicles: COMPENSATED_VEHICLES (``leader`` is the single
     AUV outside a formation); velocity_noise: the sigma of the odometry's u and v the
@@ -165,7 +165,7 @@ FILTER_KINDS = ('none', 'ekf')
 
 @dataclass(frozen=True)
 class NavigationFilterConfig:
-    """``navigation_filter:`` (issue 18): :mod:`auv_control.navigation`.
+    """``navigation_filter:``, the extended Kalman filter of :mod:`auv_control.navigation`.
 
     kind: FILTER_KINDS; odometry: the sigmas the filter assumes for the odometry's
     (x m, y m, psi rad, u m/s, v m/s, r rad/s) (a channel left out: the sensor noise's

@@ -1,4 +1,4 @@
-"""Formations by shape: ``formation.shape`` generates the followers (issue 19, point 1).
+"""Formations by shape: ``formation.shape`` generates the followers.
 
 A 50-follower scenario in a few lines::
 

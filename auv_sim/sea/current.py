@@ -1,6 +1,6 @@
 """Ocean current in the plant: configuration, a seeded generator and the model with current.
 
-Scenario section ``current:`` (issue 10, point 2); the engine and the plant node step the
+Scenario section ``current:``; the engine and the plant node step the
 plant with :func:`auv_sim.model.rk4_plant_step_with_current` and one
 :meth:`OceanCurrent.step` per step
 (``auv_sim.engine``'s docstring gives the order). The controller never sees the current;
@@ -27,7 +27,7 @@ A varying current (``gauss_markov``) is held constant over each step [t_k, t_{k+
 from step to step nu_c jumps, nu (the state) does not. Its time constants (minutes) are
 far longer than dt, so the neglected ``d nu_c / dt`` of the current itself is small.
 
-Model mismatch (issue 10, point 3; no module of its own)
+Model mismatch (no module of its own)
 --------------------------------------------------------
 Who reads the coefficients (``scenario.model``, one ``ModelConfig``):
 

@@ -1,6 +1,6 @@
 """Sensor noise: odometry (pose and body velocity) and the followers' sonar of the leader.
 
-Scenario section ``sensor_noise:`` (issue 10, point 4): the engine and the plant node
+Scenario section ``sensor_noise:``: the engine and the plant node
 measure through :meth:`SensorNoise.for_vehicle` (the plant node then also publishes the
 true state on ``/<v>/ground_truth``). Everything here is pure and seeded: every draw comes from a numpy Generator,
 in a fixed, documented order, so that the engine and the graph can draw the same numbers.
