@@ -77,8 +77,16 @@ def key_context(source: str | None = None, *, error: type[ScenarioError] = Scena
     return ctx
 
 
+#: Callables told ``(key, allowed)`` by every :func:`check_mapping` before it checks: how
+#: :mod:`auv_sim.scenario.keys` learns, from the validators themselves, which keys each
+#: section accepts. Empty except while that module records.
+MAPPING_OBSERVERS: list = []
+
+
 def check_mapping(ctx: KeyContext, key: str, value, allowed: tuple[str, ...]) -> dict:
     """``value`` is a mapping (required) whose keys are all among ``allowed``."""
+    for observe in MAPPING_OBSERVERS:
+        observe(key, tuple(allowed))
     if value is MISSING:
         ctx.fail(key, value, 'required (in this file or a base)')
     if not isinstance(value, dict):
