@@ -123,3 +123,18 @@ def test_auv_etc_list_mentions_no_issue():
     assert len(lines) >= 10 and any(line.startswith('formation_50 ') for line in lines)
     bad = [line for line in lines if ISSUE.search(line)]
     assert not bad, bad
+
+
+@pytest.mark.filterwarnings('ignore::DeprecationWarning')  # catkin_pkg's docutils calls
+def test_the_changelog_reads_as_catkin_and_bloom_read_it():
+    """CHANGELOG.rst parses with catkin_pkg (what catkin_prepare_release and bloom use), and
+    its newest version is package.xml's, with a date."""
+    changelog = pytest.importorskip('catkin_pkg.changelog')
+    package = pytest.importorskip('catkin_pkg.package')
+    path = ROOT / 'CHANGELOG.rst'
+    lines = path.read_text(encoding='utf-8').splitlines()
+    assert lines[1] == 'Changelog for package auv_etc' and set(lines[0]) == {'^'}
+    versions = [(v, d) for v, d, _ in
+                changelog.get_changelog_from_path(str(path), 'auv_etc').foreach_version()]
+    version = package.parse_package(str(ROOT / 'package.xml')).version
+    assert versions and versions[0][0] == version and versions[0][1] is not None
