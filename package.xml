@@ -23,7 +23,11 @@
 
   <test_depend>python3-pytest</test_depend>
 
+  <doc_depend>python3-sphinx</doc_depend>
+  <doc_depend>python3-myst-parser</doc_depend>
+
   <export>
     <build_type>ament_python</build_type>
+    <rosdoc2>rosdoc2.yaml</rosdoc2>
   </export>
 </package>

@@ -52,7 +52,11 @@ setup(
         ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=install_requires,
-    extras_require={'test': ['pytest', 'colcon-common-extensions']},
+    extras_require={
+        'test': ['pytest', 'colcon-common-extensions'],
+        # the documentation (make docs): what rosdoc2 builds with
+        'doc': ['sphinx', 'myst-parser', 'sphinx-rtd-theme'],
+    },
     python_requires='>=3.10',
     zip_safe=True,
     maintainer='auv_etc maintainers',
