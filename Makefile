@@ -39,4 +39,7 @@ reproduce: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/bench_engine.py
 
+figures: $(STAMP)
+	$(PY) bench/figures.py
+
 .PHONY: venv run test docs dot bench reproduce figures
