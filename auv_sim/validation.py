@@ -77,9 +77,9 @@ def key_context(source: str | None = None, *, error: type[ScenarioError] = Scena
     return ctx
 
 
-#: Callables told ``(key, allowed)`` by every :func:`check_mapping` before it checks: how
-#: :mod:`auv_sim.scenario.keys` learns, from the validators themselves, which keys each
-#: section accepts. Empty except while that module records.
+#: Callables that every :func:`check_mapping` calls with ``(key, allowed)`` before it
+#: checks, so that :mod:`auv_sim.scenario.keys` learns from the validators themselves which
+#: keys each section accepts. Empty except while that module records.
 MAPPING_OBSERVERS: list = []
 
 

@@ -102,7 +102,7 @@ _MODEL_NOTE = 'the physical form gives all six or none'
 _NAV_NOTE = ('where the filter runs, the sensor noise\'s sigma of that channel (1e-3 where '
              'that is 0)')
 
-#: The table: one line per key a scenario file accepts (:func:`check_table`).
+#: The table, one line per key a scenario file accepts (:func:`check_table`).
 KEYS: tuple[ScenarioKey, ...] = (
     # ------------------------------------------------------------------ top level
     ScenarioKey('scenario', 'str', '', '',
@@ -470,13 +470,13 @@ KEYS: tuple[ScenarioKey, ...] = (
 #: Keys the loader takes from each file before validation (the validators never see them).
 LOADER_KEYS = ('base',)
 
-#: Placeholders of keys whose names a file chooses: the segment after ``vehicles``.
+#: Placeholders of keys whose names a file chooses (the segment after ``vehicles``).
 _PLACEHOLDER = re.compile(r'^vehicles\.[^.]+')
 _NAME = '<name>'
 
-#: Scenarios whose validation reaches every section and sub-section: every preset, and
-#: formation_etc with every optional section switched on (so that what is enumerated does
-#: not hang on what the presets happen to use).
+#: Scenarios whose validation reaches every section and sub-section (with every preset;
+#: formation_etc with every optional section switched on, so that what is enumerated does
+#: not hang on what the presets happen to use), as ``(preset, --set overrides)``.
 REACHING: tuple[tuple[str, tuple[str, ...]], ...] = (
     ('formation_etc', (
         'formation.guidance=ilos',
@@ -588,9 +588,10 @@ def accepted_keys() -> frozenset[str]:
     return _recorded()[0] | frozenset(LOADER_KEYS)
 
 
-def table_drift(table=KEYS, accepted=None) -> tuple[list[str], list[str], list[str]]:
+def table_drift(table=None, accepted=None) -> tuple[list[str], list[str], list[str]]:
     """(missing, stale, duplicated): keys accepted without a line, lines naming a key not
-    accepted, keys with more than one line; each sorted."""
+    accepted, keys with more than one line; each sorted. Defaults as :func:`check_table`'s."""
+    table = KEYS if table is None else table
     accepted = accepted_keys() if accepted is None else frozenset(accepted)
     named = [entry.key for entry in table]
     seen: set[str] = set()
@@ -598,13 +599,13 @@ def table_drift(table=KEYS, accepted=None) -> tuple[list[str], list[str], list[s
     return (sorted(accepted - set(named)), sorted(set(named) - accepted), duplicated)
 
 
-def check_table(table=KEYS, accepted=None) -> None:
+def check_table(table=None, accepted=None) -> None:
     """Every key the validators accept has exactly one line, and every line names a key
     they accept.
 
     Parameters
     ----------
-    table : sequence of ScenarioKey
+    table : sequence of ScenarioKey, optional
         Default :data:`KEYS`.
     accepted : set of str, optional
         Default :func:`accepted_keys`.
@@ -648,7 +649,7 @@ class _Required:
 #: A key a file must give (:func:`defaults`).
 REQUIRED = _Required()
 
-#: The smallest file that loads: what a file must give when it has no base of its own
+#: The smallest file that loads, what a file must give when it has no base of its own
 #: (its keys are tested one by one: each is required, or its default is taken without it).
 MINIMAL = {
     'dt': 0.01,
