@@ -1,6 +1,6 @@
 """Chapter-4 controller (57)-(62), (72) with its actuator trigger (97).
 
-Per control step k (design.md step 4), for one vehicle:
+Per control step k (doc/explanation/design.md, step 4), for one vehicle:
 
 1. errors (49) in the body frame, psi_e wrapped to (-pi, pi] (NOTES item 7); velocity
    errors (51); z1 = x_e + rho u_e, z2 = y_e + (rho/c) v_e (53), rho = c/b;

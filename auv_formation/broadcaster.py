@@ -2,7 +2,7 @@
 
 At step k the broadcaster sees the leader's measured (u, v, r) (odometry twist); when its
 trigger fires (k = 0 always does) it returns the sampled tuple, which is what goes on
-``/formation/leader_velocity``. The followers see it from step k + 1 on (design.md).
+``/formation/leader_velocity``. The followers see it from step k + 1 on (doc/explanation/design.md).
 
 ``communication_trigger.signal: reference`` samples the velocity of the
 leader's reference (48) instead, (u_d, v_d, r_d) of step k: what the leader means to do,

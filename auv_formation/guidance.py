@@ -11,9 +11,10 @@ For follower i with offset L = (L_x, L_y) in the leader's body frame, at step k:
 - virtual structure (122), NOTES item 4: ``u_fd = sqrt(u_l^2 + v_l^2 + r_l^2 |L|^2 - v_fd^2)``
   (radicand clipped at 0), ``r_fd = r_l``, ``vdot_fd = -c u_fd r_fd - b v_fd``.
 
-(u_l, v_l, r_l) is the last broadcast the follower has received (design.md step 3); it is
-piecewise constant, so the guidance treats it as held over each step. The desired sway
-v_fd is the guidance's own state (v_fd(0) = 0), advanced to step k + 1 by one RK4 step of
+(u_l, v_l, r_l) is the last broadcast the follower has received (doc/explanation/design.md,
+step 3); it is piecewise constant, so the guidance treats it as held over each step. The
+desired sway v_fd is the guidance's own state (v_fd(0) = 0), advanced to step k + 1 by one
+RK4 step of
 ``vdot_fd = -c r_l sqrt(S - v_fd^2) - b v_fd`` with ``S = u_l^2 + v_l^2 + r_l^2 |L|^2`` held.
 
 Accelerations handed to the controller (deterministic from the guidance state, no

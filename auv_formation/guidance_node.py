@@ -7,7 +7,7 @@ broadcaster's status ``/sim/leader_broadcaster/status`` (its cumulative broadcas
 
 Acts on step k when it has odometry k, sonar k, and, for k >= 1, the broadcaster's status
 of step k - 1 together with as many broadcasts as that status counts: the last of those
-(sampled at a step <= k - 1) is the leader velocity used at k (design.md: one-sample
+(sampled at a step <= k - 1) is the leader velocity used at k (doc/explanation/design.md: one-sample
 latency; (0, 0, 0) before the first). At the last step N it also waits for the
 broadcaster's status N and every broadcast it counts, so that its final status tells how
 many broadcasts it received in all (equal to the number published).

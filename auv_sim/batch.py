@@ -7,7 +7,7 @@ of 10^5 runs holds 10^5 small dicts), optionally with the event steps and final 
 
 Three modules, by concern: this one (the API, the calls, the results, compiling);
 :mod:`auv_sim.batch_pack` (scenarios into the loop's arrays); :mod:`auv_sim.batch_loop`
-(the compiled loop, one function a stage of docs/design.md's step: measure, broadcast and
+(the compiled loop, one function a stage of doc/explanation/design.md's step: measure, broadcast and
 link, guide, control and record, integrate).
 
 How it stays the engine: the loop follows the engine's step order and its stages call

@@ -1,7 +1,7 @@
-"""The batched engine's compiled loop: docs/design.md's step, one stage function a stage.
+"""The batched engine's compiled loop: doc/explanation/design.md's step, one stage function a stage.
 
 :func:`simulate` runs every run of a call, and every step k = 0..N of a run, as the stages
-of "Discrete-time semantics" in docs/design.md, in that order:
+of "Discrete-time semantics" in doc/explanation/design.md, in that order:
 
 1. :func:`measure`: every vehicle's odometry, every follower's sonar of the leader
    (with noisy sensors :func:`draw_sensors` first draws the step's numbers);

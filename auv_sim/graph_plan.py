@@ -1,5 +1,5 @@
 """The ROS 2 graph of a scenario, as plain data: nodes, topics, types, expected matches,
-status layouts (docs/design.md in code).
+status layouts (doc/explanation/design.md, "ROS 2 graph", in code).
 
 Pure Python (no rclpy, no ROS runtime): the runtime (:mod:`auv_sim.graph`) starts the graph
 by it and the bag tools (:mod:`auv_sim.bags`) read bags by it, so one scenario file drives

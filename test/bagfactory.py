@@ -1,5 +1,5 @@
-"""Synthetic formation bags with known contents (design.md topics and types), for the
-replay and report tests. Written with rosbags' rosbag2 Writer: MCAP storage, metadata
+"""Synthetic formation bags with known contents (doc/explanation/design.md topics and
+types), for the replay and report tests. Written with rosbags' rosbag2 Writer: MCAP storage, metadata
 version 9, zstd-compressed chunks, offered QoS profiles and RIHS01 hashes per topic.
 """
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Test helper process: publishes known messages on design.md topics, in lockstep-free bursts.
+"""Test helper process: publishes known messages on doc/explanation/design.md topics, in
+lockstep-free bursts.
 
 ``python test/ros_publisher.py --count N [--wait-subs 1] [--rate HZ]``: waits until every
 publisher has ``--wait-subs`` subscriptions, publishes steps k = 0..N-1 (one message per

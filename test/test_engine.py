@@ -1,4 +1,5 @@
-"""In-process engine: design.md semantics and the reproduction of the thesis's numbers."""
+"""In-process engine: doc/explanation/design.md semantics and the reproduction of the
+thesis's numbers."""
 import numpy as np
 import pytest
 

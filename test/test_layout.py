@@ -1,4 +1,5 @@
-"""The package layout against its map (docs/design.md, "Layout" and "Dependencies"):
+"""The package layout against its map (doc/explanation/design.md, "Layout" and
+"Dependencies"):
 
 - every import between the project's parts, at module level or inside a function, and
   every module a string names for ``importlib`` (``auv-etc``'s subcommands), is an arrow of
@@ -21,7 +22,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ('auv_sim', 'auv_control', 'auv_formation')
-DESIGN = REPO / 'docs' / 'design.md'
+DESIGN = REPO / 'doc' / 'explanation' / 'design.md'
 MODULE_LINES = 600
 FUNCTION_LINES = 120
 TOP_LEVEL_MODULES = 12
@@ -108,15 +109,16 @@ def module_graph() -> dict[str, set[str]]:
 
 
 def diagram_edges() -> set[tuple[str, str]]:
-    """The arrows ``A --> B`` ("A imports from B") of the mermaid block after the
-    "Dependencies" heading of docs/design.md."""
+    """The arrows ``A -> B`` ("A imports from B") of the graphviz ``digraph`` after the
+    "Dependencies" heading of doc/explanation/design.md, by the parts' labels
+    (``model [label="auv_sim.model"];``)."""
     text = DESIGN.read_text()
     section = text[text.index('## Dependencies'):]
-    block = re.search(r'```mermaid\n(.*?)```', section, re.S)
-    assert block, 'docs/design.md: no mermaid block under "## Dependencies"'
-    names = dict(re.findall(r'(\w+)\["([^"]+)"\]', block[1]))
+    block = re.search(r'```\{graphviz\}\n.*?digraph\s+\w*\s*\{(.*?)\}\s*```', section, re.S)
+    assert block, f'{DESIGN}: no graphviz digraph under "## Dependencies"'
+    names = dict(re.findall(r'^\s*(\w+)\s*\[label="([^"]+)"\]', block[1], re.M))
     edges = set()
-    for a, b in re.findall(r'^\s*(\w+)\s*-->\s*(\w+)', block[1], re.M):
+    for a, b in re.findall(r'^\s*(\w+)\s*->\s*(\w+)', block[1], re.M):
         edges.add((names.get(a, a), names.get(b, b)))
     return edges
 
@@ -202,7 +204,7 @@ def test_auv_sim_top_level():
     assert len(top) <= TOP_LEVEL_MODULES, top
 
 
-@pytest.mark.parametrize('path', ['README.md', 'docs/design.md'])
+@pytest.mark.parametrize('path', ['README.md', 'doc/explanation/design.md'])
 def test_the_maps_name_only_real_modules(path):
     """Every ``auv_sim/...py`` path, or package folder, the README and the design page
     name exists."""

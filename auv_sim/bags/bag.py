@@ -64,7 +64,7 @@ class BagError(AuvEtcError):
 @dataclass(frozen=True)
 class QosProfile:
     """An offered QoS profile in rosbag2 v9 spelling (lower-case names); the default is the
-    project's topic QoS (design.md): RELIABLE, VOLATILE, KEEP_LAST 1000."""
+    project's topic QoS (doc/explanation/design.md): RELIABLE, VOLATILE, KEEP_LAST 1000."""
 
     history: str = 'keep_last'
     depth: int = 1000
@@ -121,8 +121,9 @@ def message_definition(msgtype: str) -> tuple[str, str]:
 
 
 def header_stamp_ns(data) -> int:
-    """Header stamp (or ``/clock``'s ``clock``) of raw CDR, ns: every topic of design.md
-    starts with a ``builtin_interfaces/Time`` right after the encapsulation header."""
+    """Header stamp (or ``/clock``'s ``clock``) of raw CDR, ns: every topic of
+    doc/explanation/design.md starts with a ``builtin_interfaces/Time`` right after the
+    encapsulation header."""
     if len(data) < 12:
         raise BagError(f'CDR message of {len(data)} bytes has no stamp')
     sec, nsec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)

@@ -4,7 +4,7 @@ No rclpy: reads with :func:`auv_sim.bags.bag.open_bag` and decodes the few fixed
 messages it needs with ``struct`` (CDR, little or big endian), about ten times faster than
 a generic deserializer on the ~10^5 messages of a formation run.
 
-What comes from where (design.md topic table):
+What comes from where (the topic table of doc/explanation/design.md):
 
 - ``state``: ``/<v>/odom`` (x, y, yaw of the quaternion, unwrapped, u, v, r), or
   ``/<v>/ground_truth`` when the sensors are noisy (the record's state is the true one);

@@ -26,15 +26,15 @@ from auv_sim.bags.bag import LOG_TIME_METADATA, LOG_TIME_PUBLICATION, BagError, 
 from auv_sim.validation import AuvEtcError
 
 LEADER_VELOCITY = '/formation/leader_velocity'
-#: thruster topic suffix -> actuator channel (design.md)
+#: thruster topic suffix -> actuator channel (doc/explanation/design.md)
 THRUSTERS = {'surge_force': 'tau_u', 'yaw_moment': 'tau_r'}
 _THRUSTER_RE = re.compile(r'^/(?P<v>[^/]+)/thruster/(?P<ch>surge_force|yaw_moment)$')
 _GUIDANCE_RE = re.compile(r'^/sim/(?P<f>[^/]+)_guidance/status$')
 BROADCASTER_STATUS = '/sim/leader_broadcaster/status'
 _ACOUSTIC_RE = re.compile(r'^/(?P<f>[^/]+)/acoustic/leader_velocity$')
 
-#: Types of the topics design.md defines, by pattern: a bag that has one of these topics
-#: with another type is not one of ours (exit 2 rather than a wrong decode).
+#: Types of the topics doc/explanation/design.md defines, by pattern: a bag that has one of
+#: these topics with another type is not one of ours (exit 2 rather than a wrong decode).
 KNOWN_TYPES = [
     (re.compile(r'^/clock$'), 'rosgraph_msgs/msg/Clock'),
     (re.compile(r'^/[^/]+/odom$'), 'nav_msgs/msg/Odometry'),

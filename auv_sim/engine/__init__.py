@@ -1,4 +1,4 @@
-"""In-process engine: runs a whole scenario deterministically, following docs/design.md.
+"""In-process engine: runs a whole scenario deterministically, following doc/explanation/design.md.
 
 Step k = 0..N (N = scenario.steps, t_k = k dt), in this order:
 

@@ -1,4 +1,4 @@
-"""run_scenario: the step loop of docs/design.md over the stages, block by block."""
+"""run_scenario: the step loop of doc/explanation/design.md over the stages, block by block."""
 from __future__ import annotations
 
 from typing import Callable

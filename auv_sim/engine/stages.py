@@ -1,4 +1,4 @@
-"""The five stages of a step k (docs/design.md), on the core objects the ROS nodes use.
+"""The five stages of a step k (doc/explanation/design.md), on the core objects the ROS nodes use.
 
 =============  ==========================  ==============================================
 stage          :class:`Stages` method      shared with (node)

@@ -1,6 +1,6 @@
 """Runtime shared by the graph's nodes: QoS, step stamps, startup matching, a fast spinner.
 
-The lockstep protocol (docs/design.md) lives in the nodes; this module gives them
+The lockstep protocol (doc/explanation/lockstep.md) lives in the nodes; this module gives them
 
 - :data:`QOS`: RELIABLE, VOLATILE, KEEP_LAST 1000 for every topic of the run;
 - :func:`stamp_of` / :func:`step_of`: step k <-> header stamp ``k * dt_ns`` ns;

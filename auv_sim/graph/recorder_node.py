@@ -20,7 +20,7 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
     ``ros2 bag record --exclude-regex`` applies ``std::regex_search``) are left out: the
     node does not subscribe to them.
 ``qos_depth`` (int, 1000)
-    KEEP_LAST depth of the RELIABLE, VOLATILE subscriptions (design.md).
+    KEEP_LAST depth of the RELIABLE, VOLATILE subscriptions (doc/explanation/design.md).
 ``min_publishers`` (int, 1)
     Ready when every subscription has matched at least this many publishers.
 ``status_subscribers`` (int, 0)
@@ -56,8 +56,8 @@ Parameters (``--ros-args -p name:=value`` or ``--params-file``):
     instead of once each. Safe only with the progress status above (the launcher sets
     both). ``batch``: SCHED_BATCH (:func:`auv_sim.graph.ros_env.set_process_scheduling`).
 
-Readiness (design.md start rule): once every subscription exists and has matched
-``min_publishers`` publishers (and the status publisher ``status_subscribers``
+Readiness (the start rule of doc/explanation/lockstep.md): once every subscription exists
+and has matched ``min_publishers`` publishers (and the status publisher ``status_subscribers``
 subscriptions), the node publishes one ``sensor_msgs/JointState`` on
 ``/sim/recorder/status`` with ``name = [step, topics]``, ``position = [-1, n_topics]``,
 and logs ``recorder ready``. The launcher waits for either. Progress statuses have the
