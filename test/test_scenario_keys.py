@@ -79,7 +79,8 @@ def test_the_enumeration_reaches_every_section_of_the_format():
 
 
 @pytest.mark.parametrize('change, named, kind', [
-    (lambda table, accepted: (table, accepted | {'gains.k_fake'}), 'gains.k_fake', 'without a line'),
+    (lambda table, accepted: (table, accepted | {'gains.k_fake'}), 'gains.k_fake',
+     'without a line'),
     (lambda table, accepted: ([e for e in table if e.key != 'channel.loss.p'], accepted),
      'channel.loss.p', 'without a line'),
     (lambda table, accepted: (table + [keys.ScenarioKey('limits.depth', 'float', 'm', '', 'x')],

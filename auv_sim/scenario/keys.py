@@ -17,8 +17,8 @@ the page cannot drift from the validators:
   :func:`check_table` fails, naming them, when a key the validators accept has no line or
   a line names a key they do not accept;
 - defaults: :func:`defaults` gives the value a key takes when a file leaves it out, from a
-  minimal file loaded over ``config/thesis.yaml`` (:func:`auv_sim.scenario.load_scenario`,
-  :func:`auv_sim.scenario.scenario_to_dict`), the fall-back the validators read
+  minimal file loaded over ``config/thesis.yaml`` (:func:`auv_sim.scenario.load.load_scenario`,
+  :func:`auv_sim.scenario.load.scenario_to_dict`), the fall-back the validators read
   (``mapping.get(key, default)``) and the dataclasses' defaults; a key whose default is not
   one value (required in some cases, or set by other keys) says so in its
   :attr:`ScenarioKey.absent`;
@@ -97,7 +97,7 @@ def _one_of(choices) -> str:
 
 
 _M = 'mapping'
-_REF = 'the modem preset\'s (`micromodem_rate0`\'s without `modem`)'
+_REF = 'the `modem` preset\'s; `micromodem_rate0`\'s without one'
 _MODEL_NOTE = 'the physical form gives all six or none'
 _NAV_NOTE = ('where the filter runs, the sensor noise\'s sigma of that channel (1e-3 where '
              'that is 0)')
@@ -739,7 +739,7 @@ def defaults() -> dict[str, object]:
     A key :data:`MINIMAL` gives is left out of it and the file loaded: :data:`REQUIRED`
     if it then fails, else the value loaded. Any other key: its value in the complete tree
     of :data:`MINIMAL` loaded over ``config/thesis.yaml``
-    (:func:`~auv_sim.scenario.scenario_to_dict`), else the fall-back the validators read
+    (:func:`~auv_sim.scenario.load.scenario_to_dict`), else the fall-back the validators read
     for it while validating :data:`REACHING` (:data:`REQUIRED` if they read none), else its
     section's dataclass default. A key none of these gives is left out of the result (its
     line says why in :attr:`ScenarioKey.absent`).
