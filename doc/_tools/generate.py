@@ -32,12 +32,29 @@ def render_all() -> dict[str, str]:
     return pages
 
 
-def write_all(out: str | Path) -> list[Path]:
-    """Write every generated page into ``out``; returns the files that changed."""
+def checkout(srcdir: str | Path) -> Path:
+    """The package's folder (the one with package.xml): the parent of ``doc/`` in a plain
+    build; under rosdoc2, which builds a copy of ``doc/`` elsewhere, the folder the code is
+    imported from (rosdoc2.yaml's ``python_source`` puts it on ``sys.path``)."""
+    import auv_sim
+
+    for folder in (Path(srcdir).resolve().parent, Path(auv_sim.__file__).resolve().parents[1]):
+        if (folder / 'package.xml').is_file():
+            return folder
+    raise FileNotFoundError(f'no package.xml above {srcdir} or beside {auv_sim.__file__}')
+
+
+def write_all(out: str | Path, srcdir: str | Path | None = None) -> list[Path]:
+    """Write every generated page into ``out`` (and the package's CHANGELOG.rst, which the
+    changelog page includes: a relative include would break in rosdoc2's copy of
+    ``doc/``); returns the files that changed."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    pages = render_all()
+    root = checkout(out.parent if srcdir is None else srcdir)
+    pages['CHANGELOG.rst'] = (root / 'CHANGELOG.rst').read_text()
     changed = []
-    for file, text in render_all().items():
+    for file, text in pages.items():
         path = out / file
         if not path.exists() or path.read_text() != text:
             path.write_text(text)
