@@ -25,6 +25,10 @@ the page cannot drift from the validators:
 - the choices of the ``kind``-like keys: the validators' own tuples.
 
 Pure Python: no ROS.
+
+Size: about 400 of its lines are the table itself, one entry per key (177), which is read
+as one list; the checks and the defaults are the rest, and they belong with the table they
+check.
 """
 from __future__ import annotations
 
