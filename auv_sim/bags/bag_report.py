@@ -33,8 +33,9 @@ _GUIDANCE_RE = re.compile(r'^/sim/(?P<f>[^/]+)_guidance/status$')
 BROADCASTER_STATUS = '/sim/leader_broadcaster/status'
 _ACOUSTIC_RE = re.compile(r'^/(?P<f>[^/]+)/acoustic/leader_velocity$')
 
-#: Types of the topics doc/explanation/design.md defines, by pattern: a bag that has one of
-#: these topics with another type is not one of ours (exit 2 rather than a wrong decode).
+#: The type of every topic doc/explanation/design.md defines, by pattern. A bag that has
+#: one of these topics with another type is not one of ours (exit 2 rather than a wrong
+#: decode).
 KNOWN_TYPES = [
     (re.compile(r'^/clock$'), 'rosgraph_msgs/msg/Clock'),
     (re.compile(r'^/[^/]+/odom$'), 'nav_msgs/msg/Odometry'),
