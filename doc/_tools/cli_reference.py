@@ -190,15 +190,19 @@ def render_parser(command: str, parser: argparse.ArgumentParser) -> str:
             lines.append(f'| [`{name}`](#{_anchor(command + " " + name)}) | '
                          f'{_md(helps.get(name) or "")} |')
         lines.append('')
-    if arguments:
+    if arguments or sub is not None:
         lines += ['Arguments:', '']
-        for action in arguments:
-            help_text = _md(formatter._expand_help(action)) if action.help else ''
-            if help_text and not help_text.endswith('.'):
-                help_text += '.'
-            body = ' '.join(filter(None, [help_text, *argument_notes(action)]))
-            lines += [f'`{argument_term(action, formatter)}`', f': {body or "(no help)"}',
-                      '']
+    if sub is not None:
+        metavar = sub.metavar or sub.dest
+        lines += [f'`{formatter._format_args(sub, sub.dest)}`',
+                  f': one of the commands above; `{command} {metavar} --help` prints its '
+                  'arguments.', '']
+    for action in arguments:
+        help_text = _md(formatter._expand_help(action)) if action.help else ''
+        if help_text and not help_text.endswith('.'):
+            help_text += '.'
+        body = ' '.join(filter(None, [help_text, *argument_notes(action)]))
+        lines += [f'`{argument_term(action, formatter)}`', f': {body or "(no help)"}', '']
     return '\n'.join(lines)
 
 

@@ -140,13 +140,13 @@ TOPIC_NOTES = {
         'one point: transform (x_d, y_d, yaw psi_d), velocity (u_d, v_d, r_d), '
         'acceleration (udot_d, vdot_d, rdot_d)'),
     '/sim/<vehicle>_controller/status': (
-        'every step; step -1 once matched', 'its step and diagnostics ([Status layouts](#status-layouts))'),
+        'every step, and once as step -1 when matched', 'its step and diagnostics ([Status layouts](#status-layouts))'),
     '/sim/leader_broadcaster/status': (
-        'every step; step -1 once matched', 'its step and diagnostics ([Status layouts](#status-layouts))'),
+        'every step, and once as step -1 when matched', 'its step and diagnostics ([Status layouts](#status-layouts))'),
     '/sim/<follower>_guidance/status': (
-        'every step; step -1 once matched', 'its step and diagnostics ([Status layouts](#status-layouts))'),
+        'every step, and once as step -1 when matched', 'its step and diagnostics ([Status layouts](#status-layouts))'),
     '/sim/acoustic_channel/status': (
-        'every step; step -1 once matched', 'its step and diagnostics ([Status layouts](#status-layouts))'),
+        'every step, and once as step -1 when matched', 'its step and diagnostics ([Status layouts](#status-layouts))'),
     '/sim/recorder/status': (
         'once ready (step -1), then every `status_period` s',
         '`step`, the last step every progress topic has reached in the bag, and '
@@ -695,11 +695,17 @@ def _duration(value) -> str:
     return 'default' if ns == 0 else f'{ns / 1e9:g} s'
 
 
-def qos_cells(qos) -> list[str]:
-    """reliability, durability, history, depth, deadline, lifespan, liveliness, lease."""
-    return [qos.reliability.name, qos.durability.name, qos.history.name, str(qos.depth),
-            _duration(qos.deadline), _duration(qos.lifespan), qos.liveliness.name,
-            _duration(qos.liveliness_lease_duration)]
+#: The durations of a profile, shown in the table only when one is not the default.
+QOS_DURATIONS = ('deadline', 'lifespan', 'liveliness_lease_duration')
+
+
+def qos_settings(qos) -> dict[str, str]:
+    """A profile's settings as the page states them, by attribute name."""
+    settings = {'reliability': qos.reliability.name, 'durability': qos.durability.name,
+                'history': qos.history.name, 'depth': str(qos.depth),
+                'liveliness': qos.liveliness.name}
+    settings.update({name: _duration(getattr(qos, name)) for name in QOS_DURATIONS})
+    return settings
 
 
 # -- frames ---------------------------------------------------------------------------------
@@ -851,22 +857,26 @@ def _recorder_status_layout() -> tuple[str, ...]:
 
 
 def render_qos(profiles, users) -> list[str]:
+    settings = {name: qos_settings(profile.qos) for name, profile in profiles.items()}
+    columns = ['reliability', 'durability', 'history', 'depth', 'liveliness']
+    columns += [d for d in QOS_DURATIONS if any(s[d] != 'default' for s in settings.values())]
     lines = ['## QoS profiles', '',
              'Read from the profile objects of the code. Depth is not part of QoS matching: '
              'any two of these match.', '',
-             '| profile | reliability | durability | history | depth | deadline | lifespan '
-             '| liveliness | lease duration |',
-             '| --- | --- | --- | --- | --- | --- | --- | --- | --- |']
-    for name, profile in profiles.items():
-        lines.append(f'| {name} | ' + ' | '.join(qos_cells(profile.qos)) + ' |')
+             '| profile | ' + ' | '.join(c.replace('_', ' ') for c in columns) + ' |',
+             '| --- |' + ' --- |' * len(columns)]
+    for name, setting in settings.items():
+        lines.append(f'| {name} | ' + ' | '.join(setting[c] for c in columns) + ' |')
     lines.append('')
     for name, profile in profiles.items():
         who = ', '.join(f'`{exe}`' for exe in users.get(name, ()))
         text = profile.source + (f'; depth: {profile.depth_note}' if profile.depth_note
                                  else '') + (f'. Used by {who}.' if who else '.')
         lines += [f'{name}', f': {text}', '']
-    lines += ['`default` durations are the middleware\'s (infinite); `SYSTEM_DEFAULT` '
-              'liveliness is `AUTOMATIC` in Fast DDS.', '']
+    same = [d.replace('_', ' ') for d in QOS_DURATIONS if d not in columns]
+    if same:
+        lines += [', '.join(same).capitalize() + ': the middleware\'s default (infinite) in '
+                  'every profile. `SYSTEM_DEFAULT` liveliness is `AUTOMATIC` in Fast DDS.', '']
     return lines
 
 
@@ -895,6 +905,11 @@ def render_topics(rows, profile_of) -> list[str]:
                   f'[{profile_of[row.publisher]}](#qos-profiles). Published by '
                   f'`{row.publisher}` {when}; read by {readers}. Carries {what}.', '']
     return lines
+
+
+def _frames_and_qos(frame, pattern: str, profile: str) -> str:
+    where = 'no header' if frame is None else 'frame_id ' + _frame_cell(frame, pattern)
+    return f'{where}; QoS [{profile}](#qos-profiles).'
 
 
 def _start_command(executable: str, node_name: str) -> list[str]:
@@ -945,35 +960,31 @@ def render_node(executable, rows, profile_of, declared, run_params, node_names,
     lines += _start_command(executable, name) + ['']
     published = [row for row in rows.values() if row.publisher == executable]
     read = [row for row in rows.values() if executable in row.readers]
-    header = ['| topic | type | frame_id | QoS | when |', '| --- | --- | --- | --- | --- |']
     profile = profile_of.get(executable, '')
     if published:
-        lines += ['Publishes:', ''] + header
+        lines += ['Publishes:', '']
         for row in published:
-            lines.append(f'| `{row.pattern}` | `{row.type}` | '
-                         f'{_frame_cell(frame_of(executable, row.type), row.pattern)} | '
-                         f'[{profile}](#qos-profiles) | {TOPIC_NOTES[row.pattern][0]} |')
-        lines.append('')
+            lines += [f'`{row.pattern}`',
+                      f': `{row.type}`, {TOPIC_NOTES[row.pattern][0]}; '
+                      + _frames_and_qos(frame_of(executable, row.type), row.pattern, profile),
+                      '']
     if read:
-        lines += ['Subscribes:', '',
-                  '| topic | type | frame_id | QoS | from | when |',
-                  '| --- | --- | --- | --- | --- | --- |']
+        lines += ['Subscribes:', '']
         for row in read:
             pattern = row.reader_pattern(executable)
-            lines.append(f'| `{pattern}` | `{row.type}` | '
-                         f'{_frame_cell(frame_of(row.publisher, row.type), pattern)} | '
-                         f'[{profile}](#qos-profiles) | `{row.publisher}` | '
-                         f'{_read_when(executable, row)} |')
-        lines.append('')
+            lines += [f'`{pattern}`',
+                      f': `{row.type}` from `{row.publisher}`, {_read_when(executable, row)}; '
+                      + _frames_and_qos(frame_of(row.publisher, row.type), pattern, profile),
+                      '']
     if executable == 'replay':
         from auv_sim.graph import replay
 
-        lines += ['Publishes:', '', '| topic | type | frame_id | QoS | when |',
-                  '| --- | --- | --- | --- | --- |',
-                  '| every topic of the bag | as recorded | as recorded | '
-                  '[replay](#qos-profiles) | at its log time, scaled by `--rate` |',
-                  f'| `{replay.CLOCK_TOPIC}` | `{replay.CLOCK_TYPE}` | (no header) | '
-                  '[replay /clock](#qos-profiles) | with `--clock`, at HZ |', '']
+        lines += ['Publishes:', '', 'every topic of the bag',
+                  ': its recorded type, frames and bytes, at its log time scaled by `--rate`; '
+                  'QoS [replay](#qos-profiles).', '',
+                  f'`{replay.CLOCK_TOPIC}`',
+                  f': `{replay.CLOCK_TYPE}` with `--clock`, at HZ of wall time; no header; QoS '
+                  '[replay /clock](#qos-profiles).', '']
     params = declared.get(executable, {})
     given = run_params.get(executable, {})
     if params:
