@@ -13,6 +13,7 @@ The reference pages that must not drift from the code (the command line, the sce
 the nodes) are written by the modules of ``_tools/`` into ``_generated/`` when the builder
 starts (:func:`setup`), from the code itself.
 """
+import importlib
 import os
 import sys
 
@@ -45,7 +46,12 @@ myst_heading_anchors = 3
 # autodoc / autosummary / napoleon: numpydoc docstrings.
 autosummary_generate = True
 autosummary_imported_members = False
-autodoc_default_options = {'members': True, 'show-inheritance': True}
+# Each object is documented once, on the page of the module that defines it: a package's
+# __all__ re-exports its submodules' names for callers, and documenting them there too
+# would describe every such class twice and make a short reference to it ambiguous. The
+# autosummary tables list the same members (defined here, public).
+autodoc_default_options = {'members': True, 'show-inheritance': True,
+                           'ignore-module-all': True}
 autodoc_member_order = 'bysource'
 autodoc_typehints = 'description'
 napoleon_numpy_docstring = True
@@ -63,10 +69,14 @@ html_show_sourcelink = False
 # reachable from this machine (intersphinx needs their sites), so -n is told they exist.
 nitpick_ignore_regex = [
     ('py:class', r'(numpy|np|pandas|pd|pyarrow|pa|matplotlib|rclpy|rosbags|mcap|dask|'
-                 r'argparse|pathlib|collections|typing|dataclasses|concurrent|subprocess|'
-                 r'threading|io|os|enum|builtin_interfaces|nav_msgs|geometry_msgs|'
-                 r'sensor_msgs|std_msgs|rosgraph_msgs|trajectory_msgs|'
+                 r'distributed|numba|argparse|pathlib|collections|typing|dataclasses|'
+                 r'concurrent|subprocess|threading|io|os|enum|builtin_interfaces|nav_msgs|'
+                 r'geometry_msgs|sensor_msgs|std_msgs|rosgraph_msgs|trajectory_msgs|'
                  r'visualization_msgs)(\..*)?'),
+    # numpy's and pathlib's classes by the short names the docstrings' types use
+    ('py:class', r'(ndarray|Path)'),
+    # a private class (not documented, by design) named by a public signature's annotation
+    ('py:class', r'auv_\w+(\.\w+)*\._\w+'),
 ]
 
 
@@ -79,5 +89,75 @@ def _generate(app):
     generate.write_all(os.path.join(srcdir, '_generated'))
 
 
+def _skip_tuple_fields(app, what, name, obj, skip, options):
+    """A NamedTuple's fields are described by its docstring's Attributes section; the
+    getters Python makes for them ("Alias for field number 0") would describe them twice."""
+    if what == 'class' and type(obj).__name__ == '_tuplegetter':
+        return True
+    return None
+
+
+# numpydoc has no inline type in an attribute's docstring (its type is its annotation), but
+# napoleon reads the text before a first colon of a data, attribute or property docstring as
+# a Google-style type: "Integer state: offered, ..." would show "Integer state" as the type.
+# These docstrings are prose with no numpydoc sections, so napoleon is kept off them: the
+# lines autodoc hands napoleon are put back as they were once it has run.
+_PROSE = ('attribute', 'data', 'property')
+_prose_lines = {}
+
+
+def _before_napoleon(app, what, name, obj, options, lines):
+    if what in _PROSE:
+        _prose_lines[id(lines)] = list(lines)
+
+
+def _after_napoleon(app, what, name, obj, options, lines):
+    if what in _PROSE and id(lines) in _prose_lines:
+        lines[:] = _prose_lines.pop(id(lines))
+
+
+_PACKAGES = ('auv_sim', 'auv_control', 'auv_formation')
+
+
+def _reexported_name(app, env, node, contnode):
+    """A package re-exports names for callers (``auv_sim.engine.run_scenario`` is
+    ``auv_sim.engine.run.run_scenario``, ``auv_sim.scenario.ScenarioError`` is
+    ``auv_sim.validation.ScenarioError``), and the API documents each object once, in the
+    module that defines it: a reference by a re-exporting path resolves to that object."""
+    if node.get('refdomain') != 'py':
+        return None
+    package, _, name = node.get('reftarget', '').rpartition('.')
+    if not package.startswith(_PACKAGES):
+        return None
+    try:
+        obj = getattr(importlib.import_module(package), name)
+    except (ImportError, AttributeError):
+        return None
+    domain = env.get_domain('py')
+    found = []
+    for full in domain.objects:
+        module, _, last = full.rpartition('.')
+        if last == name and module.startswith(_PACKAGES) and full != node['reftarget']:
+            try:
+                if getattr(importlib.import_module(module), name) is obj:
+                    found.append(full)
+            except (ImportError, AttributeError):
+                continue
+    if len(found) != 1:
+        return None
+    return domain.resolve_xref(env, node['refdoc'], app.builder, node['reftype'], found[0],
+                               node, contnode)
+
+
+def setup_autodoc(app):
+    """The autodoc hooks (also used by a build of the API pages alone)."""
+    app.connect('autodoc-skip-member', _skip_tuple_fields)
+    app.connect('missing-reference', _reexported_name)
+    # napoleon's own handler runs at the default priority, 500
+    app.connect('autodoc-process-docstring', _before_napoleon, priority=400)
+    app.connect('autodoc-process-docstring', _after_napoleon, priority=600)
+
+
 def setup(app):
+    setup_autodoc(app)
     app.connect('builder-inited', _generate)
