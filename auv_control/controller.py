@@ -15,6 +15,7 @@ Per control step k (doc/explanation/design.md, step 4), for one vehicle:
    (continuous: always; the held command is unsaturated, the plant saturates it);
 6. the auxiliary states of (57)-(59) advance to step k + 1, with every sampled input
    held over [t_k, t_{k+1}) (zero-order hold, as the plant's input is):
+
    - (delta, deltadot): the forcing w_k = k_delta h_k tanh((g_k + u_d) z2_k) is held and
      the linear filter (57) (double pole at -C_delta) is discretized exactly;
    - h: exact, h_{k+1} = h_k exp(-k_h r_d^2 dt) (58);
@@ -23,6 +24,7 @@ Per control step k (doc/explanation/design.md, step 4), for one vehicle:
      thesis; ``gains.omega_g``, a slower excitation for a smoother stabilization)
      (:func:`auv_control.kernels.g_transition`): stable for any u_d, where one RK4 step
      diverged once k_g u_d^2 dt passed ~2.8 (a far follower's slot speed).
+
    h(0) = 1, g(0) = 1, every other state 0.
 
 The controller sees only measured values (psi from the odometry quaternion). The
@@ -168,7 +170,7 @@ class VehicleController:
     def step_raw(self, k: int, state, ref) -> tuple:
         """:meth:`step` returning a flat tuple ``(tau1, tau2, tau1_hat, tau2_hat, event_u,
         event_r, x_e, y_e, psi_e)`` (the engine's fast path). With the current observer or
-        the navigation filter the instance's ``step_raw`` is :meth:`_step_estimating`,
+        the navigation filter the instance's ``step_raw`` is ``_step_estimating``,
         which wraps this one."""
         if k != self._k_next:
             raise ControllerError(f'{self.name}: expected step {self._k_next}, got {k}')

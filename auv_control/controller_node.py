@@ -127,6 +127,8 @@ class ControllerNode(LockstepNode):
 
 
 def main(args=None) -> NoReturn:
+    """The ``controller`` executable (``ros2 run auv_etc controller``): one vehicle's
+    controller node, until the run ends (:func:`~auv_sim.graph.lockstep_node.run_node`)."""
     return run_node(ControllerNode, args)
 
 

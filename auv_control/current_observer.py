@@ -13,9 +13,9 @@ vehicle's own measurements and the controller's nominal model:
    the current model of sec. 8.3, the Kalman filter with slowly varying bias states of
    ch. 11). State s = (u, v, c_x, c_y); with the measured psi and r and the surge input the
    plant applies (the held command, saturated) held over a step, the model (40) in a
-   current is linear in s (:func:`auv_control.kernels.observer_predict` writes A);
+   current is linear in s (:func:`auv_control.estimator_kernels.observer_predict` writes A);
    measurement: the odometry's (u, v) (over ground, as a DVL in bottom lock gives it).
-   Per step k: update with (u_k, v_k) (:func:`~auv_control.kernels.observer_update`),
+   Per step k: update with (u_k, v_k) (:func:`~auv_control.estimator_kernels.observer_update`),
    compensate with the updated (c_x, c_y), then predict to k + 1 with the held tau1.
    The current's random walk is the integral action: a constant current is estimated
    without bias, and the filter's gain is the anti-windup, since it sees the input the
@@ -23,7 +23,7 @@ vehicle's own measurements and the controller's nominal model:
 2. **Tracking in the water frame** (Galilean invariance: in coordinates moving with the
    water the plant is the current-free (40)): the law (57)-(62), (72) gets the measured
    state with the velocity through the water, nu_r = nu - R(psi)^T c, and the reference as
-   the water sees it (:func:`auv_control.kernels.water_reference`: same positions, moving
+   the water sees it (:func:`auv_control.estimator_kernels.water_reference`: same positions, moving
    through the water at R(psi_d) nu_d - c, heading along that course less its drift
    angle). With the true constant current the closed loop is the thesis's current-free
    one, tracking a reference an underactuated AUV can follow: it crabs into the current.

@@ -166,10 +166,10 @@ def water_reference(ref, c_x: float, c_y: float, v_w: float, min_speed: float, b
     velocity: the reference moves through the water at w = R(psi_d) (u_d, v_d) - c, and an
     underactuated AUV can only move at w by heading along w's course chi less its drift
     angle. So the reference handed to the chapter-4 law is a virtual AUV (48) moving
-    through the water at w: speed |w|, sway v_w of its own (:func:`virtual_sway` with
-    S = |w|^2 and r = chi_dot), heading psi_w = chi - atan2(v_w, u_w), r_w = chi_dot,
-    udot_w = (d|w|^2/dt / 2 - v_w vdot_w) / u_w, rdot_w = 0 (as the slot reference, the
-    drift angle's own rate is left out). chi_dot and d|w|^2/dt come from the reference's
+    through the water at w: speed ``|w|``, sway v_w of its own (:func:`.virtual_sway` with
+    ``S = |w|^2`` and r = chi_dot), heading psi_w = chi - atan2(v_w, u_w), r_w = chi_dot,
+    ``udot_w = (d|w|^2/dt / 2 - v_w vdot_w) / u_w``, rdot_w = 0 (as the slot reference, the
+    drift angle's own rate is left out). chi_dot and ``d|w|^2/dt`` come from the reference's
     acceleration over ground, d/dt R(psi_d) nu_d = R(psi_d) (udot_d - r_d v_d,
     vdot_d + r_d u_d), with the current held.
 

@@ -215,7 +215,7 @@ def virtual_sway(S: float, r: float, v: float, b: float, c: float, dt: float) ->
     Its surge is what the speed leaves, u = sqrt(S - v^2) (radicand clipped at 0), its sway
     obeys (48), vdot = -c u r - b v, and udot = -v vdot / u with S held (0 when u = 0).
     The guidance's virtual structure (122) (:func:`auv_formation.kernels.virtual_structure`)
-    and the water-frame reference (:func:`water_reference`) both step their sway with it.
+    and the water-frame reference (:func:`.water_reference`) both step their sway with it.
 
     Parameters
     ----------

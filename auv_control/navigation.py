@@ -16,14 +16,14 @@ State s = (x, y, psi, u, v, r, c_x, c_y): pose and velocity over ground, the wor
 current (a random walk). Per step k:
 
 1. **update** with the odometry of step k, channel after channel
-   (:func:`auv_control.kernels.nav_update`; with R diagonal the sequential updates are
+   (:func:`auv_control.estimator_kernels.nav_update`; with R diagonal the sequential updates are
    the joint one; psi's innovation wrapped);
 2. the estimate goes to the guidance, the broadcaster and the controller;
 3. **predict** to k + 1 after the actuator trigger: the mean by the plant's own RK4 step
    in the estimated current with the controller's coefficients and the held commands,
-   saturated (:func:`~auv_control.kernels.nav_mean`); the covariance by
-   F = I + dt df/ds at the updated state (:func:`~auv_control.kernels.nav_jacobian`),
-   P = F P F^T + Q (:func:`~auv_control.kernels.nav_covariance`).
+   saturated (:func:`~auv_control.estimator_kernels.nav_mean`); the covariance by
+   F = I + dt df/ds at the updated state (:func:`~auv_control.estimator_kernels.nav_jacobian`),
+   P = F P F^T + Q (:func:`~auv_control.estimator_kernels.nav_covariance`).
 
 The filter runs in the vehicle's controller node, which publishes the estimate as
 ``/<v>/navigation`` (nav_msgs/Odometry) before it waits for its reference; the guidance

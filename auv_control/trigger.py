@@ -1,7 +1,7 @@
 """Trigger rules: when a held value is re-sampled.
 
 Every rule works on the control-step grid k = 0..N (t_k = k dt) and holds a value vector
-``held`` (one entry per channel). At each step, :meth:`update` is given the current
+``held`` (one entry per channel). At each step, :meth:`Trigger.update` is given the current
 continuous values; the rule decides per channel whether to re-sample, updates ``held`` and
 records the event step. Common to all rules:
 
@@ -201,7 +201,7 @@ class RelativeTrigger(Trigger):
 
     def update2(self, k, v0, v1):
         """Two-channel fast path of :meth:`update` (same tests, the bookkeeping of
-        :meth:`_fire` inlined)."""
+        ``_fire`` inlined)."""
         kp = self._k_prev
         if kp is not None and k <= kp:
             self._check_k(k)                  # raises

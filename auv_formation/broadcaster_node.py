@@ -68,6 +68,9 @@ class BroadcasterNode(LockstepNode):
 
 
 def main(args=None) -> NoReturn:
+    """The ``leader_broadcaster`` executable (``ros2 run auv_etc leader_broadcaster``): the
+    leader's broadcaster node, until the run ends
+    (:func:`~auv_sim.graph.lockstep_node.run_node`)."""
     return run_node(BroadcasterNode, args)
 
 

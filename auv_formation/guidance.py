@@ -58,7 +58,7 @@ controller tracks the whole slot reference (position too), so its guarantees do 
 over.
 
 The closed-form steady state (a test checks it): on a straight line with speed U through
-the water along the heading and a current V_y across the line (|V_y| < U), the cross-track
+the water along the heading and a current V_y across the line (``|V_y| < U``), the cross-track
 rate U sin(psi - gamma) + V_y vanishes at e_y = 0 with tan(psi - gamma) =
 -sigma y_int / Delta, so ``sigma y_int -> Delta V_y / sqrt(U^2 - V_y^2)``: the heading
 crabs into the current and e_y -> 0, where LOS keeps e_y = Delta V_y / sqrt(U^2 - V_y^2).
@@ -71,7 +71,7 @@ atan(sigma y_int / Delta) held by the integral, psi_fd jumps with it. On formati
 a 0.2 m/s current towards pi/2 follower_1 then has bursts of error (up to 1.1 m at sigma = 0.25 m/s,
 where its mean error after 150 s is 0.30 m against LOS's 0.20 m); with k_D2 = 0 (a constant
 Delta, the papers') the same runs are smooth and the error falls as sigma grows up to
-0.5 m/s. Hence the default sigma = 0.05 m/s (:class:`auv_sim.scenario.IlosConfig`): with
+0.5 m/s. Hence the default sigma = 0.05 m/s (:class:`auv_sim.scenario.schema.IlosConfig`): with
 the thesis's k_D1 = 3 m, k_D2 = 1 m it gave the lowest mean error after 150 s summed over
 both followers and six seas (calm, 0.2 m/s constant currents towards 0, pi/4, pi/2, pi,
 a Gauss-Markov current): 1.80 m against LOS's 2.94 m, the largest error after 150 s
@@ -200,10 +200,10 @@ class FollowerGuidance:
                  leader_velocity_hat=(0.0, 0.0, 0.0)) -> tuple:
         """:meth:`step` returning one flat tuple (the engine's fast path):
         ``(x_fd, y_fd, psi_fd, u_fd, v_fd, r_fd, udot_fd, vdot_fd, rdot_fd, e_x, e_y, u_l,
-        v_l, r_l)``; the first nine are the :class:`Reference`, (x_fd, y_fd) the slot.
+        v_l, r_l)``; the first nine are the :class:`.Reference`, (x_fd, y_fd) the slot.
         With the navigation filter on, the leader's pose is the tracker's: updated with
         step k's sonar, then predicted to k + 1 with the leader velocity held over the
-        step (the instance's ``step_raw`` is :meth:`_guide` itself without it, one call
+        step (the instance's ``step_raw`` is ``_guide`` itself without it, one call
         less a step)."""
         trk = tracker_update(self.tracker, leader_measured_pose[0], leader_measured_pose[1],
                              leader_measured_pose[2], *self._tracker_R)

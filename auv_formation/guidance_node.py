@@ -169,6 +169,9 @@ class GuidanceNode(LockstepNode):
 
 
 def main(args=None) -> NoReturn:
+    """The ``follower_guidance`` executable (``ros2 run auv_etc follower_guidance``): one
+    follower's guidance node, until the run ends
+    (:func:`~auv_sim.graph.lockstep_node.run_node`)."""
     return run_node(GuidanceNode, args)
 
 

@@ -159,7 +159,7 @@ def virtual_structure(u_l: float, v_l: float, r_l: float, v_fd: float, L2: float
     v_fd : float
         Desired sway at step k, m/s.
     L2 : float
-        |L|^2, m^2.
+        ``|L|^2``, m^2.
     b, c : float
         Plant coefficients of (40).
     dt : float
@@ -168,7 +168,7 @@ def virtual_structure(u_l: float, v_l: float, r_l: float, v_fd: float, L2: float
     Returns
     -------
     (u_fd, vdot_fd, udot_fd, v_fd_next) : tuple of 4 float
-        u_fd = sqrt(S - v_fd^2) (radicand clipped at 0), S = u_l^2 + v_l^2 + r_l^2 |L|^2;
+        u_fd = sqrt(S - v_fd^2) (radicand clipped at 0), ``S = u_l^2 + v_l^2 + r_l^2 |L|^2``;
         vdot_fd = -c u_fd r_l - b v_fd; udot_fd = -v_fd vdot_fd / u_fd (0 when u_fd = 0);
         v_fd at step k + 1 by one RK4 step with S and r_l held
         (:func:`auv_control.kernels.virtual_sway`, the sway of a virtual AUV (48) at the
@@ -187,7 +187,7 @@ def slot_reference(xl: float, yl: float, pl: float, xf: float, yf: float, u_l: f
     (rigid body: v_l + r_l x L; (122) approximates its square, NOTES item 4), its turn rate
     r_l. An AUV at the slot moves at that speed with the sway its own dynamics give:
     u_fd, v_fd and udot_fd, vdot_fd are (122)'s (:func:`virtual_structure` of the slot's
-    own velocity, |L| = 0: S = u_s^2 + v_s^2), r_fd = r_l, and its heading is the slot's
+    own velocity, ``|L| = 0``: S = u_s^2 + v_s^2), r_fd = r_l, and its heading is the slot's
     course less the drift angle: psi_fd = psi_l + atan2(v_s, u_s) - atan2(v_fd, u_fd).
     When the leader stops and says so (u_l = v_l = r_l = 0), S = 0, v_fd decays to 0 and
     the reference is the slot's fixed pose with the leader's heading: the chapter-4
