@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 from auv_sim.scenario import Scenario
 
+#: History depth (KEEP_LAST) of every topic of the graph, readers and writers.
 QOS_DEPTH = 1000
 
 ODOM = 'nav_msgs/msg/Odometry'
@@ -38,20 +39,26 @@ MARKERS = 'visualization_msgs/msg/MarkerArray'
 #: Node of the acoustic link (``channel.kind: acoustic``) and its status topic.
 CHANNEL_NODE = 'acoustic_channel'
 
+#: Fields of a controller's status, in order (the JointState's positions).
 CONTROLLER_STATUS = ('step', 'tau_u_continuous', 'tau_r_continuous', 'tau_u_held', 'tau_r_held',
                      'x_e', 'y_e', 'psi_e', 'x_d', 'y_d', 'psi_d', 'tau_u_event', 'tau_r_event',
                      'tau_u_events', 'tau_r_events')
+#: Fields of the leader broadcaster's status, in order.
 BROADCASTER_STATUS = ('step', 'event', 'broadcasts', 'u_hat', 'v_hat', 'r_hat')
 #: Head of the acoustic channel's status; :func:`channel_status` adds the followers' fields.
 CHANNEL_STATUS_HEAD = ('step', 'offered', 'sent', 'superseded', 'queued', 'busy_time')
 #: Per-follower fields of the channel's status (cumulative counts).
 CHANNEL_STATUS_FOLLOWER = ('delivered', 'lost', 'lost_range', 'in_flight')
+#: Fields of a follower guidance node's status, in order.
 GUIDANCE_STATUS = ('step', 'broadcasts_received', 'u_l_hat', 'v_l_hat', 'r_l_hat', 'x_slot',
                    'y_slot', 'x_fd', 'y_fd', 'psi_fd', 'u_fd', 'v_fd', 'r_fd')
 
 
 @dataclass(frozen=True)
 class GraphNode:
+    """A node of the run's graph: its ROS name, the executable that runs it, its role and
+    its vehicle (where it has one)."""
+
     name: str          # ROS node name (also the key of its params file)
     executable: str    # console script / ros2 run executable
     role: str          # plant | controller | broadcaster | guidance | recorder
@@ -60,6 +67,9 @@ class GraphNode:
 
 @dataclass(frozen=True)
 class TopicSpec:
+    """A topic of the run's graph: name, message type, the node that publishes it and those
+    that subscribe."""
+
     name: str
     type: str
     publisher: str
@@ -135,10 +145,14 @@ def status_layout(scenario: Scenario, topic: str) -> tuple[str, ...]:
 
 
 def dt_ns(scenario: Scenario) -> int:
+    """The step in integer nanoseconds, as the nodes stamp their messages."""
     return int(round(scenario.dt * 1e9))
 
 
 def plan_node_name(role: str, vehicle: str = '') -> str:
+    """The ROS node name of a node of ``role`` (for ``vehicle`` where it has one):
+    ``<v>_controller``, ``<f>_guidance``, ``leader_broadcaster``, ``acoustic_channel``,
+    else the role itself (``plant``, ``recorder``)."""
     if role == 'controller':
         return f'{vehicle}_controller'
     if role == 'guidance':
@@ -151,6 +165,7 @@ def plan_node_name(role: str, vehicle: str = '') -> str:
 
 
 def status_topic(node_name: str) -> str:
+    """The lockstep status topic of node ``node_name``: ``/sim/<node>/status``."""
     return f'/sim/{node_name}/status'
 
 

@@ -10,7 +10,7 @@ stream is unbuffered: a recorder killed at any instant leaves every closed chunk
 
 Read: schemas, channels, counts and metadata from the summary (mcap's ``SeekingReader``);
 messages chunk by chunk from the chunk indexes (mcap's ``Chunk.read`` and decompression; the
-records of a chunk by :func:`_chunk_messages`, the one reader of our own); a file without
+records of a chunk by ``_chunk_messages``, the one reader of our own); a file without
 summary (killed writer, cut file) by mcap's ``StreamReader`` up to the damage. Neither
 library's message iterator serves a 400 s bag (800,000 messages) well here: the
 ``SeekingReader`` queue makes 160k messages/s, rosbags' ``Reader`` 380k/s for all topics but
@@ -43,12 +43,14 @@ MAGIC = b'\x89MCAP0\r\n'
 #: This project's MCAP metadata record: ``topic_bytes`` (payload bytes per topic, at close)
 #: and ``scenario`` (the ``scenario_to_dict`` JSON, written by the recorder at open).
 AUV_ETC_METADATA = 'auv_etc'
+#: (record, key) of the scenario in that record.
 SCENARIO_METADATA = (AUV_ETC_METADATA, 'scenario')
 #: ``log_time`` of that record: what a message's log time is. The graph's recorder writes
 #: :data:`LOG_TIME_PUBLICATION` (the simulated time it was published at); bags recorded
 #: before have no such key and log every message at its header stamp, so a delivery of
 #: the acoustic link sits at its sample time there, not at its arrival.
 LOG_TIME_METADATA = (AUV_ETC_METADATA, 'log_time')
+#: The value of :data:`LOG_TIME_METADATA` in a bag whose log times are publication steps.
 LOG_TIME_PUBLICATION = 'publication step'
 #: rmw's "infinite" duration as rosbag2 (Jazzy) writes it in metadata.yaml v9.
 INFINITE = (9223372036, 854775807)

@@ -223,7 +223,7 @@ def _check_topics(bag, topics) -> None:
 
 def _channel_counts(scenario, last, layout) -> dict:
     """``FormationRecord.channel`` from the channel node's last status ``last`` (positions,
-    layout ``layout``): the engine's :func:`auv_sim.sea.channel.channel_record`."""
+    layout ``layout``): the engine's :func:`auv_sim.sea.channel.link.channel_record`."""
     from auv_sim.sea.channel import ChannelCounters, channel_record
 
     at = dict(zip(layout, (float(x) for x in last)))

@@ -129,7 +129,7 @@ def _scan(read, topics) -> tuple[dict, dict]:
 def bag_numbers(bag, read=None) -> dict:
     """``bag``, ``communication_cost`` and ``actuator_events`` sections of a report;
     ``read``: what :func:`auv_sim.bags.bag_record.read_topics` gave for (at least)
-    :func:`_scan_topics` (default: read here)."""
+    ``_scan_topics`` (default: read here)."""
     topics = bag.topic_bytes()
     facts = {
         'path': str(bag.path),

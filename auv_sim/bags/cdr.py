@@ -288,7 +288,7 @@ pose_stamped_decoder = partial(PrefixDecoder, POSE, _paths(
     STAMP + 'pose.position.{x,y,z} pose.orientation.{x,y,z,w}'))
 #: WrenchStamped / TwistStamped -> (sec, nsec, a, b, c, d, e, f)
 vector6_stamped_decoder = partial(PrefixDecoder, WRENCH, WRENCH_PACK)
-#: JointState -> (sec, nsec, *position)
+#: JointState -> (sec, nsec, ``*position``)
 joint_state_position_decoder = partial(PrefixDecoder, JOINTS, _positions)
 #: MultiDOFJointTrajectory, first point -> (sec, nsec, x, y, z, qx, qy, qz, qw, n_vel, u, v,
 #: w, p, q, r, n_acc, udot, vdot, wdot, pdot, qdot, rdot)

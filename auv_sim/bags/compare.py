@@ -2,7 +2,7 @@
 saves in communication and actuation and pays in error, relative to run A.
 
 :func:`compare` (the ``comparison`` JSON object), :func:`format_compare` (its table) and
-:func:`plot_compare` (the figure ``compare.png``), from two :class:`BagReport` of
+:func:`plot_compare` (the figure ``compare.png``), from two :class:`.BagReport` of
 :func:`auv_sim.bags.bag_report.build_report`. No rclpy import.
 """
 from __future__ import annotations
@@ -77,6 +77,8 @@ def _error_note(paid) -> str:
 
 
 def format_compare(cmp: dict) -> str:
+    """The comparison ``cmp`` of :func:`compare` as the table ``auv-etc report A --compare
+    B`` prints: A is the baseline, each column B - A."""
     lines = [f"compare  A = {cmp['a']}  (baseline)", f"         B = {cmp['b']}",
              '         B - A: cost saved by B is negative, error paid by B positive', '']
     rows = []

@@ -32,7 +32,7 @@ JSON (``--json``): the ``auv-etc sim`` keys plus ``bag``, ``communication_cost``
 ``--compare``: ``{"a": ..., "b": ..., "comparison": ...}``.
 
 Where it is: the numbers and the run record of one bag in :mod:`auv_sim.bags.bag_report`
-(:func:`build_report`), the comparison of two in :mod:`auv_sim.bags.compare`; here the
+(:func:`.build_report`), the comparison of two in :mod:`auv_sim.bags.compare`; here the
 text of one report (:func:`format_report`) and the command (:func:`main`). The names of
 both modules the command uses are importable from here too.
 
@@ -68,6 +68,8 @@ EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 # --------------------------------------------------------------------------- text
 
 def format_report(rep: BagReport) -> str:
+    """The report ``rep`` as ``auv-etc report`` prints it: the bag, its topics, the
+    communication cost and the run's summary table."""
     d = rep.data
     b = d['bag']
     state = 'complete' if b['complete'] else 'INCOMPLETE (recovered up to the damage)'
@@ -130,6 +132,7 @@ def format_report(rep: BagReport) -> str:
 # --------------------------------------------------------------------------- CLI
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``auv-etc report``."""
     p = argparse.ArgumentParser(prog='auv-etc report',
                                 description='Summarise a recorded bag without starting ROS.')
     p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file, or the run '
@@ -170,6 +173,8 @@ def _animate(rep: BagReport, path: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``auv-etc report``: read the bag, print its report (or JSON), write the figures;
+    returns the exit code (0; 2 for bad input or a file that is not a readable bag)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         ns = build_parser().parse_args(argv)

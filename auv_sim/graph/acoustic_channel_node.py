@@ -1,7 +1,7 @@
 """Acoustic channel node: the modem link between the leader's broadcaster and the followers.
 
 In the graph only when ``channel.kind`` is not ``ideal``. It runs the core's
-:class:`~auv_sim.sea.channel.AcousticLink` (generator seeded with ``channel.seed``) on:
+:class:`~auv_sim.sea.channel.link.AcousticLink` (generator seeded with ``channel.seed``) on:
 
 - ``/formation/leader_velocity`` (what the broadcaster's trigger offered, stamp = sample
   step) and the broadcaster's status (its cumulative count tells a late broadcast from
@@ -22,7 +22,7 @@ Order of the link's calls: the engine offers step k's broadcast and then steps t
 to k. This node, to keep the broadcaster off each step's critical path, steps the link to
 k first and offers step k's broadcast at step k + 1 (at the last step N it waits for the
 broadcaster's step N and offers it after stepping). The link gives the same result in
-either order within a step (:class:`~auv_sim.sea.channel.AcousticLink`: nothing offered at k
+either order within a step (:class:`~auv_sim.sea.channel.link.AcousticLink`: nothing offered at k
 is delivered before k + 1, and the queue is advanced by time, not by call), so the
 deliveries and every random draw are the engine's; the counts of the status of step
 k < N lack step k's offer, the final status has them all.
@@ -160,6 +160,9 @@ class AcousticChannelNode(LockstepNode):
 
 
 def main(args=None) -> NoReturn:
+    """The ``acoustic_channel`` executable (``ros2 run auv_etc acoustic_channel``): the
+    acoustic link's node, until the run ends
+    (:func:`~auv_sim.graph.lockstep_node.run_node`)."""
     return run_node(AcousticChannelNode, args)
 
 

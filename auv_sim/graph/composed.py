@@ -51,6 +51,8 @@ def build_nodes(node_args):
 
 
 def main(args=None) -> int:
+    """Every node of the run in this one process on one executor (``auv-etc run
+    --composed``); returns the exit code as the nodes' executables would."""
     from auv_sim.graph.lockstep_node import FastSpinner, StopRequested, startup_poll
 
     from auv_sim.graph import lifeline

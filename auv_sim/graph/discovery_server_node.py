@@ -45,6 +45,9 @@ def _others(node) -> list[str]:
 
 
 def main(args=None) -> NoReturn:
+    """The ``discovery_server`` executable: Fast DDS's discovery server for a large run
+    (its participant is the server); once told to stop it waits up to ``linger`` s
+    (:data:`LINGER`) for the other nodes to go, then exits."""
     StopRequested.install()
     launcher = lifeline.install()
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)

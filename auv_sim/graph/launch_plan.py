@@ -46,7 +46,9 @@ from auv_sim.validation import AuvEtcError
 ENDS_WITH = 'plant'
 
 # The bounds of a run, for the launcher (auv_sim.graph.launcher) and the launch file alike.
-STOP_TIMEOUT = 20.0       # s a node gets to exit after SIGINT
+#: Seconds a node gets to exit after SIGINT.
+STOP_TIMEOUT = 20.0
+#: Seconds the recorder gets to drain its queues and close the bag after SIGINT.
 RECORDER_STOP_TIMEOUT = 60.0
 RECORDER_QUEUE_DEPTH = 100_000   # recorder's KEEP_LAST reader depth (see GraphRun)
 # The recorder runs on idle CPU (SCHED_IDLE: its reception threads then take several

@@ -66,18 +66,17 @@ from auv_sim.graph.ros_env import (DISCOVERY_SERVER, DISCOVERY_SERVER_ABOVE, dis
                                    node_role, run_participants)
 from auv_sim.validation import AuvEtcError, ScenarioError
 
-__all__ = ['EXIT_FAIL', 'EXIT_HANGUP', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_USAGE',
-           'HANGUP_LOG', 'PROG', 'RECORDER_MAX_LAG', 'RECORDER_QUEUE_DEPTH',
-           'RECORDER_STOP_TIMEOUT', 'STALL_TIMEOUT', 'STARTUP_TIMEOUT', 'STOP_TIMEOUT', 'Child',
-           'GraphRun', 'LaunchError', 'check_exclude', 'cpu_placement', 'executable', 'main',
-           'summary_topics']
+__all__ = ['EXIT_FAIL', 'EXIT_HANGUP', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_USAGE', 'HANGUP_LOG',
+           'PROG', 'RECORDER_MAX_LAG', 'RECORDER_QUEUE_DEPTH', 'RECORDER_STOP_TIMEOUT',
+           'STALL_TIMEOUT', 'STARTUP_TIMEOUT', 'STOP_TIMEOUT', 'Child', 'GraphRun', 'LaunchError',
+           'check_exclude', 'cpu_placement', 'executable', 'main', 'summary_topics']
 
 PROG = 'auv-etc run'
 EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_HANGUP = 0, 1, 2, 130, 129
 #: Where the launcher's output goes once its terminal has hung up (in the run folder).
 HANGUP_LOG = 'launcher.log'
 
-STARTUP_TIMEOUT = 120.0   # s until step 0, for up to STARTUP_PROCESSES processes
+STARTUP_TIMEOUT = 120.0   #: s until step 0, for up to :data:`STARTUP_PROCESSES` processes
 #: Above this many processes the start-up time allowed grows with their square: SIMPLE
 #: discovery has every participant tell every other of each of its endpoints, and the
 #: processes import rclpy and discover each other on the same 2 CPUs.
@@ -225,7 +224,7 @@ def _bag_size(path: Path) -> int:
 
 # -- the run ------------------------------------------------------------------------------
 class GraphRun:
-    """Start, watch and stop the processes of one run. :meth:`run` returns an exit code."""
+    """Start, watch and stop the processes of one run (:meth:`GraphRun.watch`: the exit code)."""
 
     def __init__(self, scenario, run_dir: Path, domain_id: int, composed: bool = False,
                  via_ros2_run: bool = False, progress: bool = True,
@@ -437,6 +436,7 @@ def _run_folder(args, scenario) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``auv-etc run``: a scenario as a ROS 2 graph; returns the exit code (``EXIT_*``)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(argv)

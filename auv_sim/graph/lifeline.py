@@ -100,7 +100,7 @@ def is_ancestor(pid: int, of: int | None = None) -> bool:
 
 
 class LauncherWatch:
-    """Is the launcher that started this process still alive? (:meth:`gone`)
+    """Is the launcher that started this process still alive? (:meth:`LauncherWatch.gone`)
 
     ``pid``: the launcher's (default: :data:`LAUNCHER_PID_ENV`, None: no launcher to
     watch, :meth:`gone` is always False). A launcher that is not an ancestor of this

@@ -43,6 +43,8 @@ from auv_sim import graph_plan
 from auv_sim.graph.ros_env import SCHEDULING_POLICIES, set_process_scheduling
 from auv_sim.scenario import AuvEtcError, scenario_from_dict
 
+#: The QoS of every topic of the graph: reliable, volatile, keep last
+#: :data:`~auv_sim.graph_plan.QOS_DEPTH`.
 QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
@@ -205,7 +207,8 @@ class LockstepNode(Node):
 
     def poll(self) -> None:
         """Called by the spinner on every wake-up and timeout (and by the callbacks): until
-        matched, announce when matched; then :meth:`act` until step N is done."""
+        matched, announce when matched; then
+        :meth:`~auv_sim.graph.lockstep_node.LockstepNode.act` until step N is done."""
         if not self.announced:
             if self.matched():
                 self.announced = True
@@ -410,4 +413,5 @@ def run_node(node_factory, args=None) -> NoReturn:
 
 
 def wall() -> float:
+    """Wall-clock seconds (a monotonic clock) for the nodes' timing and start-up checks."""
     return time.perf_counter()

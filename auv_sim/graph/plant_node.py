@@ -433,6 +433,9 @@ class _MarkerBuilder:
 
 
 def main(args=None) -> NoReturn:
+    """The ``plant`` executable (``ros2 run auv_etc plant``): the plant node, which steps
+    every vehicle and paces the run, until the run ends
+    (:func:`~auv_sim.graph.lockstep_node.run_node`)."""
     return run_node(PlantNode, args)
 
 

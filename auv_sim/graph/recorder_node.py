@@ -409,6 +409,8 @@ class Recorder(Node):
 
 
 def main(args=None) -> NoReturn:
+    """The ``recorder`` executable: records the run into its bag until SIGINT, SIGTERM,
+    SIGHUP or the launcher's death, then drains what is still queued and closes the bag."""
     stop = Stop()
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, stop)

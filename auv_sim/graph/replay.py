@@ -48,6 +48,8 @@ class ReplayError(AuvEtcError):
 
 @dataclass
 class ReplayOptions:
+    """What ``auv-etc replay`` was asked to do: its command line's options, one field each."""
+
     bag: Path
     rate: float = 1.0
     clock_hz: float | None = None
@@ -92,6 +94,7 @@ class Playlist:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``auv-etc replay`` (and of the ``replay`` executable)."""
     p = argparse.ArgumentParser(
         prog='auv-etc replay',
         description='Republish a recorded bag (rosbag2 directory or .mcap) on its original '

@@ -1,7 +1,7 @@
 """``<node>: ros__parameters:`` files of a scenario's graph (:mod:`auv_sim.graph_plan`).
 
 The scenario travels as one JSON string parameter (``scenario``) that the node turns back
-into a :class:`~auv_sim.scenario.Scenario` with ``scenario_from_dict``.
+into a :class:`~auv_sim.scenario.schema.Scenario` with ``scenario_from_dict``.
 """
 from __future__ import annotations
 
@@ -19,6 +19,8 @@ class GraphConfigError(AuvEtcError):
 
 
 def scenario_json(scenario: Scenario) -> str:
+    """The scenario as the nodes' ``scenario`` parameter carries it: the complete tree of
+    :func:`~auv_sim.scenario.load.scenario_to_dict` as JSON, keys sorted."""
     from auv_sim.scenario import scenario_to_dict
 
     return json.dumps(scenario_to_dict(scenario), sort_keys=True)
