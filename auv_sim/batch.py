@@ -2,7 +2,7 @@
 
 :func:`run_batch` runs a list of scenarios and returns, per scenario, the numbers of
 :func:`auv_sim.results.summary.summarize` of the run the in-process engine
-(:func:`auv_sim.engine.run_scenario`) would make of it, without any time series (a study
+(:func:`auv_sim.engine.run.run_scenario`) would make of it, without any time series (a study
 of 10^5 runs holds 10^5 small dicts), optionally with the event steps and final states.
 
 Three modules, by concern: this one (the API, the calls, the results, compiling);
@@ -23,9 +23,9 @@ the very functions the engine and the ROS nodes call, compiled with numba:
 - the summary's per-step equations of the chattering and the slot demand,
   :mod:`auv_sim.results.kernels` (the scalar summary applies them to a record's rows).
 
-Every constant comes from the scalar objects themselves (:class:`VehicleController`,
-the triggers, :class:`FollowerGuidance`, :class:`VehicleParams`), and the leader's
-reference is :meth:`ScheduledReference.at_raw` tabulated once per distinct reference. numba
+Every constant comes from the scalar objects themselves (:class:`.VehicleController`,
+the triggers, :class:`.FollowerGuidance`, :class:`.VehicleParams`), and the leader's
+reference is :meth:`.ScheduledReference.at_raw` tabulated once per distinct reference. numba
 compiles with ``fastmath`` off (no reassociation, no FMA contraction) and calls the same
 libm, so the states are the scalar engine's to the last bit and the event steps identical
 (``test/test_batch.py`` checks every preset and random sweep points).
@@ -33,7 +33,7 @@ libm, so the states are the scalar engine's to the last bit and the event steps 
 The compiled loop is cached on disk (numba ``cache=True``) with a freshness stamp that
 covers every source file it compiles in (not only the loop's, numba's default), so an
 edit of a kernel recompiles instead of running stale code. It compiles with numba's
-pipeline plus copy propagation (:func:`_pipeline`): the stages are inlined, and their
+pipeline plus copy propagation (``_pipeline``): the stages are inlined, and their
 arrays must be the loop's own variables, not counted copies. First use in a fresh tree compiles
 for a few seconds; later processes load the cache. The ROS nodes never import this
 module (they run the kernels as Python).
@@ -48,22 +48,22 @@ its sensors' normals.
 
 The sea: ``plant_model``, ``current:`` (the plant steps with
 :func:`auv_sim.model.rk4_plant_step_with_current`; a gauss_markov current's (V_c, beta_c)
-from :func:`~auv_sim.sea.current.gauss_markov_update` and the draws of :class:`OceanCurrent`'s
+from :func:`~auv_sim.sea.current.gauss_markov_update` and the draws of :class:`.OceanCurrent`'s
 own generator) and ``sensor_noise:`` (every vehicle's odometry and every follower's sonar
-drawn from the streams of :meth:`SensorNoise.for_vehicle`, applied with
+drawn from the streams of :meth:`.SensorNoise.for_vehicle`, applied with
 :func:`auv_sim.sea.sensors.perturb` and :func:`~auv_sim.sea.sensors.sonar_lost`). The compiled loop
 draws from those very numpy Generators, step by step (numba's ``Generator`` support gives
 numpy's numbers): no table of draws, so a run's memory does not grow with its steps.
 
 The acoustic channel (``channel.kind: acoustic``): the link's timing, half-duplex queue
 of one and losses are :mod:`auv_sim.sea.channel`'s own plain functions (``link_offer``,
-``link_advance``, ``link_resolve``: those :class:`AcousticLink` calls), compiled, on the
+``link_advance``, ``link_resolve``: those :class:`.AcousticLink` calls), compiled, on the
 run's flat state; the loss uniforms those of ``default_rng(channel.seed)`` in frame order
 (``draws_per_frame`` a frame), the quantisation ``dccl_index``/``dccl_value``. A run's
 summary has the channel block of :func:`auv_sim.results.summary.channel_summary` itself (on the
 link's counters through ``ch_link.link_counters``).
 
-Refused (:class:`BatchUnsupported`, raised before anything runs): any scenario field the
+Refused (:class:`.BatchUnsupported`, raised before anything runs): any scenario field the
 batch does not know (:data:`SUPPORTED_FIELDS`) that is not at its default, and trigger
 kinds it does not know. Today every field of a scenario is modelled.
 """
@@ -258,7 +258,7 @@ def _warm_up(sim) -> None:
 
 
 def check_supported(sc: Scenario, *, index: int = 0) -> None:
-    """Raise :class:`BatchUnsupported` when the batch cannot run ``sc`` exactly as the
+    """Raise :class:`.BatchUnsupported` when the batch cannot run ``sc`` exactly as the
     scalar engine would (a caller may then run it with the scalar engine instead).
 
     Parameters
@@ -303,8 +303,8 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
     ----------
     scenarios : sequence of auv_sim.scenario.Scenario
         Any mix of presets, vehicle counts, durations and steps; each is run as
-        :func:`auv_sim.engine.run_scenario` would run it (any channel, current, plant
-        model and sensor noise; see :class:`BatchUnsupported` for what is refused).
+        :func:`auv_sim.engine.run.run_scenario` would run it (any channel, current, plant
+        model and sensor noise; see :class:`.BatchUnsupported` for what is refused).
     keep_events : bool
         Also return the event steps (``events``, ``broadcast_steps``); costs
         (vehicles x 2 + 1) x (N + 1) bytes a run while its chunk runs.
@@ -338,7 +338,7 @@ def run_batch(scenarios: Sequence[Scenario], *, keep_events: bool = False,
 
         A run that diverged is ``{'error': {'type': 'Diverged', 'message': ...},
         'diverged': {'vehicle', 'step', 'time'}}`` (the first step with a non-finite
-        state, as :class:`auv_sim.engine.Diverged` has it), and no other metrics: the
+        state, as :class:`auv_sim.engine.divergence.Diverged` has it), and no other metrics: the
         layout :mod:`auv_sim.study.runner` expects of an engine.
 
     Raises
@@ -498,7 +498,8 @@ def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
 
 def _channel_summary(sc, j, dl, louts) -> dict:
     """``communication.channel`` of the run: the link's counters through
-    :func:`auv_sim.sea.channel.link_counters` and :func:`~auv_sim.sea.channel.channel_record`, then
+    :func:`auv_sim.sea.channel.link.link_counters` and
+    :func:`~auv_sim.sea.channel.link.channel_record`, then
     :func:`auv_sim.results.summary.channel_summary` itself on what it reads of a record."""
     from types import SimpleNamespace
 

@@ -183,9 +183,9 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
     gens : numba.typed.List of numpy.random.Generator
         The scalar engine's own generators, drawn in their streams' documented order:
         ``gens[ints[r, I_CROW]]`` the gauss_markov current's (two standard normals a
-        step, :meth:`OceanCurrent.step`), ``gens[ints[r, I_NROW] + 2 i]`` vehicle i's
-        odometry (six normals a step, :meth:`SensorNoise.odometry`) and ``+ 2 i + 1`` its
-        sonar (three normals then one uniform, :meth:`SensorNoise.sonar`).
+        step, :meth:`.OceanCurrent.step`), ``gens[ints[r, I_NROW] + 2 i]`` vehicle i's
+        odometry (six normals a step, :meth:`.SensorNoise.odometry`) and ``+ 2 i + 1`` its
+        sonar (three normals then one uniform, :meth:`.SensorNoise.sonar`).
     fmap : ndarray of int64, shape (R, V)
         ``fmap[r, s]``: the vehicle of the s-th follower in name order (the link's).
     u_tab : ndarray, shape (n_acoustic, n_u)
@@ -198,7 +198,7 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
         Outputs (initialised by ``auv_sim.batch._outputs``): ``o_ev[r, 2 i + j]`` (count,
         last, min gap, max gap) of vehicle i's actuator events on channel j;
         ``o_com[r]`` the same of the broadcasts, then the number sampled before step N;
-        ``o_sat[r, i, j]`` steps with |tau_hat| > limit; ``o_f[r, i]`` float metrics
+        ``o_sat[r, i, j]`` steps with ``|tau_hat| > limit``; ``o_f[r, i]`` float metrics
         (layout ``O_*``); ``o_late[r]`` steps after the settle time; ``o_div[r]`` (step,
         vehicle) of the first non-finite state, else (-1, -1); with ``keep``,
         ``ev_flags[r, i, j, k]`` and ``bc_flags[r, k]`` are 1 at events.
@@ -281,7 +281,7 @@ def sensor_constants(ir, f):
 
 @_stage
 def plant_constants(f):
-    """(a, b, c, d, kappa, tau1_max, tau2_max, plant dt s) of :class:`VehicleParams`."""
+    """(a, b, c, d, kappa, tau1_max, tau2_max, plant dt s) of :class:`.VehicleParams`."""
     return (f[F_A], f[F_B], f[F_C], f[F_D], f[F_KAPPA], f[F_T1M], f[F_T2M], f[F_PDT])
 
 
@@ -339,7 +339,7 @@ def vehicle_state(x0r):
 @_stage
 def observer_state(comp, f, V):
     """obs (V, 15): every vehicle's current observer (the 14 of
-    :func:`auv_control.kernels.observer_prior`) and its water reference's sway v_w."""
+    :func:`auv_control.estimator_kernels.observer_prior`) and its water reference's sway v_w."""
     obs = np.zeros((V, 15))
     if comp:
         prior = est_kernels.observer_prior(f[F_OBS + 9])
@@ -351,9 +351,9 @@ def observer_state(comp, f, V):
 
 @_stage
 def navigation_state(on, f, V):
-    """nav (V * NAV_SIZE): every vehicle's filter buffer (:func:`auv_control.kernels.
-    nav_prior`); trk (V, 9): every follower's tracker of the leader
-    (:func:`~auv_control.kernels.tracker_prior`)."""
+    """nav (V * NAV_SIZE): every vehicle's filter buffer
+    (:func:`~auv_control.estimator_kernels.nav_prior`); trk (V, 9): every follower's tracker
+    of the leader (:func:`~auv_control.estimator_kernels.tracker_prior`)."""
     nav = np.zeros(V * est_kernels.NAV_SIZE)
     trk = np.zeros((V, 9))
     if on:
@@ -389,7 +389,7 @@ def compensates(comp, i):
 
 @_stage
 def link_state(ir, f, nv, u_tab):
-    """The acoustic link's constants and state, as :class:`AcousticLink` keeps them.
+    """The acoustic link's constants and state, as :class:`.AcousticLink` keeps them.
 
     Returns
     -------
@@ -619,8 +619,8 @@ def control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, ev_flags
     ``held``; events fold into ``o_ev_r[2 i + j]``. No vehicle reads another's outputs of step k: the engine's
     order (followers first) is immaterial. A vehicle that compensates the current
     (``comp``, :func:`compensates`) first updates its observer ``obs[i]`` with its
-    measured (u, v) and hands the law :func:`~auv_control.kernels.water_state` and
-    :func:`~auv_control.kernels.water_reference` (``ref`` keeps the reference over
+    measured (u, v) and hands the law :func:`~auv_control.estimator_kernels.water_state` and
+    :func:`~auv_control.estimator_kernels.water_reference` (``ref`` keeps the reference over
     ground, as the record does); after the trigger it predicts with the held tau1
     (:class:`auv_control.current_observer.CurrentObserver`'s order).
     """
@@ -712,7 +712,7 @@ def record(k, n, nv, x, ref, cmd, held, g, noisy, settle, dt, t1m, t2m, reach, o
            o_sat_r, o_late, r):
     """Fold step k into the summary's statistics (what ``summarize`` reads of a record).
 
-    Per vehicle: max |tau_hat| and |tau| (m/s^2, rad/s^2), steps saturated, at step n the
+    Per vehicle: max ``|tau_hat|`` and ``|tau|`` (m/s^2, rad/s^2), steps saturated, at step n the
     errors (49) and (x_d, y_d); from ``settle`` (s) on, the chattering (sign changes of
     tau, variation of tau_hat between consecutive settled steps). Per follower: its
     distance (m) to the slot (112) summed and maxed from ``settle`` on, the slot at step
@@ -776,7 +776,7 @@ def record(k, n, nv, x, ref, cmd, held, g, noisy, settle, dt, t1m, t2m, reach, o
 
 @_stage
 def gauss_markov(k, gens, sea, gm):
-    """The gauss_markov current of step k: :meth:`OceanCurrent.step` from its generator
+    """The gauss_markov current of step k: :meth:`.OceanCurrent.step` from its generator
     (the engine's draws at step N are never used). gm = (x, y, V_c m/s, beta_c rad),
     the deviations of step k - 1 first; returns those of step k."""
     kind, crow, V_c, beta_c, p = sea
@@ -810,7 +810,7 @@ def integrate(nv, x, held, plant, sea, gm):
 
 @_stage
 def diverged(nv, x):
-    """The first vehicle whose state is not finite, else -1 (:class:`Diverged`)."""
+    """The first vehicle whose state is not finite, else -1 (:class:`.Diverged`)."""
     for i in range(nv):
         for m in range(6):
             if not math.isfinite(x[i, m]):

@@ -2,11 +2,11 @@
 
 :func:`pack_call` turns the scenarios of one compiled call into the arguments of
 :func:`auv_sim.batch_loop.simulate`: each run's parameter rows (:func:`pack_run`, every
-constant taken from the scalar objects: :class:`VehicleController`, the triggers,
-:class:`FollowerGuidance`, :class:`VehicleParams`), the scalar engine's own generators
+constant taken from the scalar objects: :class:`.VehicleController`, the triggers,
+:class:`.FollowerGuidance`, :class:`.VehicleParams`), the scalar engine's own generators
 (:func:`sea_generators`), the acoustic links' loss uniforms and the output arrays
 (:func:`outputs`, :func:`link_outputs`). The leader's reference is
-:meth:`ScheduledReference.at_raw` tabulated once per distinct reference
+:meth:`.ScheduledReference.at_raw` tabulated once per distinct reference
 (:func:`reference_table`). :mod:`auv_sim.batch` runs the calls and reads the outputs.
 """
 from __future__ import annotations
@@ -141,8 +141,8 @@ def generators(gens) -> 'numba.typed.List':
 
 def sea_generators(sc: Scenario) -> tuple[list, list]:
     """The scalar engine's own generators of a run: the gauss_markov current's
-    (:class:`OceanCurrent`) and, per vehicle, its odometry and sonar streams
-    (:meth:`SensorNoise.for_vehicle`), fresh."""
+    (:class:`.OceanCurrent`) and, per vehicle, its odometry and sonar streams
+    (:meth:`.SensorNoise.for_vehicle`), fresh."""
     cur = [OceanCurrent(sc.current, sc.dt).rng] if sc.current.kind == 'gauss_markov' else []
     noise = []
     if sc.sensor_noise.enabled:
@@ -174,7 +174,7 @@ _TABLES: dict = {}
 
 def reference_table(sc: Scenario) -> np.ndarray:
     """The leader's (single AUV's) reference of every step, (1, N + 1, 9): the
-    controller's own :meth:`ScheduledReference.at_raw`, once per distinct reference."""
+    controller's own :meth:`.ScheduledReference.at_raw`, once per distinct reference."""
     key = reference_key(sc)
     try:
         table = _TABLES.get(key)

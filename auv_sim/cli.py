@@ -3,7 +3,7 @@
 Subcommands
 -----------
 ``sim SCENARIO [--set k=v ...] [--json] [--plots DIR] [--out FILE] [--record-every N]``
-    Run a scenario in-process (:func:`auv_sim.engine.run_scenario`), print the summary table
+    Run a scenario in-process (:func:`auv_sim.engine.run.run_scenario`), print the summary table
     (or exactly one JSON object with ``--json``), optionally write PNG figures and the full
     time series (``.npz`` or ``.csv``). A run too large for the memory is refused (exit 2);
     a diverged run (non-finite state) is summarized and written up to that step, exit 1.

@@ -165,7 +165,7 @@ class VehicleParams:
 
     @classmethod
     def from_scenario(cls, scenario) -> 'VehicleParams':
-        """The plant's parameters of a :class:`auv_sim.scenario.Scenario` (all vehicles
+        """The plant's parameters of a :class:`auv_sim.scenario.schema.Scenario` (all vehicles
         share them): ``plant_model`` when the scenario gives one (model mismatch), else
         ``model``. The controllers read ``scenario.model`` themselves."""
         m = getattr(scenario, 'plant_model', None) or scenario.model

@@ -24,4 +24,5 @@ def share_dir() -> Path:
 
 
 def config_dir() -> Path:
+    """The folder of the scenario presets and the Fast DDS profile (``config/``)."""
     return share_dir() / 'config'

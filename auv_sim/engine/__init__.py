@@ -8,7 +8,7 @@ Step k = 0..N (N = scenario.steps, t_k = k dt), in this order:
 2. leader broadcaster: communication trigger on the leader's measured (u, v, r); a
    broadcast sampled at k becomes visible to the followers at k + 1 (before the first one
    arrives they use (0, 0, 0)). With ``channel.kind: acoustic`` it is offered instead to an
-   :class:`auv_sim.sea.channel.AcousticLink` (generator seeded with ``channel.seed``) with the
+   :class:`auv_sim.sea.channel.link.AcousticLink` (generator seeded with ``channel.seed``) with the
    leader's (x, y) at k, the link is stepped with every follower's (x, y) at k, and each
    follower holds the newest (quantised) broadcast delivered to it up to k;
 3. follower guidance: slot, LOS, virtual structure from the sonar pose at k, the last
@@ -41,14 +41,14 @@ it to the last bit.
 The package, in the order a run goes through it:
 
 - :mod:`~auv_sim.engine.memory`: before the run, will its record fit
-  (:func:`check_memory`, :func:`estimate_run_bytes`, :class:`RecordTooLarge`);
+  (:func:`.check_memory`, :func:`.estimate_run_bytes`, :class:`.RecordTooLarge`);
 - :mod:`~auv_sim.engine.stages`: the five stages of a step on the core objects
   (:class:`~auv_sim.engine.stages.Stages`: ``measure``, ``broadcast``, ``guide``,
   ``control``, ``integrate``);
-- :mod:`~auv_sim.engine.run`: :func:`run_scenario` and its step loop;
+- :mod:`~auv_sim.engine.run`: :func:`.run_scenario` and its step loop;
 - :mod:`~auv_sim.engine.recorder`: the rows into arrays block by block, decimation
   (``record_every``), the statistics over every step, the first non-finite state;
-- :mod:`~auv_sim.engine.divergence`: :class:`Diverged` and what a diverged run keeps;
+- :mod:`~auv_sim.engine.divergence`: :class:`.Diverged` and what a diverged run keeps;
 - :mod:`~auv_sim.engine.assemble`: the :class:`~auv_sim.results.record.RunRecord`.
 """
 from auv_sim.engine.divergence import Diverged

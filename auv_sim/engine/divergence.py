@@ -52,7 +52,7 @@ class Divergence(NamedTuple):
     step : int
     error : Exception or None
         The arithmetic's error when the culprit's state was still finite.
-    state : tuple of 6 float or None
+    state : tuple of float or None
         The culprit's state to show; None: its record's last row (a non-finite x_k).
     """
 

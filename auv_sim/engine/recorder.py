@@ -44,9 +44,9 @@ class Recorder:
     ----------
     state, pose, out : list of ndarray
         Per vehicle, shape (rows, 6), (rows, 3) (the reference's x, y, psi) and (rows, 9)
-        (:meth:`Stages.control`'s output); ``rows`` = the steps kept.
-    used : ndarray, shape (rows, 3)
-        The leader velocity the first follower used (formation only).
+        (:meth:`.Stages.control`'s output); ``rows`` = the steps kept.
+    used : ndarray
+        The leader velocity the first follower used (formation only). Shape (rows, 3).
     filled : int
         Rows of the arrays filled so far.
     non_finite : (int, int) or None
@@ -91,7 +91,7 @@ class Recorder:
                 if not c.trigger.is_event_triggered and c.trigger.kind == 'continuous']
 
     def row(self, j: int, x, refs, outs, visible) -> None:
-        """Step ``k0 + j``'s row (what :class:`Stages` returned for it)."""
+        """Step ``k0 + j``'s row (what :class:`.Stages` returned for it)."""
         self._x[j] = x
         self._refs[j] = refs
         self._outs[j] = outs

@@ -27,7 +27,7 @@ def run_scenario(scenario, *, progress: Callable[[int, int], None] | None = None
     progress : callable(k, N), optional
         Called every :data:`PROGRESS_EVERY` steps and at k = N.
     memory_check : bool
-        Refuse (:func:`check_memory`) a run whose record would not fit.
+        Refuse (:func:`.check_memory`) a run whose record would not fit.
 
     Returns
     -------

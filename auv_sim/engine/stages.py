@@ -8,15 +8,15 @@ stage          :class:`Stages` method      shared with (node)
                                            :class:`auv_sim.sea.current.OceanCurrent`
                                            (plant node; the controller node decodes the
                                            same quaternion)
-2 broadcaster  :meth:`Stages.broadcast`    :meth:`LeaderBroadcaster.step` (broadcaster
-                                           node), :class:`AcousticLink` (acoustic
+2 broadcaster  :meth:`Stages.broadcast`    :meth:`.LeaderBroadcaster.step` (broadcaster
+                                           node), :class:`.AcousticLink` (acoustic
                                            channel node)
-3 guidance     :meth:`Stages.guide`        :meth:`FollowerGuidance.step_raw` (guidance
+3 guidance     :meth:`Stages.guide`        :meth:`.FollowerGuidance.step_raw` (guidance
                                            node, through ``step``),
                                            :func:`auv_sim.measurement.roundtrip_yaw`; the
                                            leader's ``Reference.at_raw`` (its controller
                                            node's ``step`` computes the same)
-4 controller   :meth:`Stages.control`      :meth:`VehicleController.step_raw` (controller
+4 controller   :meth:`Stages.control`      :meth:`.VehicleController.step_raw` (controller
                                            node, through ``step``)
 5 plant        :meth:`Stages.integrate`    :meth:`auv_sim.model.Plant.step`'s arithmetic
                                            (plant node): ``saturate``,
@@ -60,7 +60,7 @@ class Stages:
     followers : list of str
     plant : auv_sim.model.Plant
         Its parameters; its states are x_0 until :meth:`finish` gives it x_N.
-    states : list of tuple of 6 float
+    states : list of tuple of float
         The true states x_k per vehicle (x m, y m, psi rad, u m/s, v m/s, r rad/s).
     controllers : list of VehicleController
         Per vehicle, scenario order.
@@ -75,9 +75,9 @@ class Stages:
         Every broadcast (u, v, r) sampled, m/s and rad/s.
     received : list of int
         Ideal channel: the sample step of every broadcast the followers receive.
-    deliveries : dict of str to list of (int, int)
+    deliveries : dict[str, list[tuple[int, int]]]
         Acoustic channel, per follower: (delivery step, sample step) of every delivery.
-    held_changes : dict of str to list of (int, tuple)
+    held_changes : dict[str, list[tuple[int, tuple]]]
         Acoustic channel, per follower: the steps at which the velocity it holds changed
         (a newer sample arrived) and the value held from then on.
     current_rows : list of (float, float)
@@ -164,7 +164,7 @@ class Stages:
 
     def navigate(self, k: int, measured) -> list:
         """Stage 1b (``navigation_filter:``): every vehicle's estimate after its filter's
-        update with the odometry of step k (:meth:`VehicleController.navigate`, which its
+        update with the odometry of step k (:meth:`.VehicleController.navigate`, which its
         controller node runs); the list ``measured`` itself when the filter is off."""
         if self._navigate is None:
             return measured
@@ -273,14 +273,14 @@ class Stages:
         Returns
         -------
         list of tuple of 9 float
-            Per vehicle, :meth:`VehicleController.step_raw`: (tau1, tau2, tau1_hat,
+            Per vehicle, :meth:`.VehicleController.step_raw`: (tau1, tau2, tau1_hat,
             tau2_hat, event_u, event_r, x_e, y_e, psi_e).
         """
         return [step(k, m, r) for step, m, r in zip(self._control_steps, measured, refs)]
 
     def integrate(self, outs) -> None:
         """Stage 5: x_k -> x_{k+1}, one RK4 step per vehicle holding sat(tau_hat_k) (and
-        the current of step k) over [t_k, t_{k+1}): the arithmetic of :meth:`Plant.step`
+        the current of step k) over [t_k, t_{k+1}): the arithmetic of :meth:`.Plant.step`
         (the plant node's), on :attr:`states` (:meth:`finish` hands them to the plant).
 
         Parameters

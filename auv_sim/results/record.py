@@ -25,20 +25,21 @@ class VehicleRecord:
     ----------
     name : str
         ``auv``, ``leader``, ``follower_1``, ...
-    t : ndarray, shape (N+1,)
-        Step times t_k in s.
-    state : ndarray, shape (N+1, 6)
+    t : ndarray
+        Step times t_k in s. Shape (N+1,).
+    state : ndarray
         Plant state (x, y, psi, u, v, r) at t_k; psi unwrapped as the plant holds it.
-    reference : ndarray, shape (N+1, 3)
-        Desired pose (x_d, y_d, psi_d) the controller tracks at t_k (m, m, rad).
-    error : ndarray, shape (N+1, 3)
-        Body-frame errors (x_e, y_e, psi_e) of (49), psi_e wrapped to (-pi, pi].
-    tau_continuous : ndarray, shape (N+1, 2)
-        Controller output (tau1, tau2) before the trigger and before saturation.
-    tau_held : ndarray, shape (N+1, 2)
+        Shape (N+1, 6).
+    reference : ndarray
+        Desired pose (x_d, y_d, psi_d) the controller tracks at t_k (m, m, rad). Shape (N+1, 3).
+    error : ndarray
+        Body-frame errors (x_e, y_e, psi_e) of (49), psi_e wrapped to (-pi, pi]. Shape (N+1, 3).
+    tau_continuous : ndarray
+        Controller output (tau1, tau2) before the trigger and before saturation. Shape (N+1, 2).
+    tau_held : ndarray
         Held command tau_hat after the trigger at step k (before saturation); the plant
-        applies ``sat(tau_held[k])`` over [t_k, t_{k+1}).
-    events : dict of str to ndarray
+        applies ``sat(tau_held[k])`` over [t_k, t_{k+1}). Shape (N+1, 2).
+    events : dict[str, ndarray]
         Per channel (``tau_u``, ``tau_r``): the step indices k at which the actuator
         command was re-sampled (published), k = 0 included.
     actuator_trigger : bool
@@ -62,18 +63,20 @@ class FollowerLink:
 
     Attributes
     ----------
-    slot : ndarray, shape (N+1, 2)
+    slot : ndarray
         Desired follower position (112) at t_k (m): leader position plus the rotated offset.
         With noisy sensors (``sensor_noise:``) the true slot, from the leader's true pose
         (:func:`slot_from_pose`), so that the formation error is the vehicles' own; the
         guidance's slot, from its noisy sonar, is then the follower's ``reference[:, :2]``.
-    leader_velocity_used : ndarray, shape (N+1, 3)
-        (u_l_hat, v_l_hat, r_l_hat) the guidance used at step k.
-    received_steps : ndarray of int, shape (M,)
+        Shape (N+1, 2).
+    leader_velocity_used : ndarray
+        (u_l_hat, v_l_hat, r_l_hat) the guidance used at step k. Shape (N+1, 3).
+    received_steps : ndarray of int
         Step index at which each broadcast was sampled, as received by this follower.
-    delivery_steps : ndarray of int, shape (M,), or None
+        Shape (M,).
+    delivery_steps : ndarray of int or None
         Step at which each of those arrived (acoustic channel); None for the ideal link,
-        where it is the sample step + 1.
+        where it is the sample step + 1. Shape (M,).
     """
 
     slot: np.ndarray
@@ -88,18 +91,19 @@ class FormationRecord:
 
     Attributes
     ----------
-    broadcast_steps : ndarray of int, shape (M,)
+    broadcast_steps : ndarray of int
         Steps at which the leader broadcaster published its velocity (k = 0 included).
-    broadcast_values : ndarray, shape (M, 3)
-        (u_l, v_l, r_l) sent at each broadcast.
+        Shape (M,).
+    broadcast_values : ndarray
+        (u_l, v_l, r_l) sent at each broadcast. Shape (M, 3).
     broadcast_bytes : int or None
         Serialized size on the link in bytes, where known (bags).
     communication_trigger : bool
         Whether the communication trigger was on (else every step is a broadcast).
-    followers : dict of str to FollowerLink
+    followers : dict[str, FollowerLink]
     channel : dict or None
         Counters of a non-ideal channel at the end of the run
-        (:func:`auv_sim.sea.channel.channel_record`: offered, sent, superseded, queued, and per
+        (:func:`auv_sim.sea.channel.link.channel_record`: offered, sent, superseded, queued, and per
         follower delivered, lost, lost_range, in_flight; payload_bytes, air_time_bytes,
         busy_time in s; the modem's figures); None for the ideal link.
     """
@@ -183,7 +187,7 @@ def recorded_steps(n_steps: int, record_every: int) -> np.ndarray:
     return kept
 
 
-#: Float64 columns per recorded row that :func:`auv_sim.engine.run_scenario` holds at its
+#: Float64 columns per recorded row that :func:`auv_sim.engine.run.run_scenario` holds at its
 #: peak, from the layout above: per vehicle the engine's state (6), reference pose (3) and
 #: controller output (9) arrays, plus the record's copies of error (3), tau_continuous (2)
 #: and tau_held (2); the time axis (1, shared); in formations the leader velocity used (3)

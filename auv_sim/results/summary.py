@@ -56,7 +56,7 @@ FORMATION_SETTLE_TIME = health.SETTLE_TIME
 
 
 def record_limits(record: RunRecord) -> tuple[float, float] | None:
-    """Actuator limits (|tau1|, |tau2|) of a run, from ``record.meta``, if recorded.
+    """Actuator limits (``|tau1|``, ``|tau2|``) of a run, from ``record.meta``, if recorded.
 
     Looks at ``meta['limits']`` (a mapping with ``surge_force_limit`` and
     ``yaw_moment_limit``, as the engine and ``record_from_bag`` write it) and then at
@@ -127,7 +127,7 @@ class StepStats:
     vehicles : sequence of str
     followers : sequence of str
     limits : tuple of float or None
-        (|tau1|, |tau2|) for the saturated fraction.
+        (``|tau1|``, ``|tau2|``) for the saturated fraction.
     demand : tuple or None
         :func:`auv_sim.results.health.demand_setup` (the followers' offsets and the
         reachable speed and turn rate) for the slot demand; None: not known.
@@ -362,7 +362,7 @@ def format_number(x, *, digits: int = 4, signed: bool = False) -> str:
     ----------
     x : int, float or None
         Integers (counts) are written whole below 10^9; floats with ``digits`` significant
-        digits, fixed point for |x| in :data:`FIXED_RANGE` (trailing zeros dropped), else
+        digits, fixed point for ``|x|`` in :data:`FIXED_RANGE` (trailing zeros dropped), else
         scientific; NaN and
         infinities as ``nan``, ``inf``, ``-inf``; ``None`` as ``-``.
     digits : int

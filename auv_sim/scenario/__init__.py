@@ -4,7 +4,7 @@ Only the dataclasses are fixed here (the contract); loading and validation fill 
 A file says only what differs from its base: ``base:`` names a preset or a file (relative
 to the including file's folder), the file is deep-merged over it (mappings key by key, so
 ``vehicles`` by name; lists and scalars replaced whole; ``null`` removes an inherited key),
-bases chain, and every chain ends on ``config/thesis.yaml`` (:data:`THESIS_BASE`: the
+bases chain, and every chain ends on ``config/thesis.yaml`` (:data:`.THESIS_BASE`: the
 thesis's model, limits, gains, triggers and LOS constants). ``scenario`` and
 ``description`` are not inherited. ``--set`` overrides apply to the merged tree. Every key
 keeps its origin (file, base file or ``--set``) for the error messages.
@@ -70,8 +70,8 @@ Complete YAML layout (``auv-etc show NAME`` prints one)::
 
 Modules: :mod:`~auv_sim.scenario.schema` (the dataclasses), :mod:`~auv_sim.scenario.files`
 (YAML, presets, overrides, bases and merge), :mod:`~auv_sim.scenario.sections` (validation,
-section by section), :mod:`~auv_sim.scenario.load` (:func:`load_scenario`,
-:func:`scenario_from_dict`, :func:`scenario_to_dict`). Everything a caller needs is here.
+section by section), :mod:`~auv_sim.scenario.load` (:func:`.load_scenario`,
+:func:`.scenario_from_dict`, :func:`.scenario_to_dict`). Everything a caller needs is here.
 """
 from __future__ import annotations
 

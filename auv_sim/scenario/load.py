@@ -114,7 +114,7 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
     Parameters
     ----------
     name_or_path : str
-        Preset name (see :func:`preset_names`) or path to a YAML file.
+        Preset name (see :func:`.preset_names`) or path to a YAML file.
     overrides : sequence of str
         ``key.path=value`` items (``dt=0.005``, ``vehicles.follower_1.offset=[-4,-4]``,
         ``actuator_trigger.C.0=0.2``), applied in order; values are parsed as YAML.

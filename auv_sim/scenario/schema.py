@@ -24,12 +24,19 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class LimitsConfig:
+    """``limits:``, the input bounds: ``|tau1| <= surge_force_limit`` (m/s^2) and
+    ``|tau2| <= yaw_moment_limit`` (rad/s^2); the plant saturates the held commands at them."""
+
     surge_force_limit: float
     yaw_moment_limit: float
 
 
 @dataclass(frozen=True)
 class GainsConfig:
+    """``gains:``, the chapter-4 controller's gains: k_r of the yaw law (60)-(62), k_u of the
+    surge law (72), k_delta and C_delta of the excitation filter (57), k_h of (58), k_g and
+    omega_g (rad/s) of (59)."""
+
     k_r: float
     k_u: float
     k_delta: float
@@ -41,6 +48,11 @@ class GainsConfig:
 
 @dataclass(frozen=True)
 class ReferenceConfig:
+    """``reference:``, the leader's (or the single AUV's) reference (48): ``trajectory``
+    (from ``start`` = (x_d, y_d, psi_d), the (u_d, r_d) of each of the ``segments``
+    (t_end, u_d, r_d) until its t_end) or ``goal`` (a fixed pose (x, y, psi): point
+    stabilization)."""
+
     kind: str                                        # 'trajectory' | 'goal'
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
     segments: tuple[tuple[float, float, float], ...] = ()  # (t_end, u_d, r_d)
@@ -49,17 +61,27 @@ class ReferenceConfig:
 
 @dataclass(frozen=True)
 class VehicleConfig:
+    """One entry of ``vehicles:``: its name (``auv``, ``leader``, ``follower_<n>``), its
+    initial state (x, y, psi, u, v, r) and, for a follower, its offset L = (L_x, L_y) in the
+    leader frame (m)."""
+
     name: str
     initial_state: tuple[float, float, float, float, float, float]
     offset: tuple[float, float] | None = None      # followers: (L_x, L_y) in the leader frame, m
 
     @property
     def is_follower(self) -> bool:
+        """Whether the vehicle is a follower (named ``follower_<n>``)."""
         return self.name.startswith('follower_')
 
 
 @dataclass(frozen=True)
 class ActuatorTriggerConfig:
+    """``actuator_trigger:``, when each input is re-sent (:mod:`auv_control.trigger`):
+    ``continuous``, ``relative`` (97) with the thresholds C, D of (tau_u, tau_r),
+    ``dynamic`` (Girard's rule on (97): theta s, decay 1/s, eta0) or ``periodic``
+    (``period`` s); ``min_interval`` (s) is the least time between two events of a channel."""
+
     kind: str = 'continuous'             # 'continuous' | 'relative' | 'dynamic' | 'periodic'
     C: tuple[float, float] = (0.1, 0.1)
     D: tuple[float, float] = (0.003, 0.003)
@@ -74,6 +96,11 @@ class ActuatorTriggerConfig:
 
 @dataclass(frozen=True)
 class CommunicationTriggerConfig:
+    """``communication_trigger:``, when the leader broadcasts its velocity: ``continuous``,
+    ``joint`` (124)-(126) with the thresholds A, B of (u, v, r), ``dynamic`` (the joint rule
+    with Girard's variable) or ``periodic`` (``period`` s); ``min_interval`` (s) between two
+    broadcasts; ``signal``, what is sampled (:data:`SIGNALS`)."""
+
     kind: str = 'continuous'                # 'continuous' | 'joint' | 'dynamic' | 'periodic'
     A: tuple[float, float, float] = (0.01, 0.005, 0.005)
     B: tuple[float, float, float] = (0.005, 0.005, 0.005)
@@ -94,6 +121,9 @@ SIGNALS = ('measured', 'reference')
 
 @dataclass(frozen=True)
 class LosConfig:
+    """``formation.los``: the LOS look-ahead distance of (116),
+    Delta = k_D1 + k_D2 sgn(e_x - e_y), m."""
+
     k_D1: float = 3.0
     k_D2: float = 1.0
 
@@ -173,7 +203,7 @@ class NavigationFilterConfig:
     (u, v, r), m/s^2 and rad/s^2 per sqrt(Hz) (>= 0); current_walk: the current's random
     walk, m/s per sqrt(s) (>= 0); initial_std: the current's sigma before the first
     measurement, m/s (> 0). A follower also tracks the leader's pose from its sonar
-    (:func:`auv_control.kernels.tracker_update`): sonar: the sigmas it assumes for
+    (:func:`auv_control.estimator_kernels.tracker_update`): sonar: the sigmas it assumes for
     (x m, y m, psi rad) (a channel left out: the sensor noise's, or 1e-3);
     leader_process: how fast the leader may leave the last broadcast's motion, position
     m per sqrt(s) and heading rad per sqrt(s) (> 0).
@@ -190,6 +220,15 @@ class NavigationFilterConfig:
 
 @dataclass(frozen=True)
 class Scenario:
+    """A validated scenario, what :func:`~auv_sim.scenario.load.load_scenario` returns and
+    every part of the project reads (the engines, the nodes, the studies).
+
+    A field per section of a scenario file (:mod:`auv_sim.scenario` gives the YAML
+    layout); ``formation.los``, ``formation.guidance`` and ``formation.ilos`` are ``los``,
+    ``guidance`` and ``ilos``; ``name`` is ``scenario:``; ``raw`` is the validated YAML
+    tree.
+    """
+
     name: str
     dt: float
     duration: float
@@ -226,6 +265,7 @@ class Scenario:
 
     @property
     def is_formation(self) -> bool:
+        """Whether the scenario has followers."""
         return any(v.is_follower for v in self.vehicles)
 
     @property
@@ -235,6 +275,7 @@ class Scenario:
 
     @property
     def followers(self) -> tuple[VehicleConfig, ...]:
+        """The followers, in the order of ``vehicles``."""
         return tuple(v for v in self.vehicles if v.is_follower)
 
 

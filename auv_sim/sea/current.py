@@ -79,6 +79,13 @@ class CurrentError(ScenarioError):
 class CurrentConfig:
     """Ocean current of a run (scenario section ``current:``).
 
+    YAML::
+
+        current: {kind: constant, speed: 0.2, direction: 1.5708}
+        current: {kind: gauss_markov, speed: 0.2, direction: 0.0,
+                  speed_time_constant: 600.0, direction_time_constant: 1200.0,
+                  speed_std: 0.05, direction_std: 0.2, seed: 7}
+
     Attributes
     ----------
     kind : str
@@ -94,13 +101,6 @@ class CurrentConfig:
         Stationary standard deviations sigma_V (m/s), sigma_beta (rad), >= 0.
     seed : int
         Seed of the generator (gauss_markov), >= 0.
-
-    YAML::
-
-        current: {kind: constant, speed: 0.2, direction: 1.5708}
-        current: {kind: gauss_markov, speed: 0.2, direction: 0.0,
-                  speed_time_constant: 600.0, direction_time_constant: 1200.0,
-                  speed_std: 0.05, direction_std: 0.2, seed: 7}
     """
 
     kind: str = 'none'

@@ -60,23 +60,23 @@ class SensorNoiseError(ScenarioError):
 class SensorNoiseConfig:
     """Sensor noise of a run (scenario section ``sensor_noise:``).
 
-    Attributes
-    ----------
-    odometry_std : tuple of 6 float
-        Standard deviations of (x m, y m, psi rad, u m/s, v m/s, r rad/s), >= 0.
-    sonar_std : tuple of 3 float
-        Standard deviations of the sonar's leader (x m, y m, psi rad), >= 0.
-    sonar_dropout : float
-        Probability p in [0, 1] that a sonar sample (after the first) is lost.
-    seed : int
-        Seed of the generators, >= 0.
-
     YAML (every key optional; an omitted sigma or p is 0)::
 
         sensor_noise:
           odometry: {x: 0.1, y: 0.1, psi: 0.01, u: 0.02, v: 0.02, r: 0.002}
           sonar: {x: 0.5, y: 0.5, psi: 0.02, dropout: 0.05}
           seed: 3
+
+    Attributes
+    ----------
+    odometry_std : tuple of float
+        Standard deviations of (x m, y m, psi rad, u m/s, v m/s, r rad/s), >= 0.
+    sonar_std : tuple of float
+        Standard deviations of the sonar's leader (x m, y m, psi rad), >= 0.
+    sonar_dropout : float
+        Probability p in [0, 1] that a sonar sample (after the first) is lost.
+    seed : int
+        Seed of the generators, >= 0.
     """
 
     odometry_std: tuple[float, float, float, float, float, float] = (0.0,) * 6

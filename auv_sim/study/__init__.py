@@ -6,5 +6,6 @@
 ``baseline``  the periodic run at the same message and actuator-update budget;
 ``plots``     the Pareto figures.
 
-``auv-etc sweep`` and ``auv-etc study plot`` (:mod:`auv_sim.study.cli`) drive them.
+``auv-etc sweep`` (:mod:`~auv_sim.study.sweep`) and ``auv-etc study plot``
+(:mod:`~auv_sim.study.plots`) drive them.
 """

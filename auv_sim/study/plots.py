@@ -10,7 +10,7 @@ baseline at equal cost, the design point marked (``auv-etc study plot DIR``,
     is plotted instead, and the axis says so.
 ``pareto_actuation.png``
     Actuator updates (tau_u and tau_r events, k = 0 included, summed over the vehicles)
-    against the tracking error |p - p_d| at the end of the run, m, averaged over the
+    against the tracking error ``|p - p_d|`` at the end of the run, m, averaged over the
     vehicles.
 
 In both: event-triggered runs (``variant == 'point'``) as dots with their Pareto front

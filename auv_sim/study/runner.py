@@ -3,7 +3,7 @@
 Engine interface (what a batched engine plugs in as)
 ----------------------------------------------------
 An engine is a function ``run_batch(scenarios) -> list[dict]``: for each
-:class:`auv_sim.scenario.Scenario` of the list, in order, the run's summary in the layout of
+:class:`auv_sim.scenario.schema.Scenario` of the list, in order, the run's summary in the layout of
 :func:`auv_sim.results.summary.summarize`, or ``{'error': {'type': str, 'message': str}}`` for a
 run that failed. An engine may also raise for the whole batch: the batch is then rerun one
 scenario at a time, so the failure becomes the row of the scenario that caused it. It is
@@ -56,7 +56,7 @@ class EngineError(AuvEtcError):
 # ----------------------------------------------------------------------------- engines
 
 def run_scalar(scenarios) -> list[dict]:
-    """The scalar in-process engine (:func:`auv_sim.engine.run_scenario`) as a batch engine.
+    """The scalar in-process engine (:func:`auv_sim.engine.run.run_scenario`) as a batch engine.
 
     Parameters
     ----------
@@ -107,6 +107,8 @@ def run_auto(scenarios) -> list[dict]:
 
 
 def error_result(err: BaseException) -> dict:
+    """The result of a run that failed with ``err``: its error's type and message, the row
+    the study's table keeps for it."""
     return {'error': {'type': type(err).__name__, 'message': str(err)}}
 
 
@@ -140,6 +142,8 @@ def engine_ref(name: str) -> str:
 
 
 def engine_batch_size(ref: str) -> int:
+    """How many runs the engine ``ref`` takes in one call (its ``batch_size``, else
+    :data:`DEFAULT_BATCH`; ``auto``: the batched engine's)."""
     fn = _import_engine(ref)
     if fn is run_auto:
         fn = _import_engine(ENGINES['batch'])

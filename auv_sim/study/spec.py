@@ -136,7 +136,7 @@ class Study:
         return n
 
     def scenario_path(self) -> str:
-        """The scenario as :func:`auv_sim.scenario.load_scenario` takes it: a preset name,
+        """The scenario as :func:`auv_sim.scenario.load.load_scenario` takes it: a preset name,
         or a file's absolute path (a relative one is relative to ``base_dir``, the study
         file's folder, else to the working directory)."""
         p = Path(self.scenario).expanduser()
@@ -383,6 +383,7 @@ def generate_points(study: Study) -> list[Point]:
 
 
 def design_point() -> Point:
+    """The design point: the scenario as given, no swept value (index :data:`DESIGN_POINT`)."""
     return Point(index=DESIGN_POINT, sample=None, values=())
 
 

@@ -257,6 +257,7 @@ def _seed(text: str) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
+    """The command line of ``auv-etc sweep``."""
     p = argparse.ArgumentParser(
         prog=PROG, description='Run a design study: a sweep over scenario keys into a tidy '
         'table (Parquet), resumable, on local processes or a Dask cluster.')

@@ -9,7 +9,7 @@ Modules: :mod:`~auv_sim.sea.channel.config` (``channel:``, modem presets, loss m
 :mod:`~auv_sim.sea.channel.encoding` (DCCL-like encoding of the velocity),
 :mod:`~auv_sim.sea.channel.kernels` (the timing, half duplex and losses as plain functions on
 flat state, compiled by the batched engine), :mod:`~auv_sim.sea.channel.link`
-(:class:`AcousticLink` and what it reports). Their public names are here too.
+(:class:`.AcousticLink` and what it reports). Their public names are here too.
 """
 from __future__ import annotations
 

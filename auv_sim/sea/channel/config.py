@@ -145,7 +145,7 @@ class ChannelConfig:
         source : str, optional
             File (or ``--set``) the section came from, to start each message with.
         ctx : optional
-            The scenario's key context (:func:`auv_sim.scenario.key_context`), which names
+            The scenario's key context (:func:`auv_sim.validation.key_context`), which names
             the file, base or ``--set`` of each key; replaces ``source``.
 
         Raises

@@ -77,8 +77,8 @@ class DecodedBroadcast:
 
     Attributes
     ----------
-    velocity : ndarray, shape (3,)
-        Quantised [u (m/s), v (m/s), r (rad/s)].
+    velocity : ndarray
+        Quantised [u (m/s), v (m/s), r (rad/s)]. Shape (3,).
     id : int
         DCCL message id.
     tag : int
@@ -108,7 +108,7 @@ class EncodingConfig:
     def from_mapping(cls, mapping: Mapping, *, where: str = 'channel',
                      prefix: str = 'encoding.', source: str | None = None,
                      ctx=None) -> EncodingConfig:
-        """Validate an ``encoding:`` mapping (keys of :meth:`ChannelConfig.from_mapping`)."""
+        """Validate an ``encoding:`` mapping (keys of :meth:`.ChannelConfig.from_mapping`)."""
         where = where if isinstance(where, _Where) else _Where.of(where, source, ctx)
         _check_keys(where, prefix, mapping,
                     ('u', 'v', 'r', 'id', 'time_tag_bits', 'time_tag_resolution'))

@@ -15,7 +15,7 @@ Timing (the definition used)
 
     In discrete time (steps k' with times t_k') the packet is resolved at the first step
     k' whose time satisfies ``t_k' >= t_end + |p_l - p_f(t_k')| / c + processing_delay``
-    (with the follower position *at that step*, given to :meth:`AcousticLink.step`; a 1e-9 s
+    (with the follower position *at that step*, given to :meth:`.AcousticLink.step`; a 1e-9 s
     tolerance absorbs float rounding of ``k * dt``). At that step it is delivered, or lost:
     beyond ``max_range`` (range at that step) or by the loss draw. Ranges are Euclidean in
     the plane (or in 3-D if positions have three components).
@@ -44,7 +44,7 @@ Loss and the draw order
 Implementation
     The timing, the queue of one and the losses are plain scalar functions on flat state
     (:func:`link_offer`, :func:`link_advance`, :func:`link_resolve`, :func:`link_start`):
-    :class:`AcousticLink` (the engine's and the ``acoustic_channel`` node's) calls them on
+    :class:`.AcousticLink` (the engine's and the ``acoustic_channel`` node's) calls them on
     Python lists, and the batched engine (``auv_sim.batch``) compiles the same functions
     with numba on numpy arrays, so there is one copy of the link's logic. Ranges are
     ``sqrt(dx^2 + dy^2)`` (:func:`link_range`), the same bits in both.
@@ -79,7 +79,9 @@ FR_SIZE = 9
 #: Constants: air time (s), sound speed (m/s), processing delay (s), max range (m), loss
 #: model (:data:`LOSS_CODES`), p, p_good_to_bad, p_bad_to_good, loss_good, loss_bad.
 LC_AIR, LC_C, LC_PROC, LC_RANGE, LC_LOSS, LC_P, LC_PGB, LC_PBG, LC_LG, LC_LB = range(10)
+#: How many constants a link has (the length of :func:`link_constants`).
 LC_SIZE = 10
+#: The loss models' codes in the constant ``LC_LOSS``.
 LOSS_CODES = {'none': 0, 'bernoulli': 1, 'gilbert_elliott': 2}
 #: ``pend[j * nf + i]``: follower i and frame j: resolved, on its way, on its way and lost
 #: by the draw.

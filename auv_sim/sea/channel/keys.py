@@ -1,5 +1,5 @@
 """The ``channel:`` section's key checks: the scenario's (:mod:`auv_sim.validation`), each
-key named with its path under ``channel`` and failing with :class:`ChannelError`."""
+key named with its path under ``channel`` and failing with :class:`.ChannelError`."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -15,7 +15,7 @@ class ChannelError(ScenarioError):
 @dataclass(frozen=True)
 class _Where:
     """The scenario's key context (file, base or ``--set`` of each key) and the section's
-    key path: the checks of :func:`auv_sim.scenario.key_context`, one way of failing."""
+    key path: the checks of :func:`auv_sim.validation.key_context`, one way of failing."""
 
     ctx: object
     section: str

@@ -1,4 +1,4 @@
-"""The leader -> followers link as an object: :class:`AcousticLink` (the engine's and the
+"""The leader -> followers link as an object: :class:`.AcousticLink` (the engine's and the
 ``acoustic_channel`` node's), on the functions of :mod:`auv_sim.sea.channel.kernels`; what it
 reports (deliveries, losses, frames, counters)."""
 from __future__ import annotations
@@ -31,8 +31,9 @@ class Delivery:
         Step at which it is delivered (the follower uses it from this step on).
     sample_step : int
         Step at which the trigger offered it.
-    velocity : ndarray, shape (3,)
+    velocity : ndarray
         [u, v, r] as received (quantised for ``acoustic``, as offered for ``ideal``).
+        Shape (3,).
     sample_time : float
         Time of the sample (s).
     sent_time : float
@@ -41,7 +42,7 @@ class Delivery:
         ``t_end + range / c + processing_delay`` with the range at the delivery step (s);
         the delivery step's time for ``ideal``.
     range : float
-        |p_l(send) - p_f(delivery step)| (m); nan for ``ideal``.
+        ``|p_l(send) - p_f(delivery step)|`` (m); nan for ``ideal``.
     """
 
     follower: str
@@ -113,7 +114,7 @@ class ChannelCounters:
 def link_counters(config: 'ChannelConfig', followers: Sequence[str], si, cnt, in_flight,
                   busy: float) -> 'ChannelCounters':
     """:class:`ChannelCounters` of a link's state (``followers`` in sorted order,
-    ``in_flight`` a count per follower, ``busy`` from :func:`link_busy_time`)."""
+    ``in_flight`` a count per follower, ``busy`` from :func:`.link_busy_time`)."""
     return ChannelCounters.of(
         config, offered=si[LI_OFFERED], sent=si[LI_SENT], superseded=si[LI_SUPERSEDED],
         queued=si[LI_QSTEP] >= 0,
@@ -147,6 +148,15 @@ class _Broadcast:
 class AcousticLink:
     """The leader -> followers link, driven step by step.
 
+    Per step k (time t) the caller calls :meth:`offer` if the trigger fired and :meth:`step`
+    with the followers' positions, in either order: nothing offered at step k is delivered
+    before step k + 1.
+
+    The acoustic link's timing, queue and losses are the plain functions of
+    :mod:`auv_sim.sea.channel.kernels` (:func:`.link_offer`, :func:`.link_advance`,
+    :func:`.link_resolve`) on flat state; this class feeds them, encodes the frames and
+    reports.
+
     Parameters
     ----------
     config : ChannelConfig
@@ -154,14 +164,6 @@ class AcousticLink:
         Follower names; draws go in sorted name order.
     rng : numpy.random.Generator, optional
         The run's generator; ``np.random.default_rng(config.seed)`` when omitted.
-
-    Per step k (time t) the caller calls :meth:`offer` if the trigger fired and :meth:`step`
-    with the followers' positions, in either order: nothing offered at step k is delivered
-    before step k + 1.
-
-    The acoustic link's timing, queue and losses are the plain functions above
-    (:func:`link_offer`, :func:`link_advance`, :func:`link_resolve`) on flat state; this
-    class feeds them, encodes the frames and reports.
     """
 
     def __init__(self, config: ChannelConfig, followers: Sequence[str], *,
