@@ -64,6 +64,9 @@ html_theme = 'sphinx_rtd_theme'
 html_theme_options = {'navigation_depth': 3, 'collapse_navigation': False}
 html_title = 'auv_etc'
 html_show_sourcelink = False
+# doc/_static/auv_etc.css: table cells that wrap (the theme keeps each on one line).
+html_static_path = ['_static']
+html_css_files = ['auv_etc.css']
 
 # Types named in docstrings that belong to other projects: no inventory of theirs is
 # reachable from this machine (intersphinx needs their sites), so -n is told they exist.
