@@ -34,7 +34,7 @@ test: docs
 	$(PY) -m pytest -q test
 
 reproduce: $(STAMP)
-	$(PY) bench/reproduce.py --dt 0.01 0.005 0.02 --write-readme
+	$(PY) bench/reproduce.py --dt 0.01 0.005 0.02 --write-doc
 
 bench: $(STAMP)
 	$(PY) bench/bench_engine.py

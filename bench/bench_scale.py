@@ -2,7 +2,7 @@
 composed and the multi-process ROS 2 graph, with memory and bag size.
 
 Usage: ``python bench/bench_scale.py [--n 2 5 10 20 50] [--duration 10] [--skip-graph]
-[--multi-max 50] [--figure docs/scale.png] [--json FILE]``.
+[--multi-max 50] [--figure doc/figures/scale.png] [--json FILE] [--from-json FILE]``.
 
 Every formation is formation_10's (both ETCs on) with ``formation.shape`` a 4 m grid of
 N followers in rows of at most 10. Per N it prints:

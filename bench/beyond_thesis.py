@@ -1,11 +1,12 @@
 """Beyond the thesis: its laws against this project's options, task by task.
 
-Usage: ``python bench/beyond_thesis.py [--write-readme] [--figure PNG]``.
+Usage: ``python bench/beyond_thesis.py [--write-doc] [--figure PNG]``.
 
 Every number is computed here by the in-process engine from the presets and ``--set``-style
-overrides, never typed; ``--write-readme`` replaces the block between the ``beyond``
-markers of README.md, ``--figure`` draws the stopping formation (thesis guidance against
-``formation_stabilize``). The options compared:
+overrides, never typed; ``--write-doc`` replaces the block between the ``beyond``
+markers of doc/reference/results.md, ``--figure`` draws the stopping formation (thesis
+guidance against ``formation_stabilize``; the guide doc/howto/at_sea.md shows it as
+doc/figures/beyond_formation_stop.png). The options compared:
 
 - ``gains.omega_g`` (with ``C_delta``, ``k_delta``): the slower excitation of
   ``stabilize_smooth_etc``;
@@ -18,7 +19,7 @@ tau_r, k = 0 included) in all and after 200 s; the error (a single AUV: final po
 and heading error to its goal or reference; a formation: each follower's distance to its
 slot (112), final and mean after 150 s); chattering after 200 s, once a stabilization has settled
 (sign changes a minute of tau1 / tau2 and total variation of tau_hat1 / tau_hat2, the
-summary's definitions (README, "Command line"), worst vehicle).
+summary's definitions in auv_sim.results.health, worst vehicle).
 """
 from __future__ import annotations
 
@@ -30,7 +31,10 @@ from auv_sim.engine import run_scenario
 from auv_sim.results import kernels
 from auv_sim.scenario import load_scenario
 
-from readme_block import write_block  # bench/, beside this script
+from doc_block import DOC, write_block  # bench/, beside this script
+
+#: The page that shows the table.
+PAGE = DOC / 'reference' / 'results.md'
 
 SMOOTH = ['gains.omega_g=0.5', 'gains.C_delta=1.5', 'gains.k_delta=2.5']
 SLOT_REF = ['formation.guidance=slot', 'communication_trigger.signal=reference']
@@ -152,7 +156,8 @@ def figure(thesis, new, path: str) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--write-readme', action='store_true')
+    ap.add_argument('--write-doc', action='store_true',
+                    help='replace the beyond block of doc/reference/results.md')
     ap.add_argument('--figure', metavar='PNG')
     args = ap.parse_args()
     results = []
@@ -161,8 +166,8 @@ def main() -> None:
         results.append((case, measure(case[2], case[3])))
     text = table(results)
     print(text)
-    if args.write_readme:
-        write_block(text, 'beyond')
+    if args.write_doc:
+        write_block(text, 'beyond', PAGE)
     if args.figure:
         by_setting = {(c[0], c[1]): r['record'] for c, r in results}
         figure(('thesis: LOS + virtual structure, measured velocity',

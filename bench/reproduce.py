@@ -1,8 +1,9 @@
 """Print the reproduction table (Markdown) of the four thesis rows of NOTES.md.
 
-Usage: ``python bench/reproduce.py [--dt DT ...] [--write-readme]`` (default 0.01).
+Usage: ``python bench/reproduce.py [--dt DT ...] [--write-doc]`` (default 0.01).
 Every number in the "ours" column is computed here by the in-process engine, never typed;
-``--write-readme`` replaces the block between the ``reproduce`` markers of README.md.
+``--write-doc`` replaces the block between the ``reproduce`` markers of
+doc/reference/reproduction.md (``make reproduce`` runs it at dt = 0.01, 0.005, 0.02 s).
 """
 from __future__ import annotations
 
@@ -13,8 +14,10 @@ import numpy as np
 from auv_sim.engine import run_scenario
 from auv_sim.scenario import load_scenario
 
-from readme_block import write_block  # bench/, beside this script
+from doc_block import DOC, write_block  # bench/, beside this script
 
+#: The page that shows the table.
+PAGE = DOC / 'reference' / 'reproduction.md'
 
 
 def _longest(steps, dt):
@@ -57,20 +60,20 @@ def table(dts) -> str:
     return '\n'.join(lines)
 
 
-def write_readme(text: str) -> None:
-    write_block(text, 'reproduce')
+def write_doc(text: str) -> None:
+    write_block(text, 'reproduce', PAGE)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--dt', type=float, nargs='+', default=[0.01])
-    ap.add_argument('--write-readme', action='store_true',
-                    help='replace the reproduction block of README.md')
+    ap.add_argument('--write-doc', action='store_true',
+                    help='replace the reproduction block of doc/reference/reproduction.md')
     args = ap.parse_args()
     text = table(args.dt)
     print(text)
-    if args.write_readme:
-        write_readme(text)
+    if args.write_doc:
+        write_doc(text)
 
 
 if __name__ == '__main__':

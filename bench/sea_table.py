@@ -2,10 +2,10 @@
 acoustic modems, packet loss, a current, trigger settings fitted to the modem, and the
 remedies (current compensation, integral LOS, the navigation filter).
 
-Usage: ``python bench/sea_table.py [--workers N] [--write-readme]``.
+Usage: ``python bench/sea_table.py [--workers N] [--write-doc]``.
 Every number is computed here by the in-process engine (full 400 s runs, the graph gives
-the same to the last bit), never typed; ``--write-readme`` replaces the block between the
-``sea`` markers of README.md.
+the same to the last bit), never typed; ``--write-doc`` replaces the block between the
+``sea`` markers of doc/reference/results.md.
 """
 from __future__ import annotations
 
@@ -20,7 +20,10 @@ from auv_sim.engine import run_scenario
 from auv_sim.scenario import load_scenario
 from auv_sim.results.summary import summarize
 
-from readme_block import write_block  # bench/, beside this script
+from doc_block import DOC, write_block  # bench/, beside this script
+
+#: The page that shows the table (the how-to guide doc/howto/at_sea.md reads it).
+PAGE = DOC / 'reference' / 'results.md'
 
 MICRO = ['channel.kind=acoustic', 'channel.modem=micromodem_rate0']
 #: A 0.2 m/s current flowing to +y (beta_c = pi/2): across the first 100 s of the path.
@@ -109,14 +112,15 @@ def table(rows) -> str:
     return '\n'.join(lines)
 
 
-def write_readme(text: str) -> None:
-    write_block(text, 'sea')
+def write_doc(text: str) -> None:
+    write_block(text, 'sea', PAGE)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--workers', type=int, default=2)
-    ap.add_argument('--write-readme', action='store_true')
+    ap.add_argument('--write-doc', action='store_true',
+                    help='replace the sea block of doc/reference/results.md')
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
@@ -127,8 +131,8 @@ def main(argv=None) -> int:
                   f'({time.perf_counter() - t0:.0f} s)', file=sys.stderr)
     text = table(rows)
     print(text)
-    if args.write_readme:
-        write_readme(text)
+    if args.write_doc:
+        write_doc(text)
     return 0
 
 

@@ -1,6 +1,6 @@
 """Girard's dynamic triggering against the thesis's static rules.
 
-Usage: ``python bench/study_dynamic.py [--out DIR] [--write-readme]``.
+Usage: ``python bench/study_dynamic.py [--out DIR] [--write-doc] [--figure PNG]``.
 
 Runs the four studies of ``bench/study_specs/`` (formation_etc and formation_etc_sea, each
 with the static rules (97) and (124)-(126) and with the dynamic ones), every run with its
@@ -8,10 +8,11 @@ periodic baseline at equal cost, on the same 40 draws of the ten thresholds (a t
 times the thesis's); the dynamic studies cross them with theta = 0.1, 1, 10 s on each
 trigger (decay 1/s, eta0 0). The comparison takes the dynamic runs with the same theta on
 both triggers (40 runs a theta, as many as the static rule: no front is denser than
-another) and also compares run by run on the same thresholds. Writes
-docs/dynamic_pareto.png and, with ``--write-readme``, the README block between the
-``dynamic`` markers. Every number is computed here, never typed. An existing study
-directory is resumed (nothing reruns).
+another) and also compares run by run on the same thresholds. ``--write-doc`` replaces the
+block between the ``dynamic`` markers of doc/howto/studies.md and draws its figure,
+doc/figures/dynamic_pareto.png; ``--figure PNG`` draws the figure into PNG instead. Every
+number is computed here, never typed. An existing study directory is resumed (nothing
+reruns).
 """
 from __future__ import annotations
 
@@ -25,7 +26,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from readme_block import README, write_block  # bench/, beside this script
+from doc_block import DOC, FIGURES, write_block  # bench/, beside this script
+
+#: The page that shows the comparison, and its figure.
+PAGE = DOC / 'howto' / 'studies.md'
+FIGURE = FIGURES / 'dynamic_pareto.png'
 
 SPECS = Path(__file__).resolve().parent / 'study_specs'
 SCENARIOS = ('formation_etc', 'formation_etc_sea')
@@ -145,10 +150,10 @@ def summary(out: Path) -> dict:
 
 def paragraph(res: dict, seconds: float, runs: int) -> str:
     lines = [f'{runs} runs in {seconds:.0f} s on this 2-core machine '
-             '(`python bench/study_dynamic.py --write-readme`; the four study files are '
+             '(`python bench/study_dynamic.py --write-doc`; the four study files are '
              '`bench/study_specs/*.yaml`).', '',
              '![Pareto fronts of the static and the dynamic rules]'
-             '(docs/dynamic_pareto.png)', '',
+             f'(../figures/{FIGURE.name})', '',
              '| scenario | rule | fewest broadcasts on the front (error) | lowest error '
              '(broadcasts) | fewest actuator updates on the front (error) | same thresholds: '
              'broadcasts, updates vs static (median) | error vs static (median) | '
@@ -170,18 +175,22 @@ def paragraph(res: dict, seconds: float, runs: int) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--out', type=Path, default=Path('studies/dynamic'))
-    ap.add_argument('--write-readme', action='store_true')
+    ap.add_argument('--write-doc', action='store_true',
+                    help='replace the dynamic block of doc/howto/studies.md and its figure')
+    ap.add_argument('--figure', type=Path, metavar='PNG',
+                    help=f'draw the figure here (default with --write-doc: {FIGURE})')
     args = ap.parse_args(argv)
     seconds = run_studies(args.out)
     runs = sum(len(pd.read_parquet(args.out / f'{sc}_{r}' / 'table.parquet'))
                for sc in SCENARIOS for r in ('static', 'dynamic'))
     res = summary(args.out)
-    docs = README.parent / 'docs'
-    figure(args.out, docs / 'dynamic_pareto.png')
+    path = args.figure or (FIGURE if args.write_doc else None)
+    if path:
+        figure(args.out, path)
     text = paragraph(res, seconds, runs)
     print(text)
-    if args.write_readme:
-        write_block(text, 'dynamic')
+    if args.write_doc:
+        write_block(text, 'dynamic', PAGE)
     return 0
 
 

@@ -1,13 +1,16 @@
-"""The README's worked design study: the communication thresholds of Fig. 19.
+"""The worked design study of the how-to guide on studies: the communication thresholds of
+Fig. 19.
 
-Usage: ``python bench/study_fig19.py [--out DIR] [--samples N] [--write-readme]``.
+Usage: ``python bench/study_fig19.py [--out DIR] [--samples N] [--write-doc] [--figure PNG]``.
 
 Runs ``auv-etc sweep`` on formation_etc with the six thresholds A, B of the joint trigger
 (124)-(126) drawn log-uniform over a tenth to ten times the thesis's values, each run with
 its periodic baseline at equal cost, then reads the table with pandas and prints the
-figures of the README paragraph; ``--write-readme`` replaces the block between the
-``study`` markers of README.md and copies the Pareto figure to docs/fig19_pareto.png.
-Every number is computed here, never typed.
+paragraph with its figures; ``--write-doc`` replaces the block between the ``study``
+markers of doc/howto/studies.md and copies the Pareto figure to
+doc/figures/fig19_pareto.png, ``--figure PNG`` copies it to PNG instead. Every number is
+computed here, never typed. The block shows the sweep as a console command, with the
+``% test:`` line that lets the documentation's command test run it small.
 """
 from __future__ import annotations
 
@@ -21,7 +24,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from readme_block import README, write_block  # bench/, beside this script
+from doc_block import DOC, FIGURES, write_block  # bench/, beside this script
+
+#: The page that shows the study, and its figure.
+PAGE = DOC / 'howto' / 'studies.md'
+FIGURE = FIGURES / 'fig19_pareto.png'
+#: What the documentation's command test appends to the sweep: 22 runs of 20 s.
+TEST_ARGS = '--set duration=20 --samples 10'
 
 #: The thesis's thresholds (NOTES.md): A = (0.01, 0.005, 0.005), B = (0.005, 0.005, 0.005).
 THESIS = {'A.0': 0.01, 'A.1': 0.005, 'A.2': 0.005, 'B.0': 0.005, 'B.1': 0.005, 'B.2': 0.005}
@@ -73,11 +82,12 @@ def paragraph(f: dict, argv: list[str], seconds: float) -> str:
     randoms = [' '.join(argv[i:i + 2]) for i in range(3, len(argv), 2)
                if argv[i] == '--random']
     rest = ' '.join(argv[3 + 2 * len(randoms):])
-    cmd = ' \\\n    '.join([' '.join(argv[:3])] + randoms + [rest])
+    cmd = ' \\\n    '.join(['$ ' + ' '.join(argv[:3])] + randoms + [rest])
     dm, de = f['design']
     pm, pe = f['design_periodic']
     front = ', '.join(f'{m} ({e:.4f} m)' for m, e in f['front'])
-    return f'''```sh
+    return f'''% test: {TEST_ARGS}
+```console
 {cmd}
 ```
 
@@ -85,7 +95,7 @@ def paragraph(f: dict, argv: list[str], seconds: float) -> str:
 included; {100 * f['same_count']:.0f} % of the periodic baselines send exactly as many
 messages as their event-triggered run.
 
-![Pareto front of broadcasts vs formation error](docs/fig19_pareto.png)
+![Pareto front of broadcasts vs formation error](../figures/{FIGURE.name})
 
 - The event-triggered runs send {f['msgs_min']} to {f['msgs_max']} broadcasts in 400 s; their mean formation
   error after 150 s (both followers) spans {f['et_err'][0]:.4f} to {f['et_err'][1]:.4f} m. Pareto front
@@ -109,7 +119,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--out', type=Path, default=Path('studies/fig19'))
     ap.add_argument('--samples', type=int, default=1000)
-    ap.add_argument('--write-readme', action='store_true')
+    ap.add_argument('--write-doc', action='store_true',
+                    help='replace the study block of doc/howto/studies.md and its figure')
+    ap.add_argument('--figure', type=Path, metavar='PNG',
+                    help=f'copy the Pareto figure here (default with --write-doc: {FIGURE})')
     args = ap.parse_args(argv)
     cmd = command(args.out, args.samples)
     exe = str(Path(sys.executable).parent / 'auv-etc')
@@ -119,11 +132,11 @@ def main(argv=None) -> int:
     f = figures(pd.read_parquet(args.out / 'table.parquet'))
     text = paragraph(f, cmd, seconds)
     print(text)
-    if args.write_readme:
-        docs = README.parent / 'docs'
-        shutil.copyfile(args.out / 'plots' / 'pareto_communication.png',
-                        docs / 'fig19_pareto.png')
-        write_block(text, 'study')
+    figure = args.figure or (FIGURE if args.write_doc else None)
+    if figure:
+        shutil.copyfile(args.out / 'plots' / 'pareto_communication.png', figure)
+    if args.write_doc:
+        write_block(text, 'study', PAGE)
     return 0
 
 

@@ -1,6 +1,6 @@
 # Girard's dynamic rule against the thesis's static one on formation_etc,
 # bench/study_dynamic.py runs the four files (formation_etc, formation_etc_sea x static,
-# dynamic) and draws docs/dynamic_pareto.png. The random axes are the same in all four
+# dynamic) and draws doc/figures/dynamic_pareto.png. The random axes are the same in all four
 # (same keys, order, samples and seed): every rule runs on the same threshold draws.
 study: formation_etc_dynamic
 scenario: formation_etc
