@@ -1,12 +1,14 @@
 """Every command the README, the tutorials and the how-to guides show is run, as a reader
 would type it, and every Python example they include is a real file that runs.
 
-The convention the pages follow (doc/howto and doc/tutorials):
+The convention the pages follow (doc/howto and doc/tutorials; a reference or explanation
+page that shows a command follows it too):
 
 - a command is a ``$ `` line of a ```` ```console ```` block (a trailing `` \\`` continues it);
   the lines after it, up to the next ``$ ``, are its shown output, and each of them must
   appear in what the command really prints (so the pages cannot show numbers the code no
-  longer gives), unless the block is marked ``% test: any output``;
+  longer gives; ``...`` in a shown line elides any text, such as an installation path),
+  unless the block is marked ``% test: any output``;
 - a command shown failing on purpose ends with ``# exits N``; every other one must exit 0;
 - ``% test: ARGS`` on the line before a block appends ARGS (``--set duration=20``) to every
   ``auv-etc sim|run|sweep`` command of the block, to keep a long run short;
@@ -30,9 +32,11 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / 'doc'
-#: The pages whose commands a reader types: the README and the task-oriented parts.
-PAGES = ['README.md'] + sorted(str(p.relative_to(REPO)) for part in ('tutorials', 'howto')
-                               for p in (DOC / part).glob('*.md') if p.name != 'index.md')
+#: The pages whose commands a reader types: the README and every page of the site (the
+#: tutorials and how-to guides must have some; a reference page may show a few).
+PAGES = ['README.md'] + sorted(str(p.relative_to(REPO)) for p in DOC.glob('*/*.md')
+                               if p.name != 'index.md' and p.parent.name != '_generated')
+TASK_PARTS = ('tutorials', 'howto')
 LINKED = ('config', 'launch', 'bench', 'doc', '.venv')
 SHORTENED = re.compile(r'^auv-etc\s+(sim|run|sweep)\b')
 EXITS = re.compile(r'\s+#\s*exits\s+(\d+)\s*$')
@@ -118,6 +122,12 @@ def console_blocks(page: str, text: str | None = None) -> list[Block]:
     return blocks
 
 
+def shown_pattern(line: str) -> re.Pattern:
+    """A shown output line as the lines it stands for: ``...`` elides any text (a path
+    that depends on where the package is installed, a time)."""
+    return re.compile('.*'.join(re.escape(part) for part in line.strip().split('...')))
+
+
 def shortened(command: str, extra: str) -> str:
     if extra and SHORTENED.match(command):
         return f'{command} {extra}'
@@ -154,8 +164,9 @@ def run_block(block: Block, cwd: Path, env: dict[str, str]) -> None:
             f'{where}\nexited {done.returncode}, the page says {command.exit_code}:\n'
             f'{done.stdout[-3000:]}')
         if not block.any_output:
-            printed = {l.strip() for l in done.stdout.splitlines()}
-            missing = [l for l in command.output if l.strip() not in printed]
+            printed = [l.strip() for l in done.stdout.splitlines()]
+            missing = [l for l in command.output
+                       if not any(shown_pattern(l).fullmatch(p) for p in printed)]
             assert not missing, (f'{where}\nthe page shows lines the command does not print:'
                                  f'\n{missing}\nit printed:\n{done.stdout[-3000:]}')
 
@@ -163,7 +174,7 @@ def run_block(block: Block, cwd: Path, env: dict[str, str]) -> None:
 @pytest.mark.parametrize('page', PAGES)
 def test_the_commands_of_the_page_run(page, tmp_path):
     blocks = console_blocks(page)
-    if page != 'README.md':
+    if Path(page).parent.name in TASK_PARTS:
         assert any(b.commands for b in blocks), f'{page}: no command for the reader to type'
     cwd, env = reader_folder(tmp_path), reader_env()
     for block in blocks:
@@ -239,6 +250,13 @@ def test_console_blocks_are_parsed_as_the_convention_says():
 
 def test_a_page_showing_output_the_command_does_not_print_fails(tmp_path):
     block, = console_blocks('x.md', '```console\n$ echo 543 broadcasts\n544 broadcasts\n```\n')
+    with pytest.raises(AssertionError, match='does not print'):
+        run_block(block, tmp_path, reader_env())
+    block, = console_blocks('x.md', '```console\n$ echo /a/b/config/x.yaml: 5.40 m\n'
+                                    '.../config/x.yaml: 5.40 m\n```\n')
+    run_block(block, tmp_path, reader_env())
+    block, = console_blocks('x.md', '```console\n$ echo /a/b/config/x.yaml: 5.41 m\n'
+                                    '.../config/x.yaml: 5.40 m\n```\n')
     with pytest.raises(AssertionError, match='does not print'):
         run_block(block, tmp_path, reader_env())
     block, = console_blocks('x.md', '```console\n$ exit 3  # exits 2\n```\n')
