@@ -106,7 +106,10 @@ _MODEL_NOTE = 'the physical form gives all six or none'
 _NAV_NOTE = ('where the filter runs, the sensor noise\'s sigma of that channel (1e-3 where '
              'that is 0)')
 
-#: The table, one line per key a scenario file accepts (:func:`check_table`).
+#: The table, one line per key a scenario file accepts (:func:`check_table`); the
+#: reference page of the scenario format is written from it.
+#:
+#: :meta hide-value:
 KEYS: tuple[ScenarioKey, ...] = (
     # ------------------------------------------------------------------ top level
     ScenarioKey('scenario', 'str', '', '',
