@@ -2,7 +2,7 @@
 
 Per control step k (doc/explanation/design.md, step 4), for one vehicle:
 
-1. errors (49) in the body frame, psi_e wrapped to (-pi, pi] (NOTES item 7); velocity
+1. errors (49) in the body frame, psi_e wrapped to (-pi, pi] (thesis note 7); velocity
    errors (51); z1 = x_e + rho u_e, z2 = y_e + (rho/c) v_e (53), rho = c/b;
 2. excitation (57): deltaddot = k_delta h tanh((g + u_d) z2) - 2 C_delta deltadot
    - C_delta^2 delta, from the auxiliary states at step k;

@@ -177,7 +177,7 @@ def control_step(state, ref, aux, h_factor: float, g_phi, p) -> tuple:
     delta, deltadot, h, g, gdot = aux
     (rho, c, a, rho_c, one_m_arho, C2, CC, k_delta, kappa, d, k_r, k_u, k_g, dt,
      p00, p01, p10, p11, g0, g1) = p
-    # errors (49) in the body frame, psi_e wrapped (NOTES item 7); (51), (53)
+    # errors (49) in the body frame, psi_e wrapped (thesis note 7); (51), (53)
     cp, sp = _cos(P), _sin(P)
     dx, dy = X - x_d, Y - y_d
     x_e = cp * dx + sp * dy

@@ -7,7 +7,7 @@ records the event step. Common to all rules:
 
 - k = 0 always fires on every channel (t_{i,0} = 0 in (97) and (124)).
 - ``min_interval`` (s): a channel cannot fire again before ``ceil(min_interval/dt)`` steps
-  have passed since its last event (the sampled Zeno guard, NOTES item 8; 0 means one
+  have passed since its last event (the sampled Zeno guard, thesis note 8; 0 means one
   sample, the natural minimum of a sampled implementation).
 - Thresholds fire at equality (``>=``), as (97) and (124) write them.
 

@@ -3,12 +3,12 @@ structure (122).
 
 For follower i with offset L = (L_x, L_y) in the leader's body frame, at step k:
 
-- slot (112)/(117), NOTES item 3: ``p_fd = p_l + R(psi_l) L`` (world frame, m);
+- slot (112)/(117), thesis note 3: ``p_fd = p_l + R(psi_l) L`` (world frame, m);
 - LOS errors (113)/(114): ``(e_x, e_y) = R(psi_l)^T (p_f - p_l) - L``, the follower's
   position error in the leader frame (m);
 - LOS heading (115)/(116): ``psi_fd = psi_l - atan(e_y / Delta)``,
   ``Delta = k_D1 + k_D2 sgn(e_x - e_y)`` (sgn(0) = 0), which needs k_D1 > k_D2 >= 0;
-- virtual structure (122), NOTES item 4: ``u_fd = sqrt(u_l^2 + v_l^2 + r_l^2 |L|^2 - v_fd^2)``
+- virtual structure (122), thesis note 4: ``u_fd = sqrt(u_l^2 + v_l^2 + r_l^2 |L|^2 - v_fd^2)``
   (radicand clipped at 0), ``r_fd = r_l``, ``vdot_fd = -c u_fd r_fd - b v_fd``.
 
 (u_l, v_l, r_l) is the last broadcast the follower has received (doc/explanation/design.md,

@@ -184,7 +184,7 @@ def slot_reference(xl: float, yl: float, pl: float, xf: float, yf: float, u_l: f
     that moves with the slot of a rigid formation.
 
     The slot's velocity in the leader frame is (u_s, v_s) = (u_l - r_l L_y, v_l + r_l L_x)
-    (rigid body: v_l + r_l x L; (122) approximates its square, NOTES item 4), its turn rate
+    (rigid body: v_l + r_l x L; (122) approximates its square, thesis note 4), its turn rate
     r_l. An AUV at the slot moves at that speed with the sway its own dynamics give:
     u_fd, v_fd and udot_fd, vdot_fd are (122)'s (:func:`virtual_structure` of the slot's
     own velocity, ``|L| = 0``: S = u_s^2 + v_s^2), r_fd = r_l, and its heading is the slot's

@@ -157,7 +157,7 @@ class VehicleParams:
         """Build from masses (kg, kg m^2) and linear dampings (kg/s, kg m^2/s) of (39).
 
         ``a = d11/m11, b = d22/m22, c = m11/m22, d = d33/m33, kappa = (m11 - m22)/m33``
-        (the definitions under (40); NOTES item 1: the thesis's printed masses do not give
+        (the definitions under (40); thesis note 1: the thesis's printed masses do not give
         its own c and d, see :func:`physical_disagreement`).
         """
         n = normalized_from_physical(m11, m22, m33, d11, d22, d33)

@@ -1,4 +1,4 @@
-"""Print the reproduction table (Markdown) of the four thesis rows of NOTES.md.
+"""Print the reproduction table (Markdown) of the four rows the thesis reports numbers for.
 
 Usage: ``python bench/reproduce.py [--dt DT ...] [--write-doc]`` (default 0.01).
 Every number in the "ours" column is computed here by the in-process engine, never typed;

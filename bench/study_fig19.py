@@ -32,7 +32,8 @@ FIGURE = FIGURES / 'fig19_pareto.png'
 #: What the documentation's command test appends to the sweep: 22 runs of 20 s.
 TEST_ARGS = '--set duration=20 --samples 10'
 
-#: The thesis's thresholds (NOTES.md): A = (0.01, 0.005, 0.005), B = (0.005, 0.005, 0.005).
+#: The thesis's thresholds (config/thesis.yaml): A = (0.01, 0.005, 0.005),
+#: B = (0.005, 0.005, 0.005).
 THESIS = {'A.0': 0.01, 'A.1': 0.005, 'A.2': 0.005, 'B.0': 0.005, 'B.1': 0.005, 'B.2': 0.005}
 ERR = ['formation.follower_1.mean_error_m_after_150s',
        'formation.follower_2.mean_error_m_after_150s']

@@ -5,7 +5,7 @@
 model:                            # normalized coefficients (40), thesis section 4.4
   a: 0.179
   b: 0.561
-  c: 0.604                        # rho = c/b = 1.07665 (NOTES item 1: not m11/m22 = 0.694)
+  c: 0.604                        # rho = c/b = 1.07665 (thesis note 1: not m11/m22 = 0.694)
   d: 0.126
   kappa: -8.32e-4
   # ... or physical masses (kg, kg m^2) and dampings (kg/s), e.g. Do, Jiang & Pan (2002):

@@ -8,7 +8,7 @@ set: {actuator_trigger.kind: dynamic, communication_trigger.kind: dynamic}
 grid:                     # theta (s) of both triggers; decay 1/s and eta0 0: the defaults
   actuator_trigger.theta: [0.1, 1.0, 10.0]
   communication_trigger.theta: [0.1, 1.0, 10.0]
-random:                   # a tenth to ten times the thesis's thresholds (NOTES.md)
+random:                   # a tenth to ten times the thesis's thresholds (config/thesis.yaml)
   actuator_trigger.C.0: [0.01, 1.0, log]
   actuator_trigger.C.1: [0.01, 1.0, log]
   actuator_trigger.D.0: [0.0003, 0.03, log]

@@ -5,7 +5,7 @@
 study: formation_etc_sea_static
 scenario: formation_etc_sea
 set: {actuator_trigger.kind: relative, communication_trigger.kind: joint}
-random:                   # a tenth to ten times the thesis's thresholds (NOTES.md)
+random:                   # a tenth to ten times the thesis's thresholds (config/thesis.yaml)
   actuator_trigger.C.0: [0.01, 1.0, log]
   actuator_trigger.C.1: [0.01, 1.0, log]
   actuator_trigger.D.0: [0.0003, 0.03, log]
