@@ -32,10 +32,12 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / 'doc'
-#: The pages whose commands a reader types: the README and every page of the site (the
-#: tutorials and how-to guides must have some; a reference page may show a few).
-PAGES = ['README.md'] + sorted(str(p.relative_to(REPO)) for p in DOC.glob('*/*.md')
-                               if p.name != 'index.md' and p.parent.name != '_generated')
+#: The pages whose commands a reader types: every page of the site (the tutorials and
+#: how-to guides must have some; a reference page may show a few). The README's quickstart
+#: is the first-run tutorial's commands (test_the_readme_quickstart_is_the_first_run), run
+#: there.
+PAGES = sorted(str(p.relative_to(REPO)) for p in DOC.glob('*/*.md')
+               if p.name != 'index.md' and p.parent.name != '_generated')
 TASK_PARTS = ('tutorials', 'howto')
 LINKED = ('config', 'launch', 'bench', 'doc', '.venv')
 SHORTENED = re.compile(r'^auv-etc\s+(sim|run|sweep)\b')
@@ -184,6 +186,17 @@ def test_the_commands_of_the_page_run(page, tmp_path):
                 f'installation, not for: {block.skip!r}')
             continue
         run_block(block, cwd, env)
+
+
+def test_the_readme_quickstart_is_the_first_run():
+    readme = [c.line for b in console_blocks('README.md') for c in b.commands]
+    tutorial = [c.line for b in console_blocks('doc/tutorials/first_run.md')
+                for c in b.commands]
+    assert readme, 'README.md: no quickstart'
+    activate = [c for c in readme if c.endswith('.venv/bin/activate')]
+    assert activate == readme[:1] and (REPO / '.venv/bin/activate').exists()
+    missing = [c for c in readme[1:] if c not in tutorial]
+    assert not missing, f'README.md shows commands the first-run tutorial does not run: {missing}'
 
 
 LITERALINCLUDE = re.compile(r'```\{literalinclude\}\s+(\S+)')
