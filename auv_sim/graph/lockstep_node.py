@@ -16,7 +16,6 @@ The lockstep protocol (doc/explanation/lockstep.md) lives in the nodes; this mod
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import re
 import signal
@@ -28,6 +27,7 @@ import rclpy
 import rclpy.duration
 import rclpy.signals
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -41,7 +41,7 @@ from auv_sim.graph import lifeline, ros_params
 
 from auv_sim import graph_plan
 from auv_sim.graph.ros_env import SCHEDULING_POLICIES, set_process_scheduling
-from auv_sim.scenario import AuvEtcError, scenario_from_dict
+from auv_sim.scenario import AuvEtcError
 
 #: The QoS of every topic of the graph: reliable, volatile, keep last
 #: :data:`~auv_sim.graph_plan.QOS_DEPTH`.
@@ -84,7 +84,8 @@ class LockstepNode(Node):
     """Base of the plant, controller, broadcaster and guidance nodes.
 
     Parameters (``ros__parameters``, from :func:`auv_sim.graph.ros_params.node_parameters`):
-    ``scenario`` (JSON of the scenario dict), ``recording`` (bool: a recorder is part of
+    ``scenario`` (the JSON text of the scenario tree, a preset name or a scenario file's
+    path: :func:`auv_sim.graph.ros_params.scenario_parameter`), ``recording`` (bool: a recorder is part of
     the graph, so every publisher also waits for it), ``vehicle`` (controller, guidance),
     ``scheduling`` (``normal`` | ``batch`` | ``idle``: Linux policy of the node's process,
     applied by :func:`run_node`; the launcher gives ``batch``, see
@@ -101,12 +102,8 @@ class LockstepNode(Node):
         self.declare_parameter('recording', True)
         self.declare_parameter('vehicle', '')
         self.declare_parameter('scheduling', 'normal')
-        text = self.get_parameter('scenario').value
-        if not text:
-            raise ros_params.GraphConfigError(
-                f'node {self.get_name()}: parameter "scenario" is empty '
-                '(start it with --params-file from auv_sim.graph.ros_params)')
-        self.scenario = scenario_from_dict(json.loads(text))
+        self.scenario = ros_params.scenario_parameter(self.get_parameter('scenario').value,
+                                                      self.get_name())
         self.recording = bool(self.get_parameter('recording').value)
         self.vehicle = self.get_parameter('vehicle').value
         self.scheduling = self.get_parameter('scheduling').value
@@ -384,7 +381,15 @@ def run_node(node_factory, args=None) -> NoReturn:
     """
     StopRequested.install()
     launcher = lifeline.install()
-    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except _rclpy.RCLError as exc:
+        # rcl refuses the command line itself (a -p value it cannot read as YAML, such as
+        # JSON text): bad input, one line, not a traceback
+        print(f'error: the ROS arguments: {exc}'.split(', at /')[0] + ' (a scenario is '
+              'given as a preset name, a file path, or JSON text in a params file)',
+              file=sys.stderr, flush=True)
+        exit_process(2)
     node = None
     code = 0
     try:

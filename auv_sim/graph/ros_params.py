@@ -1,7 +1,12 @@
 """``<node>: ros__parameters:`` files of a scenario's graph (:mod:`auv_sim.graph_plan`).
 
-The scenario travels as one JSON string parameter (``scenario``) that the node turns back
-into a :class:`~auv_sim.scenario.schema.Scenario` with ``scenario_from_dict``.
+The scenario travels as one string parameter (``scenario``) that the node turns back into a
+:class:`~auv_sim.scenario.schema.Scenario` (:func:`scenario_parameter`): the JSON text
+``auv-etc run`` writes into the params files, or, for a node started by hand, a preset name
+or the path of a scenario file (``-p scenario:=track_etc``, ``-p
+scenario:=config/track_etc.yaml``). JSON text cannot be given with ``-p`` on the command
+line: rcl reads a ``-p`` value as YAML, and a mapping is no parameter value it accepts
+("Couldn't parse parameter override rule"); a params file takes it as a string.
 """
 from __future__ import annotations
 
@@ -16,6 +21,46 @@ from auv_sim.scenario import AuvEtcError, Scenario
 
 class GraphConfigError(AuvEtcError):
     """A node was started with parameters that do not describe a graph of this package."""
+
+
+def scenario_parameter(text: str, node: str) -> Scenario:
+    """The scenario a node's ``scenario`` parameter names.
+
+    Parameters
+    ----------
+    text : str
+        JSON text of a scenario tree (what :func:`scenario_json` writes; it starts with
+        ``{``), a preset name (``auv-etc list``) or the path of a YAML or JSON scenario file.
+    node : str
+        The node's name, for the error message.
+
+    Raises
+    ------
+    GraphConfigError
+        Empty, JSON that does not parse, or a tree, preset or file that is no valid
+        scenario: one line naming the node, the parameter and the value (the cause of a
+        scenario error keeps its file, key and value).
+    """
+    from auv_sim.scenario import load_scenario, scenario_from_dict
+
+    shown = text if len(text) <= 80 else text[:77] + '...'
+    if not text.strip():
+        raise GraphConfigError(
+            f'node {node}: parameter scenario is empty: give a preset name (auv-etc list), '
+            'the path of a scenario file, or the JSON text auv-etc run writes')
+    try:
+        if text.lstrip().startswith('{'):
+            try:
+                tree = json.loads(text)
+            except json.JSONDecodeError as err:
+                raise GraphConfigError(
+                    f'node {node}: parameter scenario={shown!r}: not JSON ({err})') from err
+            return scenario_from_dict(tree)
+        return load_scenario(text)
+    except GraphConfigError:
+        raise
+    except AuvEtcError as err:
+        raise GraphConfigError(f'node {node}: parameter scenario={shown!r}: {err}') from err
 
 
 def scenario_json(scenario: Scenario) -> str:

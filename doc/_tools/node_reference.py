@@ -191,8 +191,12 @@ BUILT_WITHOUT_FRAME = {('recorder', 'sensor_msgs/msg/JointState')}
 
 _LOCKSTEP = {
     'scenario': (
-        "The run's scenario as the JSON of `scenario_to_dict` (`auv-etc show` prints it as "
-        'YAML). Required: a node started without it stops with exit 2 naming the parameter.'),
+        "The run's scenario: a preset name (`-p scenario:=track_etc`), the path of a "
+        'scenario file (`-p scenario:=config/track_etc.yaml`), or the JSON text of '
+        '`scenario_to_dict` that `auv-etc run` writes into the params files (rcl cannot read '
+        'JSON text given with `-p`: use a params file for it). Required: a node started '
+        'without it, or with a preset, file or text that is no valid scenario, stops with '
+        'exit 2 and one line naming the parameter and the value.'),
     'recording': (
         'A recorder is part of the graph: every publisher also waits for its subscription '
         'before the node announces itself. `false` for a graph without one.'),
