@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import importlib.util
 import io
 import math
 import multiprocessing
 import os
 import queue
 import signal
+import sys
 import warnings
 from dataclasses import dataclass
 
@@ -340,17 +342,35 @@ class LocalPool:
 class DaskPool:
     """Batches on a Dask distributed cluster: ``address`` of a running scheduler, or
     ``'local'`` for a :class:`distributed.LocalCluster` of ``workers`` single-threaded
-    processes. Workers need only this package installed (``run_tasks`` travels by name)."""
+    processes. Workers need only this package installed (``run_tasks`` travels by name).
+
+    The local cluster's scheduler, nannies, workers and dashboard listen on 127.0.0.1 only,
+    and the dashboard's URL is printed once on stderr (``dashboard_link``). A scheduler given
+    by address is the user's own: nothing about it changes."""
+
+    #: Where the local cluster listens: Dask's dashboard has no authentication, so it must not
+    #: be reachable from the network unless the user runs a scheduler of their own there.
+    LOCAL_HOST = '127.0.0.1'
 
     def __init__(self, address: str, *, workers: int, processes: bool = True):
         from distributed import Client, LocalCluster, as_completed
 
         self._cluster = None
         if address == 'local':
+            # host= sets the scheduler's, nannies' and workers' listeners (and the workers'
+            # HTTP servers, which take their worker's host). The dashboard needs its own host:
+            # ':PORT' alone means 0.0.0.0 to distributed. Port 0: any free one, as a fixed
+            # 8787 may be taken (by another study's dashboard).
             self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                         processes=processes, dashboard_address=':0')
-            # ':0': any free port (None still takes 8787, and warns when it is taken)
+                                         processes=processes, host=self.LOCAL_HOST,
+                                         dashboard_address=f'{self.LOCAL_HOST}:0',
+                                         worker_dashboard_address=None)
             self._client = Client(self._cluster)
+            link = self._cluster.dashboard_link
+            if link:
+                print(f'auv-etc sweep: Dask dashboard: {link}' + (
+                    '' if importlib.util.find_spec('bokeh') else
+                    ' (its plots need bokeh: pip install bokeh)'), file=sys.stderr, flush=True)
         else:
             self._client = Client(address)
         self.workers = max(1, sum(self._client.nthreads().values()))
