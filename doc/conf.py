@@ -39,7 +39,7 @@ exclude_patterns = ['_build', '_generated', '_tools', 'examples', 'Thumbs.db', '
                     # what rosdoc2 writes beside this site for packages without one of their
                     # own (its index's README, links and standard documents; 0.2's copy of
                     # doc/ as user_docs): this site has its own index and changelog
-                    'README.md', '__*.rst', 'standard_docs', 'user_docs']
+                    'README.md', 'CHANGELOG.rst', '__*.rst', 'standard_docs', 'user_docs']
 templates_path = []
 
 # MyST: $...$ and $$...$$ maths (rendered by mathjax), ::: fences, definition lists, and
