@@ -56,6 +56,25 @@ def test_json_text_on_the_command_line_is_refused_by_rcl_in_one_line(rosprocs):
     assert "Couldn't parse parameter override rule" in line and 'params file' in line
 
 
+@pytest.mark.parametrize('exe, args, words', [
+    ('controller', ['-p', 'scenario:=track_etc', '-p', 'vehicle:=auv', '-p',
+                    'recording:=maybe'], "parameter 'recording' to 'maybe'"),
+    ('recorder', ['-p', 'qos_depth:=deep'], "parameter 'qos_depth' to 'deep'"),
+    ('discovery_server', ['-p', 'linger:=abc'], "parameter 'linger' to 'abc'"),
+])
+def test_a_value_of_the_wrong_type_is_named(rosprocs, exe, args, words):
+    """rclpy refuses a -p value of another type than the declared default's."""
+    log = run_bad(rosprocs, exe, *args)
+    line, = [l for l in log.splitlines() if l.startswith('error:')]
+    assert 'InvalidParameterTypeException' in line and words in line
+
+
+def test_a_command_line_rcl_refuses_ends_the_recorder_in_one_line(rosprocs):
+    log = run_bad(rosprocs, 'recorder', '-p', 'topics:={x')
+    line, = [l for l in log.splitlines() if l.startswith('error:')]
+    assert "Couldn't parse parameter override rule: '-p topics:={x'" in line
+
+
 def test_an_empty_scenario_is_named(rosprocs):
     log = run_bad(rosprocs, 'controller', '-p', 'vehicle:=auv')
     assert 'parameter scenario is empty' in log

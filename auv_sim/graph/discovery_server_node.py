@@ -22,15 +22,15 @@ when stopped.
 """
 from __future__ import annotations
 
+import sys
 import time
 from typing import NoReturn
 
 import rclpy
-import rclpy.signals
 from rclpy.executors import ExternalShutdownException
 
 from auv_sim.graph import lifeline
-from auv_sim.graph.lockstep_node import StopRequested, exit_process
+from auv_sim.graph.lockstep_node import BAD_PARAMETERS, StopRequested, exit_process, init_ros
 
 #: Seconds between two looks at the stop flag and the launcher.
 POLL_PERIOD = 0.1
@@ -50,8 +50,9 @@ def main(args=None) -> NoReturn:
     (:data:`LINGER`) for the other nodes to go, then exits."""
     StopRequested.install()
     launcher = lifeline.install()
-    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    init_ros(args)
     node = None
+    code = 0
     try:
         # the participant (made with the context) is the server; the node adds nothing
         node = rclpy.create_node('discovery_server')
@@ -66,11 +67,14 @@ def main(args=None) -> NoReturn:
             rclpy.spin_once(node, timeout_sec=POLL_PERIOD)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except BAD_PARAMETERS as err:
+        print(f'error: {type(err).__name__}: {err}', file=sys.stderr, flush=True)
+        code = 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    exit_process(0)
+    exit_process(code)
 
 
 if __name__ == '__main__':

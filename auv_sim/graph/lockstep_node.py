@@ -26,6 +26,7 @@ from typing import NoReturn
 import rclpy
 import rclpy.duration
 import rclpy.signals
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -85,8 +86,9 @@ class LockstepNode(Node):
 
     Parameters (``ros__parameters``, from :func:`auv_sim.graph.ros_params.node_parameters`):
     ``scenario`` (the JSON text of the scenario tree, a preset name or a scenario file's
-    path: :func:`auv_sim.graph.ros_params.scenario_parameter`), ``recording`` (bool: a recorder is part of
-    the graph, so every publisher also waits for it), ``vehicle`` (controller, guidance),
+    path: :func:`auv_sim.graph.ros_params.scenario_parameter`), ``recording`` (bool: a
+    recorder is part of the graph, so every publisher also waits for it), ``vehicle``
+    (controller, guidance),
     ``scheduling`` (``normal`` | ``batch`` | ``idle``: Linux policy of the node's process,
     applied by :func:`run_node`; the launcher gives ``batch``, see
     :func:`auv_sim.graph.ros_env.set_process_scheduling`), ``recorder_exclude_regex`` (the
@@ -369,6 +371,24 @@ def exit_process(code: int) -> NoReturn:
     os._exit(code)
 
 
+#: What a node's construction raises on bad parameters: ours (a scenario, a vehicle), and
+#: rclpy's (a ``-p`` value of another type than the declared one). Exit 2, one line.
+BAD_PARAMETERS = (AuvEtcError, ParameterException)
+
+
+def init_ros(args=None) -> None:
+    """``rclpy.init`` without rclpy's signal handlers; a command line that rcl refuses (a
+    ``-p`` value it cannot read as YAML, such as JSON text) ends the process with exit 2
+    and one line, not a traceback."""
+    try:
+        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except _rclpy.RCLError as exc:
+        print(f'error: the ROS arguments: {exc}'.split(', at /')[0] + ' (rcl reads a -p '
+              'value as YAML: JSON text, such as a scenario, goes in a params file)',
+              file=sys.stderr, flush=True)
+        exit_process(2)
+
+
 def run_node(node_factory, args=None) -> NoReturn:
     """``main`` body shared by the node executables (the Jazzy node shape); ends the
     process (:func:`exit_process`).
@@ -381,15 +401,7 @@ def run_node(node_factory, args=None) -> NoReturn:
     """
     StopRequested.install()
     launcher = lifeline.install()
-    try:
-        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    except _rclpy.RCLError as exc:
-        # rcl refuses the command line itself (a -p value it cannot read as YAML, such as
-        # JSON text): bad input, one line, not a traceback
-        print(f'error: the ROS arguments: {exc}'.split(', at /')[0] + ' (a scenario is '
-              'given as a preset name, a file path, or JSON text in a params file)',
-              file=sys.stderr, flush=True)
-        exit_process(2)
+    init_ros(args)
     node = None
     code = 0
     try:
@@ -402,7 +414,7 @@ def run_node(node_factory, args=None) -> NoReturn:
         elif node is not None and StopRequested.signum == lifeline.PARENT_DEATH_SIGNAL:
             node.get_logger().warning('SIGHUP (its parent process died, or the terminal '
                                       'hung up): stopping')
-    except AuvEtcError as exc:
+    except BAD_PARAMETERS as exc:
         print(f'error: {type(exc).__name__}: {exc}', file=sys.stderr, flush=True)
         code = 2
     finally:

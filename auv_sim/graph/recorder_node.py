@@ -105,13 +105,12 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from auv_sim.bags import cdr
 from auv_sim.bags.bag import (LOG_TIME_METADATA, LOG_TIME_PUBLICATION, SCENARIO_METADATA,
                               BagError, BagWriter, QosProfile, normalize_type)
 from auv_sim.graph import lifeline
-from auv_sim.graph.lockstep_node import exit_process, log_scheduling
+from auv_sim.graph.lockstep_node import BAD_PARAMETERS, exit_process, init_ros, log_scheduling
 # the log times of counted topics: part of this module's API too
 from auv_sim.graph.publication_steps import PublicationSteps, parse_publication_counters
 from auv_sim.graph.recorder_spin import Stop, make_executor
@@ -415,7 +414,7 @@ def main(args=None) -> NoReturn:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, stop)
     launcher = lifeline.install()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_ros(args)
     node = None
     code = 0
     try:
@@ -453,6 +452,9 @@ def main(args=None) -> NoReturn:
         pass
     except BagError as err:
         print(f'recorder: {err}', file=sys.stderr)
+        code = 2
+    except BAD_PARAMETERS as err:
+        print(f'error: {type(err).__name__}: {err}', file=sys.stderr, flush=True)
         code = 2
     finally:
         if node is not None:
