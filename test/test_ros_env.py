@@ -198,3 +198,88 @@ def test_the_heartbeat_period_grows_with_the_run(tmp_path, participants, role, p
                            server_port=None if role == 'simple' else 7402)
     assert (path == fastdds_profile()) == (participants == 8)
     assert _writer_times(path) == (period_ms * 1_000_000, period_ms * 500_000)
+
+
+# -- across hosts: a discovery server on a named address, clients on other hosts ---------
+
+def _udp(locators):
+    return [(u.find('f:address', _NS).text, getattr(u.find('f:port', _NS), 'text', None))
+            for u in locators]
+
+
+def _allowed(root):
+    """The addresses the UDP transport may use."""
+    return [a.text for a in root.find('.//f:interfaceWhiteList', _NS)]
+
+
+def test_a_server_on_an_address_and_a_client_on_another_host(tmp_path):
+    port = discovery_server_port(140)
+    server_path = fastdds_profile(0, tmp_path, role='server', server_port=port,
+                                  address='10.231.7.1')
+    client_path = fastdds_profile(0, tmp_path, role='client', server_port=port,
+                                  address='10.231.7.2', server_address='10.231.7.1')
+    assert server_path != client_path                     # two hosts, one folder
+    rtps, root = _rtps(server_path)
+    builtin = rtps.find('f:builtin', _NS)
+    assert builtin.find('f:discovery_config/f:discoveryProtocol', _NS).text == 'SERVER'
+    assert rtps.find('f:prefix', _NS).text == DISCOVERY_SERVER_PREFIX
+    # it listens for metatraffic on its address alone, and sends on it and loopback
+    assert _udp(builtin.findall('f:metatrafficUnicastLocatorList/f:locator/f:udpv4',
+                                _NS)) == [('10.231.7.1', str(port))]
+    assert _allowed(root) == ['127.0.0.1', '10.231.7.1']
+
+    rtps, root = _rtps(client_path)
+    builtin = rtps.find('f:builtin', _NS)
+    config = builtin.find('f:discovery_config', _NS)
+    assert config.find('f:discoveryProtocol', _NS).text == 'CLIENT'
+    server = config.find('f:discoveryServersList/f:RemoteServer', _NS)
+    assert server.get('prefix') == DISCOVERY_SERVER_PREFIX
+    assert _udp(server.findall('f:metatrafficUnicastLocatorList/f:locator/f:udpv4',
+                               _NS)) == [('10.231.7.1', str(port))]
+    # the server reaches it on its own host's address (a port of Fast DDS's choosing),
+    # never at 127.0.0.1, which is the server's own loopback
+    assert _udp(builtin.findall('f:metatrafficUnicastLocatorList/f:locator/f:udpv4',
+                                _NS)) == [('10.231.7.2', None)]
+    assert _allowed(root) == ['127.0.0.1', '10.231.7.2']
+    assert builtin.find('f:initialPeersList', _NS) is None
+    assert [t.text for t in rtps.findall('f:userTransports/f:transport_id', _NS)] == \
+        ['auv_etc_shm', 'auv_etc_udp_loopback']
+
+
+def test_without_an_address_every_profile_stays_on_loopback(tmp_path):
+    for role in ('client', 'server'):
+        rtps, root = _rtps(fastdds_profile(0, tmp_path, role=role, server_port=7402))
+        assert _allowed(root) == ['127.0.0.1']
+        assert {a for a, _ in _udp(rtps.iter(f'{{{_NS["f"]}}}udpv4'))} == {'127.0.0.1'}
+    assert _allowed(ET.parse(fastdds_profile()).getroot()) == ['127.0.0.1']
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['fastdds_localhost_client.xml',
+                                                         'fastdds_localhost_server.xml']
+
+
+def test_the_environment_of_a_client_on_another_host(tmp_path):
+    env = ros_environment(140, {}, profile_dir=tmp_path, role='client',
+                          address='10.231.7.2', server_address='10.231.7.1')
+    path = tmp_path / 'fastdds_client_10.231.7.2.xml'
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == env['FASTDDS_DEFAULT_PROFILES_FILE'] == \
+        str(path)
+    server = _rtps(path)[0].find('f:builtin/f:discovery_config/f:discoveryServersList/'
+                                 'f:RemoteServer/f:metatrafficUnicastLocatorList/'
+                                 'f:locator/f:udpv4', _NS)
+    assert _udp([server]) == [('10.231.7.1', str(discovery_server_port(140)))]
+
+
+@pytest.mark.parametrize('kwargs,message', [
+    (dict(role='simple', address='10.231.7.2'), "address '10.231.7.2': across hosts"),
+    (dict(role='client', server_address='10.231.7.1'), "server_address '10.231.7.1' needs"),
+    (dict(role='server', address='10.231.7.1', server_address='10.231.7.9'),
+     "server_address '10.231.7.9': a server listens on its own address '10.231.7.1'"),
+    (dict(role='client', address='10.231.7.300'), "address '10.231.7.300': not an IPv4"),
+    (dict(role='server', address='0.0.0.0'), "address '0.0.0.0': not one host's"),
+    (dict(role='client', address='10.231.7.2', server_address='239.255.0.1'),
+     "server_address '239.255.0.1': not one host's"),
+])
+def test_bad_addresses_are_refused_by_name(tmp_path, kwargs, message):
+    with pytest.raises(ValueError) as err:
+        fastdds_profile(0, tmp_path, server_port=7402, **kwargs)
+    assert str(err.value).startswith(message)
+    assert list(tmp_path.iterdir()) == []

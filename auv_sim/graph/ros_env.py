@@ -73,7 +73,8 @@ def discovery_server_port(domain_id: int) -> int:
 
 
 def fastdds_profile(participants: int = 0, directory: Path | None = None, *,
-                    role: str = 'simple', server_port: int | None = None) -> Path:
+                    role: str = 'simple', server_port: int | None = None,
+                    address: str | None = None, server_address: str | None = None) -> Path:
     """The project's localhost-only Fast DDS profile, sized for a run of ``participants``.
 
     ``role`` ``simple`` (SIMPLE discovery): discovery goes by unicast to 127.0.0.1 only,
@@ -92,10 +93,29 @@ def fastdds_profile(participants: int = 0, directory: Path | None = None, *,
     the server alone, which relays the others to it), or the ``SERVER`` itself, listening
     for metatraffic on that address only. User data still goes directly between the
     participants (shared memory or loopback UDP).
+
+    Across hosts (a graph split over machines): ``address``, this host's own IPv4 address
+    on the network the hosts share, and ``server_address``, the server's (the server's
+    ``address`` itself when not given). The participant then also sends and listens on
+    ``address`` (its UDP transport takes it besides 127.0.0.1, never every interface),
+    its metatraffic goes there (the server's on ``server_address:server_port``), and a
+    client finds the server there. Only named addresses are listened on: without
+    ``address`` every profile stays on loopback.
     """
     static = config_dir() / 'fastdds_localhost.xml'
     if role not in ('simple', 'client', 'server'):
         raise ValueError(f'profile role {role!r}: simple, client or server')
+    if address is None and server_address is not None:
+        raise ValueError(f'server_address {server_address!r} needs this host\'s address')
+    if address is not None:
+        if role == 'simple':
+            raise ValueError(f'address {address!r}: across hosts the participants need a '
+                             'discovery server (role client or server)')
+        address = host_address(address, 'address')
+        server_address = host_address(server_address or address, 'server_address')
+        if role == 'server' and server_address != address:
+            raise ValueError(f'server_address {server_address!r}: a server listens on its '
+                             f'own address {address!r}')
     need = peers_range(participants)
     if role == 'simple' and need <= PROFILE_PEERS_RANGE:
         return static
@@ -120,16 +140,36 @@ def fastdds_profile(participants: int = 0, directory: Path | None = None, *,
     else:
         if server_port is None:
             raise ValueError(f'profile role {role!r} needs the server_port')
-        text = _with_discovery_server(text, role, server_port)
-        out = Path(directory) / f'fastdds_localhost_{role}.xml'
+        if address is None:
+            text = _with_discovery_server(text, role, server_port)
+            out = Path(directory) / f'fastdds_localhost_{role}.xml'
+        else:
+            text = _with_discovery_server(text, role, server_port, server_address, address)
+            out = Path(directory) / f'fastdds_{role}_{address}.xml'
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     return out
 
 
-def _with_discovery_server(text: str, role: str, port: int) -> str:
+def host_address(text: str, what: str = 'address') -> str:
+    """``text`` as a host's unicast IPv4 address; ValueError naming ``what`` otherwise
+    (0.0.0.0 would be every interface, which is never what a profile means)."""
+    import ipaddress
+
+    try:
+        ip = ipaddress.IPv4Address(str(text).strip())
+    except ValueError:
+        raise ValueError(f'{what} {text!r}: not an IPv4 address') from None
+    if ip.is_unspecified or ip.is_multicast or ip == ipaddress.IPv4Address('255.255.255.255'):
+        raise ValueError(f'{what} {text!r}: not one host\'s address')
+    return str(ip)
+
+
+def _with_discovery_server(text: str, role: str, port: int, server_address: str = '127.0.0.1',
+                           address: str | None = None) -> str:
     """The profile ``text`` with its default participant made a discovery ``client`` of,
-    or the ``server`` at, 127.0.0.1:``port``."""
+    or the ``server`` at, ``server_address``:``port``; with ``address`` (this host's), its
+    UDP transport on that address as well as loopback and its metatraffic there alone."""
     import xml.etree.ElementTree as ET
 
     ET.register_namespace('', _NS)
@@ -137,11 +177,15 @@ def _with_discovery_server(text: str, role: str, port: int) -> str:
     def q(tag):
         return f'{{{_NS}}}{tag}'
 
-    def locator():
-        return ET.fromstring(f'<locator xmlns="{_NS}"><udpv4><address>127.0.0.1</address>'
-                             f'<port>{port}</port></udpv4></locator>')
+    def locator(host=server_address, at=port):
+        at = '' if at is None else f'<port>{at}</port>'
+        return ET.fromstring(f'<locator xmlns="{_NS}"><udpv4><address>{host}</address>'
+                             f'{at}</udpv4></locator>')
 
     root = ET.fromstring(text)
+    if address is not None:
+        for allowed in root.iter(q('interfaceWhiteList')):
+            ET.SubElement(allowed, q('address')).text = address
     rtps = root.find(f'{q("profiles")}/{q("participant")}/{q("rtps")}')
     builtin = rtps.find(q('builtin'))
     config = builtin.find(q('discovery_config'))
@@ -151,20 +195,24 @@ def _with_discovery_server(text: str, role: str, port: int) -> str:
     peers = builtin.find(q('initialPeersList'))
     if peers is not None:
         builtin.remove(peers)
+    unicast = builtin.find(q('metatrafficUnicastLocatorList'))
+    if role == 'server' or address is not None:
+        for child in list(unicast):
+            unicast.remove(child)
+        # a server at its port; a client on a port of its own, where the server (on
+        # another host, so never at 127.0.0.1) reaches it
+        unicast.append(locator() if role == 'server' else locator(address, None))
     if role == 'server':
         prefix = ET.Element(q('prefix'))
         prefix.text = DISCOVERY_SERVER_PREFIX
         rtps.insert(0, prefix)
-        unicast = builtin.find(q('metatrafficUnicastLocatorList'))
-        for child in list(unicast):
-            unicast.remove(child)
-        unicast.append(locator())
     else:
         servers = ET.SubElement(config, q('discoveryServersList'))
         server = ET.SubElement(servers, q('RemoteServer'), prefix=DISCOVERY_SERVER_PREFIX)
         ET.SubElement(server, q('metatrafficUnicastLocatorList')).append(locator())
+    where = f'{server_address}:{port}' + ('' if address is None else f', this host {address}')
     head = ('<?xml version="1.0" encoding="UTF-8" ?>\n<!-- Written by auv_etc for one run: '
-            f'config/fastdds_localhost.xml as a discovery {role} (127.0.0.1:{port}); '
+            f'config/fastdds_localhost.xml as a discovery {role} ({where}); '
             'see auv_sim/graph/ros_env.py fastdds_profile. -->\n')
     return head + ET.tostring(root, encoding='unicode') + '\n'
 
@@ -279,14 +327,17 @@ FOREIGN_DISCOVERY_VARIABLES = ('ROS_LOCALHOST_ONLY', 'ROS_STATIC_PEERS',
 
 
 def ros_environment(domain_id: int, base: dict | None = None, *, participants: int = 0,
-                    profile_dir: Path | None = None, role: str = 'simple') -> dict:
+                    profile_dir: Path | None = None, role: str = 'simple',
+                    address: str | None = None, server_address: str | None = None) -> dict:
     """Child-process environment: the localhost-only profile (:func:`fastdds_profile`
     for ``participants`` and ``role``, written into ``profile_dir`` when the static one
     does not do) and the given domain. ``role`` ``client`` / ``server``: a run with a
-    discovery server at :func:`discovery_server_port` of the domain."""
+    discovery server at :func:`discovery_server_port` of the domain, on 127.0.0.1 or,
+    across hosts, at ``server_address`` with this host at ``address``."""
     env = dict(os.environ if base is None else base)
     port = discovery_server_port(domain_id) if role != 'simple' else None
-    profile = str(fastdds_profile(participants, profile_dir, role=role, server_port=port))
+    profile = str(fastdds_profile(participants, profile_dir, role=role, server_port=port,
+                                  address=address, server_address=server_address))
     for key in PROFILE_VARIABLES:
         env[key] = profile
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
