@@ -6,7 +6,8 @@ and per use), a veth pair with one end in each, addresses of a private /30 of it
 inside those namespaces: no default route, no NAT, no bridge, nothing reaches the
 machine's own interfaces or leaves it. On exit (normal, an exception, KeyboardInterrupt)
 every process started in them is killed and the namespaces are deleted (deleting a
-namespace deletes the veth ends in it).
+namespace deletes the veth ends in it); those of a test process killed outright are
+deleted by the next use (:func:`remove_stale`).
 
 :meth:`Host.start` runs a command in a namespace (``ip netns exec NAME ...``) in a session
 of its own, output to a log file; the process group is killed when the hosts go.
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -142,10 +144,32 @@ def _signal_group(proc: subprocess.Popen, sig: int) -> None:
         pass
 
 
+_OURS = re.compile(r'auvetc-(\d+)-\d+-[ab]')
+
+
+def remove_stale() -> list[str]:
+    """Delete the namespaces :func:`two_hosts` made in a process that is gone (killed
+    with SIGKILL, which no ``finally`` survives), and kill what still runs in them;
+    returns their names."""
+    gone = []
+    for name in sorted(namespaces()):
+        match = _OURS.fullmatch(name)
+        if match and not Path(f'/proc/{match.group(1)}').exists():
+            for pid in _ip('netns', 'pids', name).split():
+                try:
+                    os.kill(int(pid), signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            subprocess.run(['ip', 'netns', 'delete', name], capture_output=True)
+            gone.append(name)
+    return gone
+
+
 @contextmanager
 def two_hosts(log_dir: str | Path | None = None):
     """``(a, b)``: two :class:`Host` namespaces joined by a veth pair; everything made
     here (processes, namespaces, veth) is gone when the block is left, however."""
+    remove_stale()
     use = next(_uses)
     pid = os.getpid()
     # one /30 per process and use, so that two test processes at once take different ones

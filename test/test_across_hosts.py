@@ -163,3 +163,69 @@ def test_the_namespaces_go_on_an_exception():
     assert sleeper.poll() is not None                        # killed with its namespace
     links = subprocess.run(['ip', '-br', 'link'], capture_output=True, text=True).stdout
     assert a.interface not in links and b.interface not in links
+
+
+_INTERRUPTED = textwrap.dedent('''
+    import sys, time
+    sys.path.insert(0, 'test')
+    import netns
+    with netns.two_hosts() as (a, b):
+        sleeper = a.start('sleeper', ['sleep', '600'])
+        print(a.netns, b.netns, sleeper.pid, flush=True)
+        time.sleep(600)
+''')
+
+
+def _gone(pid: int, timeout: float = 5.0) -> bool:
+    """The process has ended (a zombie left for its new parent to reap counts as ended:
+    an orphan's reaper may be slow, or absent in a container)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            stat = Path(f'/proc/{pid}/stat').read_text()
+        except OSError:
+            return True
+        if stat[stat.rfind(')') + 2] in 'ZX':
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+
+
+def test_the_namespaces_go_on_ctrl_c():
+    """SIGINT (KeyboardInterrupt in the with-block): processes and namespaces gone."""
+    import signal
+
+    before = netns.namespaces()
+    child = subprocess.Popen([sys.executable, '-c', _INTERRUPTED], cwd=REPO, text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        names = child.stdout.readline().split()
+        assert len(names) == 3, child.stderr.read()
+        assert set(names[:2]) <= netns.namespaces()
+        child.send_signal(signal.SIGINT)
+        assert child.wait(30) != 0
+        assert 'KeyboardInterrupt' in child.stderr.read()
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    assert netns.namespaces() == before
+    assert _gone(int(names[2]))                              # the sleeper was killed
+
+
+def test_the_namespaces_of_a_killed_test_are_removed_by_the_next():
+    before = netns.namespaces()
+    child = subprocess.Popen([sys.executable, '-c', _INTERRUPTED], cwd=REPO, text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    names = child.stdout.readline().split()
+    child.kill()                                             # no finally runs
+    child.wait()
+    try:
+        assert set(names[:2]) <= netns.namespaces()
+        assert not _gone(int(names[2]), timeout=0)           # its sleeper lives on in A
+    finally:
+        gone = netns.remove_stale()
+    assert set(names[:2]) <= set(gone)
+    assert netns.namespaces() == before
+    assert _gone(int(names[2]))
