@@ -16,7 +16,9 @@ page that shows a command follows it too):
   machine cannot have (``ros2 launch``, ``colcon``); the reason must say so.
 
 Each page's commands run in order in a fresh folder holding links to the checkout's
-``config/``, ``launch/``, ``bench/``, ``doc/`` and ``.venv/``, with the venv first on PATH.
+``config/``, ``launch/``, ``bench/``, ``doc/`` and ``.venv/``, with the venv first on PATH,
+on a ROS_DOMAIN_ID leased for the page: a page that sets ``ROS_DOMAIN_ID=N`` for nodes it
+starts by hand has its N replaced by the lease (``auv-etc run`` leases its own).
 """
 from __future__ import annotations
 
@@ -30,6 +32,8 @@ from pathlib import Path
 
 import pytest
 
+from auv_sim.graph.ros_env import lease_domain
+
 REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / 'doc'
 #: The pages whose commands a reader types: every page of the site (the tutorials and
@@ -42,6 +46,7 @@ TASK_PARTS = ('tutorials', 'howto')
 LINKED = ('config', 'launch', 'bench', 'doc', '.venv')
 SHORTENED = re.compile(r'^auv-etc\s+(sim|run|sweep)\b')
 EXITS = re.compile(r'\s+#\s*exits\s+(\d+)\s*$')
+DOMAIN = re.compile(r'\bROS_DOMAIN_ID=\d+')
 SKIP_NEEDS = re.compile(r'ROS 2|ros2 launch|colcon', re.I)
 COMMAND_TIMEOUT = 600
 
@@ -152,12 +157,15 @@ def reader_env() -> dict[str, str]:
 
 
 def run_block(block: Block, cwd: Path, env: dict[str, str]) -> None:
+    domain = env.get('ROS_DOMAIN_ID')
     for command in block.commands:
         if command.line in ('. .venv/bin/activate', 'source .venv/bin/activate'):
             # each command runs in a shell of its own, the venv already first on PATH
             assert (REPO / '.venv' / 'bin' / 'activate').exists()
             continue
         line = shortened(command.line, block.extra_args)
+        if domain is not None:
+            line = DOMAIN.sub(f'ROS_DOMAIN_ID={domain}', line)
         done = subprocess.run(['bash', '-c', line], cwd=cwd, env=env, text=True,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                               timeout=COMMAND_TIMEOUT)
@@ -179,13 +187,15 @@ def test_the_commands_of_the_page_run(page, tmp_path):
     if Path(page).parent.name in TASK_PARTS:
         assert any(b.commands for b in blocks), f'{page}: no command for the reader to type'
     cwd, env = reader_folder(tmp_path), reader_env()
-    for block in blocks:
-        if block.skip is not None:
-            assert SKIP_NEEDS.search(block.skip), (
-                f'{page}:{block.lineno}: a block may be skipped only for what needs a ROS 2 '
-                f'installation, not for: {block.skip!r}')
-            continue
-        run_block(block, cwd, env)
+    with lease_domain() as lease:
+        env['ROS_DOMAIN_ID'] = str(lease.domain_id)
+        for block in blocks:
+            if block.skip is not None:
+                assert SKIP_NEEDS.search(block.skip), (
+                    f'{page}:{block.lineno}: a block may be skipped only for what needs a '
+                    f'ROS 2 installation, not for: {block.skip!r}')
+                continue
+            run_block(block, cwd, env)
 
 
 def test_the_readme_quickstart_is_the_first_run():
@@ -272,6 +282,9 @@ def test_a_page_showing_output_the_command_does_not_print_fails(tmp_path):
                                     '.../config/x.yaml: 5.40 m\n```\n')
     with pytest.raises(AssertionError, match='does not print'):
         run_block(block, tmp_path, reader_env())
+    block, = console_blocks('x.md', '```console\n$ ROS_DOMAIN_ID=171 bash -c '
+                                    "'echo $ROS_DOMAIN_ID'\n7\n```\n")
+    run_block(block, tmp_path, {**reader_env(), 'ROS_DOMAIN_ID': '7'})
     block, = console_blocks('x.md', '```console\n$ exit 3  # exits 2\n```\n')
     with pytest.raises(AssertionError, match='exited 3'):
         run_block(block, tmp_path, reader_env())
