@@ -364,7 +364,7 @@ class GraphRun:
             for child in self.children:
                 code = child.returncode
                 if code is not None:
-                    if child is plant and self.composed and code == 0:
+                    if child is plant and code == 0:  # its final progress came after ours
                         prog = _read_progress(self.progress_file)
                         if prog.get('finished'):
                             continue
