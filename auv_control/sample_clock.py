@@ -118,17 +118,22 @@ def stamp_ns(sec, nanosec) -> int:
     return sec * NS_PER_S + nanosec
 
 
-def _positive_seconds(value, what: str) -> float:
+def _finite(value, what: str, kind: str, bound: str, ok) -> float:
+    """``value`` as a finite float for which ``ok`` holds, else SampleClockError naming
+    ``what``, the ``kind`` of number it must be and its ``bound``."""
     if isinstance(value, bool):
-        raise SampleClockError(f'{what} must be a number of seconds > 0, got {value!r}')
+        raise SampleClockError(f'{what} must be {kind} {bound}, got {value!r}')
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise SampleClockError(f'{what} must be a number of seconds > 0, got {value!r}'
-                               ) from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise SampleClockError(f'{what} must be finite and > 0 s, got {value!r}')
+        raise SampleClockError(f'{what} must be {kind} {bound}, got {value!r}') from None
+    if not (math.isfinite(v) and ok(v)):
+        raise SampleClockError(f'{what} must be finite and {bound}, got {value!r}')
     return v
+
+
+def _positive_seconds(value, what: str) -> float:
+    return _finite(value, what, 'a number of seconds', '> 0 s', lambda v: v > 0.0)
 
 
 class SampleClock:
@@ -190,16 +195,7 @@ class SampleClock:
         self.nominal_ns = round(self.nominal_dt * NS_PER_S)
         if self.nominal_ns < 1:
             raise SampleClockError(f'nominal_dt must be at least 1 ns, got {nominal_dt!r}')
-        if isinstance(late_factor, bool):
-            raise SampleClockError(f'late_factor must be a number >= 1, got {late_factor!r}')
-        try:
-            factor = float(late_factor)
-        except (TypeError, ValueError):
-            raise SampleClockError(f'late_factor must be a number >= 1, got '
-                                   f'{late_factor!r}') from None
-        if not (math.isfinite(factor) and factor >= 1.0):
-            raise SampleClockError(f'late_factor must be finite and >= 1, got '
-                                   f'{late_factor!r}')
+        factor = _finite(late_factor, 'late_factor', 'a number', '>= 1', lambda v: v >= 1.0)
         self.late_factor = factor
         # dt_ns > factor * nominal_ns  <=>  dt_ns > floor(factor * nominal_ns) for an
         # integer dt_ns; Fraction keeps the product exact (the float factor is exact)
