@@ -35,7 +35,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from auv_control.kernels import control_step, controller_constants, g_transition, h_decay
+from auv_control.kernels import (control_step, controller_constants, dynamic_constants,
+                                 dynamic_eta, g_transition, h_decay)
 from auv_control.kernels import wrap_angle  # noqa: F401  (part of this module's API)
 from auv_control.current_observer import CurrentObserver
 from auv_control.navigation import NavigationFilter
@@ -94,9 +95,12 @@ class VehicleController:
     vehicle_name : str
         ``auv``, ``leader`` (reference from the scenario's schedule or goal) or
         ``follower_<i>`` (reference passed to :meth:`step` by the guidance).
+    sampled : bool
+        Free-running: stepped by :meth:`navigate_at` / :meth:`step_at` at the stamps of
+        the odometry, not by :meth:`navigate` / :meth:`step` on the step grid.
     """
 
-    def __init__(self, scenario, vehicle_name: str) -> None:
+    def __init__(self, scenario, vehicle_name: str, *, sampled: bool = False) -> None:
         names = [v.name for v in scenario.vehicles]
         if vehicle_name not in names:
             raise ControllerError(f'no vehicle {vehicle_name!r} in scenario '
@@ -114,7 +118,11 @@ class VehicleController:
         self.omega_g = gn.omega_g
         self.reference = (None if self.vehicle.is_follower
                           else ScheduledReference.from_scenario(scenario))
-        self.trigger = actuator_trigger_from_config(scenario.actuator_trigger, self.dt)
+        # sampled: the trigger's steps are nanoseconds (min_interval and a period in ns;
+        # see step_at), its internal variable stepped with the measured dt
+        self.sampled = bool(sampled)
+        self.trigger = actuator_trigger_from_config(scenario.actuator_trigger,
+                                                    1e-9 if sampled else self.dt)
         cc = scenario.current_compensation
         self.observer = (CurrentObserver(cc, m.a, m.b, m.c,
                                          scenario.limits.surge_force_limit, self.dt)
@@ -130,6 +138,10 @@ class VehicleController:
         self.aux = AuxState()
         self._init_discretization()
         self._k_next = 0
+        self._dt_ns = round(self.dt * 1e9)
+        self._pending = None      # sampled: the last sample's redo inputs (step_at)
+        if sampled:
+            self.retime(self.dt)
 
     @property
     def event_counts(self) -> tuple[int, int]:
@@ -247,3 +259,143 @@ class VehicleController:
                                                                 reference)
         return ControlOutput((t1, t2), (h1, h2), (e1, e2), self.trigger.counts,
                              (x_e, y_e, psi_e), (reference[0], reference[1], reference[2]))
+
+    # -- the free-running driver ---------------------------------------------------
+    #
+    # A sample at t_k is acted on as step k is, by the same step_raw; what differs is the
+    # step ahead. Every state the controller advances to t_{k+1} (the auxiliary states of
+    # (57)-(59), the dynamic trigger's eta, the current observer's prediction and water
+    # reference, the navigation filter's prediction) needs dt_k = t_{k+1} - t_k, which is
+    # known only when the next sample arrives. So step_at advances with the last measured
+    # dt (the scenario's dt for the first sample), and when the next sample's dt differs,
+    # _redo rewinds those states and steps sample k again with the measured dt, replaying
+    # its trigger decision (the commands are already out, and they do not depend on dt_k).
+    # At a steady rate there is no redo; with stamps on the grid k * dt the results are the
+    # lockstep controller's bit for bit (test_controller_sampled.py).
+
+    def retime(self, dt: float) -> None:
+        """Use ``dt`` (s) for the step ahead: every constant of the discretizations."""
+        self.dt = dt
+        self._consts = controller_constants(self.a, self.b, self.c, self.d, self.kappa,
+                                            self.k_r, self.k_u, self.k_delta, self.C_delta,
+                                            self.k_g, dt)
+        self._h_rd = self._g_ud = None
+        trig = self.trigger
+        if hasattr(trig, 'eta'):
+            trig.a, trig.b = dynamic_constants(trig.decay, dt)
+        if self.observer is not None:
+            self.observer.dt = dt
+        if self.navigation is not None:
+            self.navigation.dt = dt
+
+    def _saved(self) -> tuple:
+        obs = self.observer
+        nav = self.navigation
+        return (self.aux, getattr(self.trigger, 'eta', None),
+                None if obs is None else (obs.obs, obs.v_w),
+                None if nav is None else list(nav.nav))
+
+    def _restore(self, saved) -> None:
+        aux, eta, obs, nav = saved
+        self.aux = aux
+        if eta is not None:
+            self.trigger.eta = eta
+        if obs is not None:
+            self.observer.obs, self.observer.v_w = obs
+        if nav is not None:
+            self.navigation.nav[:] = nav
+
+    def _advance_to(self, t_ns: int) -> None:
+        """Before acting on the sample at ``t_ns``: the previous sample's step ahead, with
+        the dt measured now (a redo when it is not the one it was stepped with)."""
+        pending = self._pending
+        if pending is None:
+            return
+        t_prev = pending[0]
+        if t_ns <= t_prev:
+            raise ControllerError(f'{self.name}: sample times must increase: {t_ns} ns '
+                                  f'after {t_prev} ns')
+        self._pending = None
+        dt = (t_ns - t_prev) / 1e9     # correctly rounded: 30 ms is 0.03
+        if dt != self.dt:
+            self._redo(pending, dt)
+
+    def _redo(self, pending, dt: float) -> None:
+        t_prev, saved, state, ref, out = pending
+        self._restore(saved)
+        self.retime(dt)
+        trigger = self.trigger
+        self.trigger = _Replay(trigger, out)
+        try:
+            self._k_next = self._navigated = t_prev
+            self.step_raw(t_prev, state, ref)
+        finally:
+            self.trigger = trigger
+
+    def navigate_at(self, t_ns: int, measured_state) -> tuple:
+        """:meth:`navigate` for the sample at ``t_ns`` ns since time zero (sampled)."""
+        self._advance_to(t_ns)
+        nav = self.navigation
+        if nav is None:
+            return measured_state
+        self._navigated = t_ns
+        return nav.update(measured_state)
+
+    def step_at(self, t_ns: int, measured_state, reference=None) -> ControlOutput:
+        """:meth:`step` for the sample at ``t_ns`` ns since time zero (sampled).
+
+        Parameters
+        ----------
+        t_ns : int
+            Sample time, ns, strictly increasing (a :class:`auv_control.sample_clock.
+            SampleClock` drops the stamps that are not). With the navigation filter on,
+            :meth:`navigate_at` of the same ``t_ns`` comes first.
+        measured_state : sequence of 6 float
+            (x, y, psi, u, v, r) as measured at ``t_ns`` (the filter's estimate with the
+            filter on).
+        reference : sequence of 9 float, optional
+            A follower's guidance output for this sample; the leader's and a single
+            AUV's comes from the scenario at ``t_ns``
+            (:meth:`auv_control.reference.ScheduledReference.at_time_ns`).
+        """
+        if not self.sampled:
+            raise ControllerError(f'{self.name}: step_at needs VehicleController(..., '
+                                  f'sampled=True)')
+        self._advance_to(t_ns)
+        if self.navigation is not None and self._navigated != t_ns:
+            raise ControllerError(f'{self.name}: the sample at {t_ns} ns needs '
+                                  f'navigate_at({t_ns}) first (navigation filter on)')
+        if reference is None:
+            if self.reference is None:
+                raise ControllerError(f'{self.name}: a follower needs the guidance '
+                                      f'reference at every sample')
+            reference = self.reference.at_time_ns(t_ns, self._dt_ns)
+        state = tuple(measured_state)
+        reference = tuple(reference)
+        saved = self._saved()
+        self._k_next = t_ns
+        out = self.step_raw(t_ns, state, reference)
+        self._pending = (t_ns, saved, state, reference, out)
+        t1, t2, h1, h2, e1, e2, x_e, y_e, psi_e = out
+        return ControlOutput((t1, t2), (h1, h2), (e1, e2), self.trigger.counts,
+                             (x_e, y_e, psi_e), (reference[0], reference[1], reference[2]))
+
+
+class _Replay:
+    """Stands in for the actuator trigger while :meth:`VehicleController._redo` steps a
+    sample again: returns the decision the trigger took then and steps only its internal
+    variable (dynamic rule) with the trigger's constants of the new dt."""
+
+    def __init__(self, trigger, out) -> None:
+        self.trigger = trigger
+        self.out = out
+
+    def update2(self, k, v0, v1):
+        h1, h2, f1, f2 = self.out[2:6]
+        trig = self.trigger
+        if hasattr(trig, 'eta'):
+            # eta_{k+1} from eta_k (restored) with the slack after the decision
+            trig.eta = tuple(dynamic_eta(trig.eta[i], v, held, trig.C[i], trig.D[i],
+                                         trig.a, trig.b)
+                             for i, (v, held) in enumerate(((v0, h1), (v1, h2))))
+        return h1, h2, f1, f2

@@ -146,6 +146,33 @@ class ScheduledReference:
             return self._goal
         return Reference(*self.at_raw(k))
 
+    def at_time_ns(self, t_ns: int, dt_ns: int) -> tuple:
+        """The reference at time ``t_ns`` ns as a plain 9-tuple (the free-running
+        controller's: its samples need not fall on the step grid).
+
+        On the grid (``t_ns = k dt_ns``) it is :meth:`at_raw` of step k, bit for bit;
+        between t_k and t_{k+1} it is one RK4 step of (48) of length ``t - t_k`` from step
+        k's state with step k's speeds, the same :func:`_rk4_reference` the grid is
+        stepped with (segments change on the grid, so the speeds are held over it).
+
+        Parameters
+        ----------
+        t_ns : int
+            Time since the run's time zero, ns (>= 0).
+        dt_ns : int
+            The control step in ns (``round(dt * 1e9)``).
+        """
+        if self.kind == 'goal':
+            return self._goal
+        k, rest = divmod(t_ns, dt_ns)
+        ref = self.at_raw(k)
+        if not rest:
+            return ref
+        x_d, y_d, psi_d, u_d, v_d, r_d = ref[:6]
+        b, c = self.b, self.c
+        x, y, p, v = _rk4_reference(x_d, y_d, psi_d, v_d, u_d, r_d, rest / 1e9, b, c)
+        return (x, y, p, u_d, v, r_d, 0.0, -c * u_d * r_d - b * v, 0.0)
+
     def at_raw(self, k: int) -> tuple:
         """:meth:`at` as a plain 9-tuple in :class:`Reference`'s field order (the engine's
         fast path; same values)."""
