@@ -260,6 +260,33 @@ class VehicleController:
         return ControlOutput((t1, t2), (h1, h2), (e1, e2), self.trigger.counts,
                              (x_e, y_e, psi_e), (reference[0], reference[1], reference[2]))
 
+    def retune(self, scenario) -> None:
+        """Take the gains and the actuator trigger's thresholds of ``scenario`` from the
+        next step on (a ``ros2 param set`` while running), keeping every state: the
+        auxiliary states, the held commands, the trigger's last events and eta. The
+        trigger's ``kind`` and the model stay (they need a new controller)."""
+        gn = scenario.gains
+        self.k_r, self.k_u, self.k_delta = gn.k_r, gn.k_u, gn.k_delta
+        self.C_delta, self.k_h, self.k_g = gn.C_delta, gn.k_h, gn.k_g
+        self.omega_g = gn.omega_g
+        trig = self.trigger
+        new = actuator_trigger_from_config(scenario.actuator_trigger, trig.dt)
+        if type(new) is not type(trig):
+            raise ControllerError(f'{self.name}: actuator_trigger.kind cannot change while '
+                                  f'running ({trig.kind} -> {new.kind})')
+        for attr in ('C', 'D', 'min_steps', 'theta', 'decay', 'period', 'period_steps'):
+            if hasattr(new, attr):
+                setattr(trig, attr, getattr(new, attr))
+        if self.sampled:
+            self.retime(self.dt)
+        else:
+            self._consts = controller_constants(self.a, self.b, self.c, self.d, self.kappa,
+                                                self.k_r, self.k_u, self.k_delta,
+                                                self.C_delta, self.k_g, self.dt)
+            self._h_rd = self._g_ud = None
+            if hasattr(trig, 'eta'):
+                trig.a, trig.b = dynamic_constants(trig.decay, self.dt)
+
     # -- the free-running driver ---------------------------------------------------
     #
     # A sample at t_k is acted on as step k is, by the same step_raw; what differs is the
@@ -305,7 +332,7 @@ class VehicleController:
         if nav is not None:
             self.navigation.nav[:] = nav
 
-    def _advance_to(self, t_ns: int) -> None:
+    def advance_to(self, t_ns: int) -> None:
         """Before acting on the sample at ``t_ns``: the previous sample's step ahead, with
         the dt measured now (a redo when it is not the one it was stepped with)."""
         pending = self._pending
@@ -334,7 +361,7 @@ class VehicleController:
 
     def navigate_at(self, t_ns: int, measured_state) -> tuple:
         """:meth:`navigate` for the sample at ``t_ns`` ns since time zero (sampled)."""
-        self._advance_to(t_ns)
+        self.advance_to(t_ns)
         nav = self.navigation
         if nav is None:
             return measured_state
@@ -361,7 +388,7 @@ class VehicleController:
         if not self.sampled:
             raise ControllerError(f'{self.name}: step_at needs VehicleController(..., '
                                   f'sampled=True)')
-        self._advance_to(t_ns)
+        self.advance_to(t_ns)
         if self.navigation is not None and self._navigated != t_ns:
             raise ControllerError(f'{self.name}: the sample at {t_ns} ns needs '
                                   f'navigate_at({t_ns}) first (navigation filter on)')

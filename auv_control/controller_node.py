@@ -1,14 +1,26 @@
 """Controller node, one per vehicle: chapter-4 control + actuator trigger of that vehicle.
 
-Acts on step k when it has ``/<v>/odom`` of step k (and, for a follower, ``/<v>/reference``
-of step k; the leader's / single AUV's reference comes from the scenario, computed inside
-:class:`~auv_control.controller.VehicleController`). Publishes
-``/<v>/thruster/surge_force`` (``wrench.force.x`` = tau1 held) and
+Publishes ``/<v>/thruster/surge_force`` (``wrench.force.x`` = tau1 held) and
 ``/<v>/thruster/yaw_moment`` (``wrench.torque.z`` = tau2 held), geometry_msgs/WrenchStamped
 in frame ``<v>/base_link``, only on that channel's trigger events, then its status
 ``/sim/<v>_controller/status`` (layout :data:`auv_sim.graph_plan.CONTROLLER_STATUS`).
+One node class, two drivers (parameter ``mode``):
 
-Parameters: ``scenario``, ``recording``, ``vehicle``.
+- **lockstep** (default): acts on step k when it has ``/<v>/odom`` of step k (and, for a
+  follower, ``/<v>/reference`` of step k); the leader's / single AUV's reference comes
+  from the scenario (:class:`~auv_control.controller.VehicleController`).
+- **free**: acts on each ``/<v>/odom`` it receives, at the time of its header stamp
+  (:class:`~auv_control.sample_clock.SampleClock`; a follower on the odometry and the
+  reference of the same stamp, which its guidance sends), and stamps each command with the
+  stamp of the odometry it answers (:meth:`~auv_control.controller.VehicleController.
+  step_at`). The scenario keys it uses are ROS parameters of their dotted names
+  (:mod:`auv_sim.graph.scenario_params`); gains and thresholds can be set while it runs.
+  With ``wrench_topic`` set it also publishes both held inputs as one body wrench on
+  every event of either channel, scaled by ``wrench_scale`` ([m11 kg, m33 kg m^2]: the
+  law's inputs are per unit mass and inertia), as a thruster allocator takes it.
+
+Parameters: ``scenario``, ``recording``, ``vehicle``, ``mode``; free: ``time_zero``,
+``wrench_topic``, ``wrench_scale`` and the scenario keys.
 """
 from __future__ import annotations
 
@@ -20,10 +32,17 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from auv_control.controller import VehicleController
 from auv_control.reference import Reference
+from auv_control.sample_clock import SampleClock, stamp_ns
 from auv_sim.bags import cdr
 from auv_sim import graph_plan
+from auv_sim.graph import free_node, scenario_params
 from auv_sim.graph.lockstep_node import LockstepNode, run_node, stamp_of, step_of
-from auv_sim.measurement import quaternion_from_yaw, yaw_from_quaternion
+from auv_sim.graph.ros_params import GraphConfigError
+from auv_sim.measurement import (heading_from_quaternion, quaternion_from_yaw,
+                                 yaw_from_quaternion)
+
+#: Samples a free follower keeps while it waits for their references.
+FREE_PENDING = 16
 
 
 class ControllerNode(LockstepNode):
@@ -33,10 +52,13 @@ class ControllerNode(LockstepNode):
                  **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         v = self.bind_vehicle(vehicle, (x.name for x in self.scenario.vehicles))
-        self.controller = VehicleController(self.scenario, v)
+        if self.free:
+            self.scenario = scenario_params.declare(self, self.scenario, self.role, v)
+        self.controller = VehicleController(self.scenario, v, sampled=self.free)
         self.is_follower = self.controller.vehicle.is_follower
-        self.surge_pub = self.plan_pub(f'/{v}/thruster/surge_force', WrenchStamped)
-        self.yaw_pub = self.plan_pub(f'/{v}/thruster/yaw_moment', WrenchStamped)
+        held = free_node.HELD_QOS
+        self.surge_pub = self.plan_pub(f'/{v}/thruster/surge_force', WrenchStamped, held)
+        self.yaw_pub = self.plan_pub(f'/{v}/thruster/yaw_moment', WrenchStamped, held)
         self.wrench_enc = cdr.Vector6StampedEncoder(f'{v}/base_link')
         self._odom_decode = cdr.odometry_decoder()
         self._ref_decode = cdr.reference_decoder()
@@ -51,11 +73,96 @@ class ControllerNode(LockstepNode):
         self.odom = {}
         self.refs = {}
         self.k = 0
+        if self.free:
+            self._init_free(v)
+            return
         self.odom_sub = self.plan_sub(f'/{v}/odom', Odometry, self._odom_cb)
         if self.is_follower:
             self.ref_sub = self.plan_sub(f'/{v}/reference', MultiDOFJointTrajectory,
                                          self._ref_cb)
 
+    # -- free driver -------------------------------------------------------------
+    def _init_free(self, v: str) -> None:
+        time_zero = self.declare_parameter('time_zero', -1.0).value
+        topic = self.declare_parameter('wrench_topic', '').value
+        scale = list(self.declare_parameter('wrench_scale', [1.0, 1.0]).value)
+        name = self.get_name()
+        if not (isinstance(time_zero, (int, float)) and time_zero == time_zero):
+            raise GraphConfigError(f'node {name}: parameter time_zero={time_zero!r}: a '
+                                   f'number of seconds (< 0: the first stamp)')
+        if len(scale) != 2 or not all(s > 0.0 for s in scale):
+            raise GraphConfigError(f'node {name}: parameter wrench_scale={scale!r}: two '
+                                   f'numbers > 0 (m11 kg, m33 kg m^2)')
+        self.clock = SampleClock(self.scenario.dt, time_zero=(
+            None if time_zero < 0 else round(time_zero * 1e9)))
+        self.wrench_scale = (float(scale[0]), float(scale[1]))
+        self.wrench_pub = (self.create_publisher(WrenchStamped, topic, free_node.HELD_QOS)
+                           if topic else None)
+        self.runtime = scenario_params.RuntimeParameters(self, self.scenario, self.role, v)
+        self.missed_references = 0
+        self._acted_ns = -1
+        self.odom_sub = self.plan_sub(f'/{v}/odom', Odometry, self._free_odom_cb,
+                                      free_node.ODOMETRY_QOS)
+        if self.is_follower:
+            self.ref_sub = self.plan_sub(f'/{v}/reference', MultiDOFJointTrajectory,
+                                         self._free_ref_cb)
+
+    def _free_odom_cb(self, data) -> None:
+        sec, nsec, x, y, _z, qx, qy, qz, qw, u, v, _w, _p, _q, r = self._odom_decode(data)
+        sample = self.clock.accept_stamp(sec, nsec)
+        if sample is None:
+            return
+        state = (x, y, heading_from_quaternion(qx, qy, qz, qw), u, v, r)
+        new = self.runtime.take()
+        if new is not None:
+            self.controller.advance_to(sample.t_ns)
+            self.controller.retune(new)
+        if self.nav_pub is not None:
+            state = self.controller.navigate_at(sample.t_ns, state)
+            qz, qw = quaternion_from_yaw(state[2])
+            self.nav_pub.publish(self.nav_enc.pack(sec, nsec, state[0], state[1], qz, qw,
+                                                   state[3], state[4], state[5]))
+        if not self.is_follower:
+            self._act_free(sample, (sec, nsec), state, None)
+            return
+        stamp = sample.stamp_ns
+        self.odom[stamp] = (sample, (sec, nsec), state)
+        if stamp in self.refs:
+            self._match(stamp)
+        self._trim()
+
+    def _free_ref_cb(self, data) -> None:
+        (sec, nsec, x, y, _z, _qx, _qy, qz, qw, _nv, u, v, _vz, _vx, _vy, r,
+         _na, udot, vdot, _az, _ax, _ay, rdot) = self._ref_decode(data)
+        stamp = stamp_ns(sec, nsec)
+        self.refs[stamp] = (x, y, yaw_from_quaternion(qz, qw), u, v, r, udot, vdot, rdot)
+        if stamp in self.odom:
+            self._match(stamp)
+        self._trim()
+
+    def _match(self, stamp: int) -> None:
+        sample, header, state = self.odom.pop(stamp)
+        ref = self.refs.pop(stamp)
+        if sample.t_ns <= self._acted_ns:
+            return
+        # samples before this one that never got their reference are skipped: the
+        # controller's states ahead go from the last acted sample to this one
+        self.missed_references += sum(1 for s in self.odom if s < stamp)
+        for s in [s for s in self.odom if s < stamp]:
+            del self.odom[s]
+        self._act_free(sample, header, state, ref)
+
+    def _trim(self) -> None:
+        for pending in (self.odom, self.refs):
+            while len(pending) > FREE_PENDING:
+                del pending[min(pending)]
+
+    def _act_free(self, sample, header, state, ref) -> None:
+        out = self.controller.step_at(sample.t_ns, state, ref)
+        self._acted_ns = sample.t_ns
+        self._publish(out, header, sample.k)
+
+    # -- lockstep driver ---------------------------------------------------------
     def _odom_cb(self, data) -> None:
         sec, nsec, x, y, _z, _qx, _qy, qz, qw, u, v, _w, _p, _q, r = self._odom_decode(data)
         self.odom[step_of(sec, nsec, self.dt_ns)] = (x, y, yaw_from_quaternion(qz, qw),
@@ -106,24 +213,32 @@ class ControllerNode(LockstepNode):
             ref = None
         meas = self.navigated.pop(k) if self.nav_pub is not None else self.odom.pop(k)
         out = self.controller.step(k, meas, ref)
+        self._publish(out, stamp_of(k, self.dt_ns), k)
+        self.step_done(k)
+
+    def _publish(self, out, header, k: int) -> None:
+        """The commands of one step (on their events) and its status, stamped ``header``
+        (sec, nanosec)."""
         held = out.tau_held
         ev_u, ev_r = out.events
-        if ev_u or ev_r:
-            sec, nsec = stamp_of(k, self.dt_ns)
-            if ev_u:
-                self.surge_pub.publish(self.wrench_enc.pack(sec, nsec, held[0], 0.0, 0.0,
-                                                            0.0, 0.0, 0.0))
-            if ev_r:
-                self.yaw_pub.publish(self.wrench_enc.pack(sec, nsec, 0.0, 0.0, 0.0,
-                                                          0.0, 0.0, held[1]))
+        sec, nsec = header
+        if ev_u:
+            self.surge_pub.publish(self.wrench_enc.pack(sec, nsec, held[0], 0.0, 0.0,
+                                                        0.0, 0.0, 0.0))
+        if ev_r:
+            self.yaw_pub.publish(self.wrench_enc.pack(sec, nsec, 0.0, 0.0, 0.0,
+                                                      0.0, 0.0, held[1]))
+        if (ev_u or ev_r) and self.free and self.wrench_pub is not None:
+            m11, m33 = self.wrench_scale
+            self.wrench_pub.publish(self.wrench_enc.pack(sec, nsec, m11 * held[0], 0.0,
+                                                         0.0, 0.0, 0.0, m33 * held[1]))
         tc = out.tau_continuous
         e = out.error
         rp = out.reference_pose
         n_u, n_r = out.event_counts
         self.publish_status(k, (tc[0], tc[1], held[0], held[1], e[0], e[1], e[2],
                                 rp[0], rp[1], rp[2], float(ev_u), float(ev_r),
-                                float(n_u), float(n_r)))
-        self.step_done(k)
+                                float(n_u), float(n_r)), header)
 
 
 def main(args=None) -> NoReturn:

@@ -35,6 +35,14 @@ def yaw_from_quaternion(qz: float, qw: float) -> float:
     return _atan2(2.0 * (qw * qz), 1.0 - 2.0 * (qz * qz))
 
 
+def heading_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Heading (yaw of the ZYX Euler angles) of any unit quaternion, rad in (-pi, pi]:
+    ``atan2(2 (qw qz + qx qy), 1 - 2 (qy^2 + qz^2))``. A free-running node reads a
+    foreign vehicle's full attitude with it; with qx = qy = 0 it is
+    :func:`yaw_from_quaternion` to the last bit."""
+    return _atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
 def roundtrip_yaw(psi: float) -> float:
     """psi -> quaternion -> psi, exactly as a message carries it (rad, wrapped)."""
     qz, qw = quaternion_from_yaw(psi)

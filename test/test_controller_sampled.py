@@ -143,3 +143,27 @@ def test_times_must_increase_and_the_filter_comes_first():
     ekf = VehicleController(_scenario('track_etc', 'ekf'), 'auv', sampled=True)
     with pytest.raises(ControllerError, match='navigate_at'):
         ekf.step_at(0, sc.vehicles[0].initial_state)
+
+
+@pytest.mark.parametrize('sampled', [False, True])
+def test_retune_takes_the_new_gains_and_thresholds_and_keeps_the_states(sampled):
+    sc = _scenario('track_etc', 'dynamic')
+    new = load_scenario('track_etc', [*OPTIONS['dynamic'], 'gains.k_u=3.5',
+                                      'gains.k_delta=1.2', 'actuator_trigger.C=[0.2, 0.05]',
+                                      'actuator_trigger.theta=0.1'])
+    rows = _lockstep(sc, 50)
+    ctrl = VehicleController(sc, 'auv', sampled=sampled)
+    for k, (meas, _) in enumerate(rows[:49]):
+        (ctrl.step_at(k * 10_000_000, meas) if sampled else ctrl.step(k, meas))
+    if sampled:
+        ctrl.advance_to(49 * 10_000_000)
+    aux, held, eta = ctrl.aux, ctrl.trigger.held, ctrl.trigger.eta
+    ctrl.retune(new)
+    assert (ctrl.aux, ctrl.trigger.held, ctrl.trigger.eta) == (aux, held, eta)
+    fresh = VehicleController(new, 'auv')
+    meas = rows[49][0]
+    ref = ctrl.reference.at(49)
+    assert ctrl.control_law(meas, ref, aux) == fresh.control_law(meas, ref, aux)
+    assert (ctrl.trigger.C, ctrl.trigger.theta) == ((0.2, 0.05), 0.1)
+    with pytest.raises(ControllerError, match='kind cannot change'):
+        ctrl.retune(load_scenario('track_etc'))

@@ -38,7 +38,7 @@ from sensor_msgs.msg import JointState
 
 from auv_sim.bags import cdr
 
-from auv_sim.graph import lifeline, ros_params
+from auv_sim.graph import free_node, lifeline, ros_params
 
 from auv_sim import graph_plan
 from auv_sim.graph.ros_env import SCHEDULING_POLICIES, set_process_scheduling
@@ -104,6 +104,12 @@ class LockstepNode(Node):
         self.declare_parameter('recording', True)
         self.declare_parameter('vehicle', '')
         self.declare_parameter('scheduling', 'normal')
+        self.mode = self.declare_parameter('mode', 'lockstep').value
+        if self.mode not in free_node.MODES:
+            raise ros_params.GraphConfigError(
+                f'node {self.get_name()}: parameter mode={self.mode!r}: one of '
+                f'{", ".join(free_node.MODES)}')
+        self.free = self.mode == 'free'
         self.scenario = ros_params.scenario_parameter(self.get_parameter('scenario').value,
                                                       self.get_name())
         self.recording = bool(self.get_parameter('recording').value)
@@ -133,6 +139,10 @@ class LockstepNode(Node):
         self.finished = False     # wants its spinner to stop (the plant, after step N)
         self.status_pub = None
         self._status_msg = None
+        if self.free:
+            # no steps to finish: stopping it is its normal end (exit 0, last
+            # acknowledgements awaited as after step N)
+            self.announced = self.steps_done = True
 
     def bind_vehicle(self, vehicle: str | None, allowed) -> str:
         """The vehicle this node serves: ``vehicle`` when given (composed mode), else the
@@ -154,7 +164,13 @@ class LockstepNode(Node):
             self.finish()
 
     # -- entities --------------------------------------------------------------
-    def plan_pub(self, topic: str, msg_type):
+    def plan_pub(self, topic: str, msg_type, free_qos=None):
+        """The publisher of ``topic`` (lockstep: as the topic plan has it; free: with
+        ``free_qos``, default :data:`auv_sim.graph.free_node.STREAM_QOS`)."""
+        if self.free:
+            pub = self.create_publisher(msg_type, topic, free_qos or free_node.STREAM_QOS)
+            self._pubs.append((pub, 0))
+            return pub
         spec = self._plan[topic]
         if spec.publisher != self.plan_name:
             raise ros_params.GraphConfigError(f'{self.plan_name} does not publish {topic}')
@@ -162,8 +178,14 @@ class LockstepNode(Node):
         self._pubs.append((pub, len(spec.subscribers)))
         return pub
 
-    def plan_sub(self, topic: str, msg_type, callback):
-        """Raw subscription: ``callback(serialized bytes)`` (decode with auv_sim.bags.cdr)."""
+    def plan_sub(self, topic: str, msg_type, callback, free_qos=None):
+        """Raw subscription: ``callback(serialized bytes)`` (decode with auv_sim.bags.cdr);
+        free: with ``free_qos`` (default :data:`auv_sim.graph.free_node.STREAM_QOS`)."""
+        if self.free:
+            sub = self.create_subscription(msg_type, topic, callback,
+                                           free_qos or free_node.STREAM_QOS, raw=True)
+            self._subs.append((sub, 0))
+            return sub
         spec = self._plan[topic]
         if self.plan_name not in spec.subscribers:
             raise ros_params.GraphConfigError(f'{self.plan_name} does not subscribe {topic}')
@@ -177,9 +199,10 @@ class LockstepNode(Node):
         self._status_enc = cdr.JointStateEncoder(names)
         self._status_len = len(names)
 
-    def publish_status(self, k: int, values) -> None:
-        """Publish the status of step k; ``values`` follow the layout after ``step``."""
-        sec, nsec = stamp_of(max(k, 0), self.dt_ns)
+    def publish_status(self, k: int, values, stamp=None) -> None:
+        """Publish the status of step k; ``values`` follow the layout after ``step``;
+        ``stamp`` (sec, nanosec): free mode's, the sample's (lockstep: ``k * dt``)."""
+        sec, nsec = stamp if stamp is not None else stamp_of(max(k, 0), self.dt_ns)
         self.status_pub.publish(self._status_enc.pack(sec, nsec, (float(k), *values)))
 
     # -- startup -----------------------------------------------------------------
@@ -407,7 +430,11 @@ def run_node(node_factory, args=None) -> NoReturn:
     try:
         node = node_factory()
         log_scheduling(node, set_process_scheduling(node.scheduling))
-        FastSpinner([node], launcher=launcher).spin()
+        if node.free:
+            free_node.FreeSpinner([node], launcher=launcher,
+                                  stop=lambda: StopRequested.flag).spin()
+        else:
+            FastSpinner([node], launcher=launcher).spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None and launcher.gone(now=True):
             node.get_logger().warning(f'the launcher (pid {launcher.pid}) is gone: stopping')
