@@ -144,7 +144,7 @@ class FollowerGuidance:
         ``follower_<i>`` with an ``offset`` in the scenario.
     """
 
-    def __init__(self, scenario, follower_name: str) -> None:
+    def __init__(self, scenario, follower_name: str, *, sampled: bool = False) -> None:
         by_name = {v.name: v for v in scenario.vehicles}
         v = by_name.get(follower_name)
         if v is None or not v.is_follower:
@@ -176,6 +176,8 @@ class FollowerGuidance:
             self.step_raw = self._guide
         self.y_int = 0.0
         self._k_next = 0
+        self.sampled = bool(sampled)
+        self._pending = None
 
     def step(self, k: int, own_measured_state, leader_measured_pose,
              leader_velocity_hat=(0.0, 0.0, 0.0)) -> GuidanceOutput:
@@ -242,3 +244,40 @@ class FollowerGuidance:
         self._k_next = k + 1
         return (x_fd, y_fd, psi_fd, u_fd, v_fd, r_l, udot_fd, vdot_fd, 0.0, e_x, e_y,
                 u_l, v_l, r_l)
+
+    # -- the free-running driver (as VehicleController's: the states ahead, v_fd, y_int
+    # and the leader tracker, are stepped with the last measured dt, and stepped again
+    # from the saved ones when the next sample's dt differs)
+
+    def advance_to(self, t_ns: int) -> None:
+        """Before the sample at ``t_ns``: the previous sample's step ahead with the dt
+        measured now."""
+        pending = self._pending
+        if pending is None:
+            return
+        t_prev, saved, args = pending
+        if t_ns <= t_prev:
+            raise GuidanceError(f'{self.name}: sample times must increase: {t_ns} ns '
+                                f'after {t_prev} ns')
+        self._pending = None
+        dt = (t_ns - t_prev) / 1e9
+        if dt != self.dt:
+            self.v_fd, self.y_int, self.tracker = saved
+            self.dt = dt
+            self._k_next = t_prev
+            self.step_raw(t_prev, *args)
+
+    def step_at(self, t_ns: int, own_measured_state, leader_measured_pose,
+                leader_velocity_hat=(0.0, 0.0, 0.0)) -> GuidanceOutput:
+        """:meth:`step` for the sample at ``t_ns`` ns since time zero (free-running)."""
+        if not self.sampled:
+            raise GuidanceError(f'{self.name}: step_at needs FollowerGuidance(..., '
+                                f'sampled=True)')
+        self.advance_to(t_ns)
+        args = (tuple(own_measured_state), tuple(leader_measured_pose),
+                tuple(leader_velocity_hat))
+        saved = (self.v_fd, self.y_int, self.tracker)
+        self._k_next = t_ns
+        r = self.step_raw(t_ns, *args)
+        self._pending = (t_ns, saved, args)
+        return GuidanceOutput(Reference(*r[:9]), (r[0], r[1]), (r[9], r[10]), r[11:14])
