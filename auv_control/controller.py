@@ -41,7 +41,7 @@ from auv_control.kernels import wrap_angle  # noqa: F401  (part of this module's
 from auv_control.current_observer import CurrentObserver
 from auv_control.navigation import NavigationFilter
 from auv_control.reference import Reference, ScheduledReference
-from auv_control.trigger import actuator_trigger_from_config
+from auv_control.trigger import TriggerError, actuator_trigger_from_config, take_thresholds
 from auv_sim.validation import AuvEtcError
 
 
@@ -270,13 +270,11 @@ class VehicleController:
         self.C_delta, self.k_h, self.k_g = gn.C_delta, gn.k_h, gn.k_g
         self.omega_g = gn.omega_g
         trig = self.trigger
-        new = actuator_trigger_from_config(scenario.actuator_trigger, trig.dt)
-        if type(new) is not type(trig):
-            raise ControllerError(f'{self.name}: actuator_trigger.kind cannot change while '
-                                  f'running ({trig.kind} -> {new.kind})')
-        for attr in ('C', 'D', 'min_steps', 'theta', 'decay', 'period', 'period_steps'):
-            if hasattr(new, attr):
-                setattr(trig, attr, getattr(new, attr))
+        try:
+            take_thresholds(trig, actuator_trigger_from_config(scenario.actuator_trigger,
+                                                               trig.dt))
+        except TriggerError as err:
+            raise ControllerError(f'{self.name}: actuator_trigger: {err}') from err
         if self.sampled:
             self.retime(self.dt)
         else:
@@ -374,8 +372,8 @@ class VehicleController:
         Parameters
         ----------
         t_ns : int
-            Sample time, ns, strictly increasing (a :class:`auv_control.sample_clock.
-            SampleClock` drops the stamps that are not). With the navigation filter on,
+            Sample time, ns, strictly increasing (a
+            :class:`~auv_control.sample_clock.SampleClock` drops the stamps that are not). With the navigation filter on,
             :meth:`navigate_at` of the same ``t_ns`` comes first.
         measured_state : sequence of 6 float
             (x, y, psi, u, v, r) as measured at ``t_ns`` (the filter's estimate with the

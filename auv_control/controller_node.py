@@ -12,9 +12,9 @@ One node class, two drivers (parameter ``mode``):
 - **free**: acts on each ``/<v>/odom`` it receives, at the time of its header stamp
   (:class:`~auv_control.sample_clock.SampleClock`; a follower on the odometry and the
   reference of the same stamp, which its guidance sends), and stamps each command with the
-  stamp of the odometry it answers (:meth:`~auv_control.controller.VehicleController.
-  step_at`). The scenario keys it uses are ROS parameters of their dotted names
-  (:mod:`auv_sim.graph.scenario_params`); gains and thresholds can be set while it runs.
+  stamp of the odometry it answers
+  (:meth:`~auv_control.controller.VehicleController.step_at`). The scenario keys it uses
+  are ROS parameters of their dotted names (:mod:`auv_sim.graph.scenario_params`); gains and thresholds can be set while it runs.
   With ``wrench_topic`` set it also publishes both held inputs as one body wrench on
   every event of either channel, scaled by ``wrench_scale`` ([m11 kg, m33 kg m^2]: the
   law's inputs are per unit mass and inertia), as a thruster allocator takes it.
@@ -47,6 +47,7 @@ FREE_PENDING = 16
 
 class ControllerNode(LockstepNode):
     role = 'controller'
+    free_capable = True
 
     def __init__(self, node_name: str = 'controller', vehicle: str | None = None,
                  **kwargs) -> None:

@@ -152,7 +152,7 @@ class ScheduledReference:
 
         On the grid (``t_ns = k dt_ns``) it is :meth:`at_raw` of step k, bit for bit;
         between t_k and t_{k+1} it is one RK4 step of (48) of length ``t - t_k`` from step
-        k's state with step k's speeds, the same :func:`_rk4_reference` the grid is
+        k's state with step k's speeds, the same ``_rk4_reference`` the grid is
         stepped with (segments change on the grid, so the speeds are held over it).
 
         Parameters

@@ -398,6 +398,19 @@ class PeriodicTrigger(Trigger):
         return held[0], held[1], fired[0], fired[1]
 
 
+def take_thresholds(trigger: Trigger, new: Trigger) -> None:
+    """Give ``trigger`` the thresholds of ``new`` (a trigger of the same kind built from a
+    changed configuration) and keep its state: held values, events, eta. What a
+    ``ros2 param set`` of a running node does; the caller recomputes the constants of its
+    dt (a dynamic rule's a, b)."""
+    if type(new) is not type(trigger):
+        raise TriggerError(f'the trigger kind cannot change while running '
+                           f'({trigger.kind} -> {new.kind})')
+    for attr in ('C', 'D', 'min_steps', 'theta', 'decay', 'period', 'period_steps'):
+        if hasattr(new, attr):
+            setattr(trigger, attr, getattr(new, attr))
+
+
 ACTUATOR_CHANNELS = ('tau_u', 'tau_r')
 COMMUNICATION_CHANNELS = ('u', 'v', 'r')
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from auv_control.reference import ScheduledReference
 from auv_control.kernels import dynamic_constants, dynamic_eta
-from auv_control.trigger import communication_trigger_from_config
+from auv_control.trigger import communication_trigger_from_config, take_thresholds
 from auv_sim.validation import AuvEtcError
 
 
@@ -55,6 +55,14 @@ class LeaderBroadcaster:
         trig = self.trigger
         if hasattr(trig, 'eta'):
             trig.a, trig.b = dynamic_constants(trig.decay, dt)
+
+    def retune(self, scenario) -> None:
+        """Take the communication trigger's thresholds of ``scenario`` from the next step
+        on (a ``ros2 param set`` while running), keeping its held value, events and eta."""
+        trig = self.trigger
+        take_thresholds(trig, communication_trigger_from_config(
+            scenario.communication_trigger, trig.dt))
+        self.retime(self.dt)
 
     def advance_to(self, t_ns: int) -> None:
         """Before the sample at ``t_ns``: the dynamic trigger's eta stepped again from the

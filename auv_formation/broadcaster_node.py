@@ -9,7 +9,13 @@ its status ``/sim/leader_broadcaster/status`` (layout
 :data:`auv_sim.graph_plan.BROADCASTER_STATUS`); the guidance nodes use its cumulative
 ``broadcasts`` count to tell a late broadcast from none.
 
-Parameters: ``scenario``, ``recording``.
+Free mode (``mode: free``): acts on each leader odometry (or navigation estimate), at its
+stamp; a broadcast carries the stamp of the odometry it samples and goes out reliable,
+transient local, keep last 1 (a held value: a follower that joins late gets the one in
+force).
+
+Parameters: ``scenario``, ``recording``, ``mode``; free: the scenario keys it uses
+(:mod:`auv_sim.graph.scenario_params`).
 """
 from __future__ import annotations
 
@@ -18,15 +24,17 @@ from typing import NoReturn
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 
+from auv_control.sample_clock import SampleClock
 from auv_formation.broadcaster import LeaderBroadcaster
 from auv_sim.bags import cdr
-from auv_sim.graph import ros_params
+from auv_sim.graph import free_node, ros_params, scenario_params
 from auv_sim import graph_plan
 from auv_sim.graph.lockstep_node import LockstepNode, run_node, stamp_of, step_of
 
 
 class BroadcasterNode(LockstepNode):
     role = 'broadcaster'
+    free_capable = True
 
     def __init__(self, node_name: str = 'leader_broadcaster', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
@@ -35,15 +43,37 @@ class BroadcasterNode(LockstepNode):
             raise ros_params.GraphConfigError(
                 f'scenario {sc.name!r} has no followers: nothing to broadcast')
         leader = sc.leader.name
-        self.broadcaster = LeaderBroadcaster(sc)
-        self.pub = self.plan_pub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped)
+        if self.free:
+            self.scenario = sc = scenario_params.declare(self, sc, self.role, leader)
+        self.broadcaster = LeaderBroadcaster(sc, sampled=self.free)
+        self.pub = self.plan_pub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped,
+                                 free_node.HELD_QOS)
         self.enc = cdr.Vector6StampedEncoder(f'{leader}/base_link')
         self._odom_decode = cdr.odometry_decoder()
         self.make_status(graph_plan.BROADCASTER_STATUS)
         self.odom = {}
         self.k = 0
+        if self.free:
+            self.clock = SampleClock(sc.dt)
+            self.runtime = scenario_params.RuntimeParameters(self, sc, self.role, leader)
+            self.plan_sub(graph_plan.state_topic(sc, leader), Odometry, self._free_odom_cb,
+                          free_node.ODOMETRY_QOS)
+            return
         # the leader's odometry, or its navigation filter's estimate
         self.plan_sub(graph_plan.state_topic(sc, leader), Odometry, self._odom_cb)
+
+    def _free_odom_cb(self, data) -> None:
+        sec, nsec, _x, _y, _z, _qx, _qy, _qz, _qw, u, v, _w, _p, _q, r = \
+            self._odom_decode(data)
+        sample = self.clock.accept_stamp(sec, nsec)
+        if sample is None:
+            return
+        new = self.runtime.take()
+        if new is not None:
+            self.broadcaster.advance_to(sample.t_ns)
+            self.broadcaster.retune(new)
+        sent = self.broadcaster.step_at(sample.t_ns, (0.0, 0.0, 0.0, u, v, r))
+        self._publish(sent, (sec, nsec), sample.k)
 
     def _odom_cb(self, data) -> None:
         sec, nsec, _x, _y, _z, _qx, _qy, _qz, _qw, u, v, _w, _p, _q, r = \
@@ -57,14 +87,18 @@ class BroadcasterNode(LockstepNode):
             return
         u, v, r = self.odom.pop(k)
         sent = self.broadcaster.step(k, (0.0, 0.0, 0.0, u, v, r))
+        self._publish(sent, stamp_of(k, self.dt_ns), k)
+        self.step_done(k)
+
+    def _publish(self, sent, header, k: int) -> None:
+        """The broadcast of one step (on an event) and the status, stamped ``header``."""
+        sec, nsec = header
         if sent is not None:
-            sec, nsec = stamp_of(k, self.dt_ns)
             self.pub.publish(self.enc.pack(sec, nsec, sent[0], sent[1], 0.0,
                                            0.0, 0.0, sent[2]))
         h = self.broadcaster.held
         self.publish_status(k, (1.0 if sent is not None else 0.0,
-                                float(self.broadcaster.broadcasts), h[0], h[1], h[2]))
-        self.step_done(k)
+                                float(self.broadcaster.broadcasts), h[0], h[1], h[2]), header)
 
 
 def main(args=None) -> NoReturn:

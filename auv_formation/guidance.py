@@ -245,6 +245,17 @@ class FollowerGuidance:
         return (x_fd, y_fd, psi_fd, u_fd, v_fd, r_l, udot_fd, vdot_fd, 0.0, e_x, e_y,
                 u_l, v_l, r_l)
 
+    def retune(self, scenario) -> None:
+        """Take the LOS / ILOS constants and this follower's offset of ``scenario`` from the
+        next step on (a ``ros2 param set`` while running), keeping v_fd, y_int and the
+        tracker."""
+        fresh = FollowerGuidance(scenario, self.name)
+        if fresh.kind != self.kind:
+            raise GuidanceError(f'{self.name}: formation.guidance cannot change while '
+                                f'running ({self.kind} -> {fresh.kind})')
+        self.offset, self.L2 = fresh.offset, fresh.L2
+        self.k_D1, self.k_D2, self.sigma = fresh.k_D1, fresh.k_D2, fresh.sigma
+
     # -- the free-running driver (as VehicleController's: the states ahead, v_fd, y_int
     # and the leader tracker, are stepped with the last measured dt, and stepped again
     # from the saved ones when the next sample's dt differs)

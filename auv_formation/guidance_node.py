@@ -24,7 +24,14 @@ transform (x_fd, y_fd, yaw psi_fd), velocity (u_fd, v_fd, r_fd), acceleration
 (udot_fd, vdot_fd, rdot_fd), frame ``world``) and ``/sim/<f>_guidance/status`` (layout
 :data:`auv_sim.graph_plan.GUIDANCE_STATUS`).
 
-Parameters: ``scenario``, ``recording``, ``vehicle`` (the follower).
+Free mode (``mode: free``): acts on each odometry (or navigation estimate) of its
+follower, at its stamp, with the latest sonar fix and the latest broadcast received
+(``/formation/leader_velocity``, transient local: a late joiner gets the value in force);
+the reference carries the odometry's stamp. The acoustic channel node runs in lockstep
+only, so free mode takes ``channel.kind: ideal``.
+
+Parameters: ``scenario``, ``recording``, ``vehicle`` (the follower), ``mode``; free: the
+scenario keys it uses (:mod:`auv_sim.graph.scenario_params`).
 """
 from __future__ import annotations
 
@@ -35,21 +42,28 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from auv_control.sample_clock import SampleClock
 from auv_formation.guidance import FollowerGuidance
 from auv_sim.bags import cdr
 from auv_sim import graph_plan
+from auv_sim.graph import free_node, scenario_params
 from auv_sim.graph.lockstep_node import LockstepNode, run_node, stamp_of, step_of
-from auv_sim.measurement import quaternion_from_yaw, yaw_from_quaternion
+from auv_sim.graph.ros_params import GraphConfigError
+from auv_sim.measurement import (heading_from_quaternion, quaternion_from_yaw,
+                                 yaw_from_quaternion)
 
 
 class GuidanceNode(LockstepNode):
     role = 'guidance'
+    free_capable = True
 
     def __init__(self, node_name: str = 'follower_guidance', vehicle: str | None = None,
                  **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         f = self.bind_vehicle(vehicle, (v.name for v in self.scenario.followers))
-        self.guidance = FollowerGuidance(self.scenario, f)
+        if self.free:
+            self.scenario = scenario_params.declare(self, self.scenario, self.role, f)
+        self.guidance = FollowerGuidance(self.scenario, f, sampled=self.free)
         self.ref_pub = self.plan_pub(f'/{f}/reference', MultiDOFJointTrajectory)
         self.ref_enc = cdr.ReferenceEncoder(f, 'world')
         self._odom_decode = cdr.odometry_decoder()
@@ -62,6 +76,9 @@ class GuidanceNode(LockstepNode):
         self.bcounts = {}         # broadcaster step -> cumulative broadcasts
         self.broadcasts = []      # (u, v, r) in the order received (= sampling order)
         self.k = 0
+        if self.free:
+            self._init_free(f)
+            return
         # its odometry, or its navigation filter's estimate
         self.odom_sub = self.plan_sub(graph_plan.state_topic(self.scenario, f), Odometry,
                                       self._odom_cb)
@@ -86,6 +103,54 @@ class GuidanceNode(LockstepNode):
             self.plan_sub(graph_plan.status_topic('leader_broadcaster'), JointState,
                           self._bstatus_cb)
 
+    # -- free driver -------------------------------------------------------------
+    def _init_free(self, f: str) -> None:
+        if graph_plan.acoustic(self.scenario):
+            raise GraphConfigError(
+                f'node {self.get_name()}: channel.kind={self.scenario.channel.kind!r}: the '
+                f'acoustic channel runs in lockstep only (free mode takes the broadcast as '
+                f'it arrives: channel.kind ideal)')
+        self.clock = SampleClock(self.scenario.dt)
+        self.runtime = scenario_params.RuntimeParameters(self, self.scenario, self.role, f)
+        self.sonar_latest = None
+        self.visible = (0.0, 0.0, 0.0)
+        self.received = 0
+        self.without_sonar = 0
+        qos = free_node.ODOMETRY_QOS
+        self.plan_sub(graph_plan.state_topic(self.scenario, f), Odometry,
+                      self._free_odom_cb, qos)
+        self.plan_sub(f'/{f}/sonar/leader_pose', PoseStamped, self._free_sonar_cb, qos)
+        self.plan_sub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped,
+                      self._free_broadcast_cb, free_node.HELD_QOS)
+
+    def _free_sonar_cb(self, data) -> None:
+        _sec, _nsec, x, y, _z, qx, qy, qz, qw = self._sonar_decode(data)
+        self.sonar_latest = (x, y, heading_from_quaternion(qx, qy, qz, qw))
+
+    def _free_broadcast_cb(self, data) -> None:
+        d = self._twist_decode(data)
+        self.visible = (d[2], d[3], d[7])
+        self.received += 1
+
+    def _free_odom_cb(self, data) -> None:
+        d = self._odom_decode(data)
+        sec, nsec = d[0], d[1]
+        sample = self.clock.accept_stamp(sec, nsec)
+        if sample is None:
+            return
+        if self.sonar_latest is None:
+            # no fix of the leader yet: nothing to guide by (the controller waits too)
+            self.without_sonar += 1
+            return
+        new = self.runtime.take()
+        if new is not None:
+            self.guidance.advance_to(sample.t_ns)
+            self.guidance.retune(new)
+        visible = self.visible
+        g = self.guidance.step_at(sample.t_ns, (d[2], d[3]), self.sonar_latest, visible)
+        self._publish(g, (sec, nsec), sample.k, float(self.received), visible)
+
+    # -- lockstep driver ---------------------------------------------------------
     def _odom_cb(self, data) -> None:
         d = self._odom_decode(data)
         self.odom[step_of(d[0], d[1], self.dt_ns)] = (d[2], d[3])
@@ -157,15 +222,19 @@ class GuidanceNode(LockstepNode):
         sonar = self.sonar.pop(k)
         bcounts.pop(k - 1 - lag, None)
         g = self.guidance.step(k, own, sonar, visible)
+        self._publish(g, stamp_of(k, self.dt_ns), k, float(received), visible)
+        self.step_done(k)
+
+    def _publish(self, g, header, k: int, received: float, visible) -> None:
+        """The reference of one step and its status, stamped ``header`` (sec, nanosec)."""
         r = g.reference
-        sec, nsec = stamp_of(k, self.dt_ns)
+        sec, nsec = header
         qz, qw = quaternion_from_yaw(r.psi_d)
         self.ref_pub.publish(self.ref_enc.pack(sec, nsec, r.x_d, r.y_d, qz, qw, r.u_d, r.v_d,
                                                r.r_d, r.udot_d, r.vdot_d, r.rdot_d))
-        self.publish_status(k, (float(received), visible[0], visible[1], visible[2],
+        self.publish_status(k, (received, visible[0], visible[1], visible[2],
                                 g.slot[0], g.slot[1], r.x_d, r.y_d, r.psi_d,
-                                r.u_d, r.v_d, r.r_d))
-        self.step_done(k)
+                                r.u_d, r.v_d, r.r_d), header)
 
 
 def main(args=None) -> NoReturn:

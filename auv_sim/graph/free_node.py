@@ -18,8 +18,9 @@ from __future__ import annotations
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Odometry and sonar in: best effort, so that it matches best-effort publishers
-#: (Stonefish, the ros_gz bridge's sensor topics) and reliable ones alike; keep last 5 as
+#: Odometry and sonar in: best effort, so that it matches best-effort and reliable
+#: publishers alike (Stonefish's and the ros_gz bridge's odometry are reliable, sensor
+#: drivers often best effort); keep last 5 as
 #: rclpy's sensor-data profile: a node that fell behind acts on the newest samples.
 ODOMETRY_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE,
@@ -46,8 +47,8 @@ MODES = ('lockstep', 'free')
 
 class FreeSpinner:
     """rclpy's single-threaded executor over the nodes, woken at least every 100 ms to
-    look at the stop flag and the launcher (:class:`auv_sim.graph.lockstep_node.
-    StopRequested`, :mod:`auv_sim.graph.lifeline`)."""
+    look at the stop flag and the launcher 
+    (:class:`~auv_sim.graph.lockstep_node.StopRequested`, :mod:`auv_sim.graph.lifeline`)."""
 
     def __init__(self, nodes, launcher=None, stop=None) -> None:
         self.nodes = list(nodes)

@@ -97,6 +97,8 @@ class LockstepNode(Node):
 
     #: Role in the topic plan; subclasses set it.
     role = ''
+    #: Whether the role has a free-running driver (``mode: free``).
+    free_capable = False
 
     def __init__(self, default_name: str, **kwargs) -> None:
         super().__init__(default_name, **kwargs)
@@ -110,6 +112,10 @@ class LockstepNode(Node):
                 f'node {self.get_name()}: parameter mode={self.mode!r}: one of '
                 f'{", ".join(free_node.MODES)}')
         self.free = self.mode == 'free'
+        if self.free and not self.free_capable:
+            raise ros_params.GraphConfigError(
+                f'node {self.get_name()}: parameter mode=\'free\': this node runs in lockstep '
+                f'only (free mode: controller, follower_guidance, leader_broadcaster)')
         self.scenario = ros_params.scenario_parameter(self.get_parameter('scenario').value,
                                                       self.get_name())
         self.recording = bool(self.get_parameter('recording').value)

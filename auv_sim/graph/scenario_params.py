@@ -168,7 +168,7 @@ class RuntimeParameters:
     Registered on the node after :func:`declare`; each set is validated as a scenario
     edit (:func:`with_values`) and refused, with the validators' reason, when bad or when
     the key needs a restart. An accepted one is logged (``/rosout``, which the recorder
-    keeps) and left in :attr:`pending`, for the node to apply at its next sample.
+    keeps) and left in ``pending``, for the node to apply at its next sample.
     """
 
     def __init__(self, node, scenario: Scenario, role: str, vehicle: str = '') -> None:

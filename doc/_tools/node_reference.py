@@ -163,10 +163,16 @@ READ_CONDITIONS = {
     ('plant', '/sim/recorder/status'): 'with `recorder_max_lag` > 0',
 }
 
+#: The profiles of free mode (:mod:`auv_sim.graph.free_node`); only the executables whose
+#: node class is ``free_capable`` use them.
+FREE_PROFILES = ('free: odometry', 'free: held', 'free: stream')
+
 #: The QoS argument of every ``create_publisher`` / ``create_subscription`` of the node
 #: modules: module -> source expression -> profile name (:func:`qos_profiles`).
 QOS_EXPRESSIONS = {
-    'auv_sim.graph.lockstep_node': {'QOS': 'graph'},
+    'auv_sim.graph.lockstep_node': {'QOS': 'graph',
+                                    'free_qos or free_node.STREAM_QOS': FREE_PROFILES},
+    'auv_control.controller_node': {'free_node.HELD_QOS': ('free: held',)},
     'auv_sim.graph.plant_node': {'QOS': 'graph'},
     'auv_sim.graph.recorder_node': {'self.qos': 'recorder'},
     'auv_sim.graph.replay_node': {'to_rclpy_qos(topic.qos)': 'replay',
@@ -203,6 +209,14 @@ _LOCKSTEP = {
     'vehicle': (
         'The vehicle the node serves: any vehicle for `controller`, a follower for '
         '`follower_guidance` (exit 2 when it is not one); the other nodes ignore it.'),
+    'mode': (
+        '`lockstep` (default): the step protocol of this package\'s graph, bit for bit the '
+        'engine; `free`: acts on each message it receives at the time of its header stamp, '
+        'on any plant ({{doc}}`/howto/own_vehicle`); the controller, the follower guidance '
+        'and the leader broadcaster have it, the other nodes stop with exit 2. In free mode '
+        'every scenario key the node reads is also a parameter of its dotted name '
+        '(`gains.k_u`, `actuator_trigger.C`, `offset`, ...; gains and thresholds settable '
+        'while it runs).'),
     'scheduling': (
         "Linux scheduling policy of the node's process, every thread: one of {policies}. "
         '`batch` (SCHED_BATCH) keeps a node woken by a message from preempting the one still '
@@ -228,7 +242,20 @@ MEANINGS = {
             'down instead of losing messages (every writer keeps the last {qos_depth} '
             'samples of its topic for retransmission).'),
     }),
-    'controller': dict(_LOCKSTEP),
+    'controller': dict(_LOCKSTEP, **{
+        'time_zero': (
+            'Free mode: the stamp (s) that is time zero of the scenario\'s reference '
+            'schedule; < 0 (default): the first odometry\'s stamp. Earlier stamps are '
+            'dropped.'),
+        'wrench_topic': (
+            'Free mode: also publish both held inputs as one body wrench (WrenchStamped, '
+            '`force.x`, `torque.z`) on every event of either channel on this topic, as a '
+            'thruster allocator takes it (uuv_simulator\'s `thruster_manager/input_stamped`). '
+            'Empty (default): none.'),
+        'wrench_scale': (
+            'Free mode: [m11 kg, m33 kg m^2] the wrench multiplies the inputs by: the law\'s '
+            'inputs are per unit mass and inertia (m/s^2, rad/s^2).'),
+    }),
     'leader_broadcaster': dict(_LOCKSTEP),
     'follower_guidance': dict(_LOCKSTEP),
     'acoustic_channel': dict(_LOCKSTEP),
@@ -653,7 +680,7 @@ def _recorder_qos() -> Profile:
 def qos_profiles() -> dict[str, Profile]:
     """The profiles the nodes use, by the name the page gives them."""
     from auv_sim.bags.bag import QosProfile
-    from auv_sim.graph import lockstep_node, replay, replay_node
+    from auv_sim.graph import free_node, lockstep_node, replay, replay_node
 
     clock = replay.Playlist.__dataclass_fields__['clock_qos'].default_factory()
     return {
@@ -666,6 +693,15 @@ def qos_profiles() -> dict[str, Profile]:
                           'offered the same reliability and durability, else this'),
         'replay /clock': Profile('replay /clock', replay_node.to_rclpy_qos(clock),
                                  '`replay --clock`, unless the bag has a recorded `/clock`'),
+        'free: odometry': Profile('free: odometry', free_node.ODOMETRY_QOS,
+                                  '`mode: free`: odometry, navigation estimate and sonar '
+                                  'in (best effort matches every publisher)'),
+        'free: held': Profile('free: held', free_node.HELD_QOS,
+                              '`mode: free`: a held value, the thruster commands and the '
+                              'leader broadcast, both ends ({doc}`/howto/own_vehicle`)'),
+        'free: stream': Profile('free: stream', free_node.STREAM_QOS,
+                                '`mode: free`: a follower\'s reference, the navigation '
+                                'estimate and the status out'),
     }
 
 
@@ -690,8 +726,21 @@ def qos_uses(executable: str) -> set[str]:
                         is not lockstep_node.QOS:
                     raise NodeReferenceError(f'node {executable}: {scope.module}.QOS is not '
                                              'auv_sim.graph.lockstep_node.QOS')
-                used.add(known[expr])
+                names = known[expr]
+                used.update(names if isinstance(names, tuple) else (names,))
+    if not _free_capable(executable):
+        used -= set(FREE_PROFILES)
     return used
+
+
+def _free_capable(executable: str) -> bool:
+    """Whether the executable's node class has a free driver (``free_capable``)."""
+    import importlib
+
+    module_name, _func = executables()[executable].split(':')
+    module = importlib.import_module(module_name)
+    return any(getattr(obj, 'free_capable', False) for obj in vars(module).values()
+               if isinstance(obj, type) and obj.__module__ == module_name)
 
 
 def _duration(value) -> str:
@@ -1024,7 +1073,7 @@ def render() -> dict[str, str]:
         used = qos_uses(exe)
         for name in sorted(used):
             users.setdefault(name, []).append(exe)
-        plain = used - {'replay', 'replay /clock'}
+        plain = used - {'replay', 'replay /clock'} - set(FREE_PROFILES)
         if len(plain) > 1:
             raise NodeReferenceError(f'node {exe}: its topics have the QoS profiles '
                                      f'{sorted(plain)}: which is which?')
