@@ -536,23 +536,37 @@ class Plant:
             Ocean current held over the step (m/s; rad, the direction it flows to):
             :func:`rk4_plant_step_with_current`. None: no current.
         """
-        p = self.params
-        a, b, c, d, kappa = p.a, p.b, p.c, p.d, p.kappa
-        t1m, t2m = p.tau1_max, p.tau2_max
         dt = self.dt
-        states = self.states
-        step = rk4_plant_step
-        if current is not None:
-            V_c, beta_c = current
-            for name in self._names:
-                t1, t2 = tau_hat[name]
-                t1, t2 = saturate(t1, t1m), saturate(t2, t2m)
-                states[name] = rk4_plant_step_with_current(states[name], t1, t2, dt, a, b, c,
-                                                           d, kappa, V_c, beta_c)
-            self.k += 1
-            return
+        advance = self.advance
         for name in self._names:
-            t1, t2 = tau_hat[name]
-            t1, t2 = saturate(t1, t1m), saturate(t2, t2m)
-            states[name] = step(states[name], t1, t2, dt, a, b, c, d, kappa)
+            advance(name, tau_hat[name], dt, current=current)
         self.k += 1
+
+    def advance(self, name: str, tau_hat: tuple[float, float], dt: float, *,
+                current: tuple[float, float] | None = None) -> None:
+        """Integrate one vehicle over ``dt`` s holding ``sat(tau_hat)`` (one RK4 step), the
+        step counter unchanged: :meth:`step` of each vehicle, and the pieces of a step
+        between two command arrivals of the free-running plant
+        (:class:`auv_sim.free_running.ZohSchedule`).
+
+        Parameters
+        ----------
+        name : str
+            The vehicle.
+        tau_hat : (tau1, tau2)
+            Held (unsaturated) command; saturated here.
+        dt : float
+            Length of the piece, s (> 0).
+        current : (V_c, beta_c), optional
+            As in :meth:`step`.
+        """
+        p = self.params
+        t1 = saturate(tau_hat[0], p.tau1_max)
+        t2 = saturate(tau_hat[1], p.tau2_max)
+        states = self.states
+        if current is not None:
+            states[name] = rk4_plant_step_with_current(states[name], t1, t2, dt, p.a, p.b,
+                                                       p.c, p.d, p.kappa, *current)
+        else:
+            states[name] = rk4_plant_step(states[name], t1, t2, dt, p.a, p.b, p.c, p.d,
+                                          p.kappa)

@@ -47,8 +47,14 @@ MODES = ('lockstep', 'free')
 
 class FreeSpinner:
     """rclpy's single-threaded executor over the nodes, woken at least every 100 ms to
-    look at the stop flag and the launcher 
-    (:class:`~auv_sim.graph.lockstep_node.StopRequested`, :mod:`auv_sim.graph.lifeline`)."""
+    look at the stop flag and the launcher
+    (:class:`~auv_sim.graph.lockstep_node.StopRequested`, :mod:`auv_sim.graph.lifeline`).
+
+    A node with a schedule of its own (the free-running plant) says how long the spinner
+    may wait (``free_timeout()``, s) and is called (``free_poll()``) after every wake-up:
+    it is woken at its next step's time to the operating system's sleep, not to a timer's
+    phase.
+    """
 
     def __init__(self, nodes, launcher=None, stop=None) -> None:
         self.nodes = list(nodes)
@@ -61,8 +67,12 @@ class FreeSpinner:
             executor.add_node(node)
         context = self.nodes[0].context
         try:
+            timeouts = [n.free_timeout for n in self.nodes if hasattr(n, 'free_timeout')]
+            polls = [n.free_poll for n in self.nodes if hasattr(n, 'free_poll')]
             while True:
-                executor.spin_once(timeout_sec=0.1)
+                executor.spin_once(timeout_sec=min([0.1] + [t() for t in timeouts]))
+                for poll in polls:
+                    poll()
                 if self.stop is not None and self.stop():
                     raise KeyboardInterrupt
                 if self.launcher is not None and self.launcher.gone():

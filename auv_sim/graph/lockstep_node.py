@@ -115,7 +115,7 @@ class LockstepNode(Node):
         if self.free and not self.free_capable:
             raise ros_params.GraphConfigError(
                 f'node {self.get_name()}: parameter mode=\'free\': this node runs in lockstep '
-                f'only (free mode: controller, follower_guidance, leader_broadcaster)')
+                f'only (free mode: plant, controller, follower_guidance, leader_broadcaster)')
         self.scenario = ros_params.scenario_parameter(self.get_parameter('scenario').value,
                                                       self.get_name())
         self.recording = bool(self.get_parameter('recording').value)
@@ -175,7 +175,7 @@ class LockstepNode(Node):
         ``free_qos``, default :data:`auv_sim.graph.free_node.STREAM_QOS`)."""
         if self.free:
             pub = self.create_publisher(msg_type, topic, free_qos or free_node.STREAM_QOS)
-            self._pubs.append((pub, 0))
+            self._pubs.append((pub, self._planned(topic, 'publisher')))
             return pub
         spec = self._plan[topic]
         if spec.publisher != self.plan_name:
@@ -190,7 +190,7 @@ class LockstepNode(Node):
         if self.free:
             sub = self.create_subscription(msg_type, topic, callback,
                                            free_qos or free_node.STREAM_QOS, raw=True)
-            self._subs.append((sub, 0))
+            self._subs.append((sub, self._planned(topic, 'subscriber')))
             return sub
         spec = self._plan[topic]
         if self.plan_name not in spec.subscribers:
@@ -198,6 +198,19 @@ class LockstepNode(Node):
         sub = self.create_subscription(msg_type, topic, callback, QOS, raw=True)
         self._subs.append((sub, 1))
         return sub
+
+    def _planned(self, topic: str, end: str) -> int:
+        """Free mode: the peers the topic plan gives this node's ``end`` of ``topic``
+        (subscriptions of its publisher, publishers of its subscription), or 0 for a
+        topic of no plan (a remapped one, the optional wrench): what :meth:`matched`
+        waits for when a free node is asked to wait for its peers (the plant of
+        ``auv-etc run --free``)."""
+        spec = self._plan.get(topic)
+        if spec is None:
+            return 0
+        if end == 'publisher':
+            return len(spec.subscribers) if spec.publisher == self.plan_name else 0
+        return 1 if self.plan_name in spec.subscribers else 0
 
     def make_status(self, names) -> None:
         """Status publisher ``/sim/<node>/status`` with the layout ``names``."""

@@ -25,6 +25,7 @@ keeps the last ``QOS_DEPTH`` = 1000 samples of its topic for retransmission).
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from typing import NoReturn
@@ -45,12 +46,14 @@ from auv_sim.measurement import quaternion_from_yaw
 from auv_sim.model import Plant, world_velocity
 from auv_sim.graph.recorder_node import STATUS_TOPIC as RECORDER_STATUS_TOPIC
 from auv_sim.sea.sensors import SensorNoise
+from auv_sim.free_running import LatencyStats, ZohSchedule
 
 STALL_REPORT = 5.0   # s without progress before the plant logs what it is waiting for
 
 
 class PlantNode(LockstepNode):
     role = 'plant'
+    free_capable = True
 
     def __init__(self, node_name: str = 'plant', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
@@ -99,9 +102,29 @@ class PlantNode(LockstepNode):
                  SensorNoise.for_vehicle(sc.sensor_noise, index[name]))
                 for name, pub, enc, sonar_pub in self.publish_order]
 
+        # /sim/markers (visualization_msgs/MarkerArray) every markers_period s of
+        # simulated time: for viewers (Foxglove, RViz); nothing reads it back
+        self.markers_every = graph_plan.markers_every(sc)
+        if self.markers_every:
+            from visualization_msgs.msg import MarkerArray
+
+            self.markers_pub = self.plan_pub(graph_plan.MARKERS_TOPIC, MarkerArray)
+            self.markers = _MarkerBuilder(sc)
+        self.k = -1                     # step published last (-1: not started)
+        self.t_start = None             # wall time of step 0
+        self.t_end = None
+        self.t_created = time.perf_counter()
+        self._last_progress = 0.0
+        self._last_advance = time.perf_counter()
+        self._stall_logged = False
         # Commands: per vehicle, [received surge, received yaw], last values.
         self.received = {n: [0, 0] for n in self.names}
         self.held = {n: [0.0, 0.0] for n in self.names}
+        self.odometry_every = self.sonar_every = 1
+        if self.free:
+            self._init_free()
+            self.write_progress()
+            return
         for name in self.names:
             self.plan_sub(f'/{name}/thruster/surge_force', WrenchStamped,
                           self._thruster_cb(name, 0))
@@ -144,21 +167,6 @@ class PlantNode(LockstepNode):
                 JointState, RECORDER_STATUS_TOPIC, self._recorder_status_cb, QOS, raw=True)
             self._recorder_decode = cdr.joint_state_position_decoder()
             self._subs.append((self.recorder_sub, 1))
-        # /sim/markers (visualization_msgs/MarkerArray) every markers_period s of
-        # simulated time: for viewers (Foxglove, RViz); nothing reads it back
-        self.markers_every = graph_plan.markers_every(sc)
-        if self.markers_every:
-            from visualization_msgs.msg import MarkerArray
-
-            self.markers_pub = self.plan_pub(graph_plan.MARKERS_TOPIC, MarkerArray)
-            self.markers = _MarkerBuilder(sc)
-        self.k = -1                     # step published last (-1: not started)
-        self.t_start = None             # wall time of step 0
-        self.t_end = None
-        self.t_created = time.perf_counter()
-        self._last_progress = 0.0
-        self._last_advance = time.perf_counter()
-        self._stall_logged = False
         self.write_progress()
 
     # -- callbacks ----------------------------------------------------------------
@@ -302,16 +310,20 @@ class PlantNode(LockstepNode):
             cx, cy = world_velocity(*self.current)
             self.current_pub.publish(self.current_enc.pack(sec, nsec, cx, cy, 0.0, 0.0, 0.0,
                                                            0.0))
+        # free mode samples at free.odometry_rate / free.sonar_rate (lockstep: every step)
+        odometry = k % self.odometry_every == 0
+        fix = k % self.sonar_every == 0
         if self.noisy:
-            self._publish_measured(sec, nsec, states)
+            self._publish_measured(sec, nsec, states, odometry, fix)
             self.clock_pub.publish(self.clock_enc.pack(sec, nsec))
             return
         sonar = None
         for name, pub, enc, sonar_pub in self.publish_order:
-            x, y, psi, u, v, r = states[name]
-            qz, qw = quaternion_from_yaw(psi)
-            pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
-            if sonar_pub is not None:
+            if odometry:
+                x, y, psi, u, v, r = states[name]
+                qz, qw = quaternion_from_yaw(psi)
+                pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
+            if sonar_pub is not None and fix:
                 if sonar is None:
                     xl, yl, psil = states[self.leader][:3]
                     qz, qw = quaternion_from_yaw(psil)
@@ -319,22 +331,120 @@ class PlantNode(LockstepNode):
                 sonar_pub.publish(sonar)
         self.clock_pub.publish(self.clock_enc.pack(sec, nsec))
 
-    def _publish_measured(self, sec: int, nsec: int, states) -> None:
+    def _publish_measured(self, sec: int, nsec: int, states, odometry: bool = True,
+                          fix: bool = True) -> None:
         """Step k's sensors with noise: per vehicle the true state on ground_truth, the
         measured one on odom (one odometry draw), a follower's sonar of the leader's true
-        pose (one sonar draw, held when dropped)."""
+        pose (one sonar draw, held when dropped); free mode: the odometry and its truth
+        when ``odometry``, the sonar when ``fix``."""
         leader = states[self.leader][:3]
         for name, pub, enc, sonar_pub, truth_pub, sensors in self.noisy_order:
-            x, y, psi, u, v, r = states[name]
-            qz, qw = quaternion_from_yaw(psi)
-            truth_pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
-            (x, y, psi), (u, v, r) = sensors.odometry((x, y, psi), (u, v, r))
-            qz, qw = quaternion_from_yaw(psi)
-            pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
-            if sonar_pub is not None:
+            if odometry:
+                x, y, psi, u, v, r = states[name]
+                qz, qw = quaternion_from_yaw(psi)
+                truth_pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
+                (x, y, psi), (u, v, r) = sensors.odometry((x, y, psi), (u, v, r))
+                qz, qw = quaternion_from_yaw(psi)
+                pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
+            if sonar_pub is not None and fix:
                 xl, yl, psil = sensors.sonar(leader)
                 qz, qw = quaternion_from_yaw(psil)
                 sonar_pub.publish(self.sonar_enc.pack(sec, nsec, xl, yl, qz, qw))
+
+    # -- free driver ----------------------------------------------------------------
+    def _init_free(self) -> None:
+        """Free mode: the plant integrates on its own clock, ``rate`` times real time,
+        applies each command from its arrival and measures its latency."""
+        sc = self.scenario
+        name = self.get_name()
+        self.rate = self.declare_parameter('rate', 1.0).value
+        if isinstance(self.rate, bool) or not isinstance(self.rate, (int, float)) \
+                or not math.isfinite(self.rate) or self.rate <= 0:
+            raise ros_params.GraphConfigError(f'node {name}: parameter rate={self.rate!r}: '
+                                              'a real-time factor > 0')
+        self.rate = float(self.rate)
+        self.start_delay = self.declare_parameter('start_delay', 0.0).value
+        if isinstance(self.start_delay, bool) or not isinstance(self.start_delay, (int, float)) \
+                or not 0 <= self.start_delay < math.inf:
+            raise ros_params.GraphConfigError(f'node {name}: parameter start_delay='
+                                              f'{self.start_delay!r}: seconds >= 0')
+        self.wait_for_peers = bool(self.declare_parameter('wait_for_peers', False).value)
+        self.odometry_every, self.sonar_every = sc.free.every(sc.dt)
+        self.zoh = ZohSchedule(self.plant, self.dt_ns)
+        self.latency = LatencyStats(sc.dt)
+        self._wall0 = None
+        self._ready_at = None
+        for v in self.names:
+            for channel, suffix in enumerate(('surge_force', 'yaw_moment')):
+                self.plan_sub(f'/{v}/thruster/{suffix}', WrenchStamped,
+                              self._free_thruster_cb(v, channel))
+        self.get_logger().info(
+            f'free-running at {self.rate:g}x real time; odometry every '
+            f'{self.odometry_every} step(s), sonar every {self.sonar_every}')
+
+    def _sim_ns(self, now: float) -> int:
+        """The plant's clock (ns of simulated time) at wall time ``now``."""
+        return int((now - self._wall0) * self.rate * 1e9) if self._wall0 is not None else 0
+
+    def _free_thruster_cb(self, name: str, channel: int):
+        decode = cdr.vector6_stamped_decoder()
+        field = 2 if channel == 0 else 7         # wrench.force.x, wrench.torque.z
+        zoh, latency, received = self.zoh, self.latency, self.received[name]
+
+        def cb(data):
+            arrival = self._sim_ns(time.perf_counter())
+            fields = decode(data)
+            zoh.command(name, channel, fields[field], arrival)
+            latency.add((arrival - (fields[0] * 1_000_000_000 + fields[1])) / 1e9)
+            received[channel] += 1
+        return cb
+
+    def free_timeout(self) -> float:
+        """Seconds until the next step is due (the spinner sleeps no longer)."""
+        if self._wall0 is None or self.finished:
+            return 0.01
+        due = self._wall0 + (self.k + 1) * self.dt_ns / (self.rate * 1e9)
+        return max(0.0, due - time.perf_counter())
+
+    def free_poll(self) -> None:
+        """Every step that is due: integrated (commands held from their arrival) and
+        published; at the start, step 0 once the peers matched (``wait_for_peers``) and
+        ``start_delay`` s passed; after step N, the end."""
+        if self.finished:
+            return
+        now = time.perf_counter()
+        if self.k < 0:
+            if self.wait_for_peers and not self.matched():
+                self._maybe_report_stall()
+                return
+            if self._ready_at is None:
+                self._ready_at = now
+                self.get_logger().info('publishers and subscriptions matched')
+            if now - self._ready_at < self.start_delay:
+                return
+            self._wall0 = self.t_start = now
+            self.publish_step(0)
+            return
+        n, dt_ns = self.n_steps, self.dt_ns
+        sim_ns = self._sim_ns(now)
+        while self.k < n and (self.k + 1) * dt_ns <= sim_ns:
+            self.zoh.step(current=self.current)
+            self.publish_step(self.k + 1)
+        if self.k >= n:
+            self.t_end = time.perf_counter()
+            lat = self.latency.summary()
+            self.get_logger().info(
+                f'step {n} done: {lat["count"]} commands, latency p50 {_ms(lat["p50"])} '
+                f'p99 {_ms(lat["p99"])} max {_ms(lat["max"])}, {lat["late"]} later than '
+                f'dt; waiting for acknowledgements')
+            if not self.flush():
+                self.get_logger().warn('not every message was acknowledged in time')
+            self.finished = True
+            self.write_progress(final=True)
+            self.get_logger().info('finished')
+        elif now - self._last_progress > 0.5:
+            self._last_progress = now
+            self.write_progress()
 
     # -- reporting ------------------------------------------------------------------
     def _maybe_report_stall(self) -> None:
@@ -369,10 +479,17 @@ class PlantNode(LockstepNode):
         if final:
             data['wall_step0_to_end'] = self.t_end - self.t_start
             data['wall_startup'] = self.t_start - self.t_created
+            if self.free:
+                data['latency'] = self.latency.summary()
+                data['rate'] = self.rate
         tmp = self.progress_file + '.tmp'
         with open(tmp, 'w') as fh:
             json.dump(data, fh)
         os.replace(tmp, self.progress_file)
+
+
+def _ms(seconds) -> str:
+    return 'n/a' if seconds is None else f'{1e3 * seconds:.1f} ms'
 
 
 class _MarkerBuilder:

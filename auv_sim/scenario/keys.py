@@ -439,6 +439,14 @@ KEYS: tuple[ScenarioKey, ...] = (
                 'Sigma of each current component before the first measurement.'),
     ScenarioKey('current_compensation.min_speed', 'float', 'm/s', '',
                 'Below this speed through the water the reference keeps its heading.'),
+    # ------------------------------------------------------------------ free running
+    ScenarioKey('free', _M, '', '',
+                'How the free-running graph (`auv-etc run --free`) samples; lockstep runs '
+                'and the engine sample every step.'),
+    ScenarioKey('free.odometry_rate', 'float', 'Hz', '',
+                'Rate of the plant\'s odometry, 1/(n dt) for a whole n (null: 1/dt).'),
+    ScenarioKey('free.sonar_rate', 'float', 'Hz', '',
+                'Rate of the followers\' sonar fixes of the leader, 1/(n dt) (null: 1/dt).'),
     # ------------------------------------------------------------------ navigation filter
     ScenarioKey('navigation_filter', _M, '', '(38)/(40); Kalman 1960; Fossen 2011, ch. 11',
                 'An extended Kalman filter per vehicle whose estimate replaces the odometry '

@@ -94,6 +94,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         'current_compensation': asdict(scenario.current_compensation),
         'navigation_filter': _filter_to_dict(scenario.navigation_filter),
         'markers_period': float(scenario.markers_period),
+        'free': {'odometry_rate': scenario.free.odometry_rate,
+                 'sonar_rate': scenario.free.sonar_rate},
     }
 
 

@@ -194,6 +194,23 @@ FILTER_KINDS = ('none', 'ekf')
 
 
 @dataclass(frozen=True)
+class FreeConfig:
+    """``free:``, the sampling of the free-running graph (``auv-etc run --free``): the
+    plant publishes odometry at ``odometry_rate`` and the followers' sonar at
+    ``sonar_rate`` (Hz; None: every step, 1/dt). Each is 1/(n dt) for a whole n >= 1 (a
+    sample on every n-th step of the plant's integration). Lockstep runs and the engine
+    sample every step and ignore it."""
+
+    odometry_rate: float | None = None
+    sonar_rate: float | None = None
+
+    def every(self, dt: float) -> tuple[int, int]:
+        """Steps between two odometry samples and between two sonar fixes."""
+        return tuple(1 if rate is None else int(round(1.0 / (rate * dt)))
+                     for rate in (self.odometry_rate, self.sonar_rate))
+
+
+@dataclass(frozen=True)
 class NavigationFilterConfig:
     """``navigation_filter:``, the extended Kalman filter of :mod:`auv_control.navigation`.
 
@@ -256,6 +273,7 @@ class Scenario:
     #: s of simulated time between two /sim/markers of the graph's plant (0: none); the
     #: engine draws none
     markers_period: float = 0.5
+    free: 'FreeConfig' = field(default_factory=lambda: FreeConfig())
     raw: dict = field(default_factory=dict, compare=False, repr=False)  # validated YAML tree
 
     @property

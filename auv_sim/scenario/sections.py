@@ -16,7 +16,7 @@ from auv_sim.scenario.schema import (COMPENSATED_VEHICLES, COMPENSATION_KINDS,
                                      ActuatorTriggerConfig, CommunicationTriggerConfig,
                                      CurrentCompensationConfig, FILTER_KINDS,
                                      GUIDANCE_KINDS, GainsConfig, IlosConfig,
-                                     LimitsConfig, LosConfig, NavigationFilterConfig,
+                                     FreeConfig, LimitsConfig, LosConfig, NavigationFilterConfig,
                                      ModelConfig, ReferenceConfig, SIGNALS, Scenario,
                                      ScenarioWarning, VehicleConfig)
 from auv_sim.scenario.shapes import expand_shape
@@ -27,7 +27,7 @@ from auv_sim.validation import (MISSING, KeyContext, ScenarioError, check_mappin
 _TOP_KEYS = ('scenario', 'description', 'dt', 'duration', 'model', 'limits', 'gains',
              'reference', 'vehicles', 'actuator_trigger', 'communication_trigger', 'formation',
              'record_every', 'channel', 'current', 'plant_model', 'sensor_noise',
-             'current_compensation', 'navigation_filter', 'markers_period')
+             'current_compensation', 'navigation_filter', 'markers_period', 'free')
 _NORMALIZED = ('a', 'b', 'c', 'd', 'kappa')
 _PHYSICAL = ('m11', 'm22', 'm33', 'd11', 'd22', 'd33')
 _ACTUATOR_KINDS = ('continuous', 'relative', 'dynamic', 'periodic')
@@ -265,6 +265,25 @@ def _current_compensation(ctx: KeyContext, tree) -> CurrentCompensationConfig:
         min_speed=number('min_speed'))
 
 
+def _free(ctx: KeyContext, tree, dt: float) -> FreeConfig:
+    """``free:`` (:class:`FreeConfig`): each rate None or 1/(n dt), n a whole number >= 1."""
+    t = check_mapping(ctx, 'free', tree or {}, ('odometry_rate', 'sonar_rate'))
+    rates = {}
+    for key in ('odometry_rate', 'sonar_rate'):
+        value = t.get(key)
+        if value is None:
+            rates[key] = None
+            continue
+        rate = check_number(ctx, f'free.{key}', value, low=0.0, low_open=True)
+        n = 1.0 / (rate * dt)
+        if round(n) < 1 or abs(n - round(n)) > 1e-6 * n:
+            ctx.fail(f'free.{key}', value, f'must be 1/(n dt) for a whole n >= 1: '
+                     f'{1 / dt:g} Hz, {1 / (2 * dt):g} Hz, {1 / (3 * dt):.6g} Hz, ... '
+                     f'(a sample on every n-th step of dt = {dt:g} s)')
+        rates[key] = rate
+    return FreeConfig(**rates)
+
+
 def _navigation_filter(ctx: KeyContext, tree, sensor_noise) -> NavigationFilterConfig:
     """``navigation_filter:`` (:class:`NavigationFilterConfig`); the odometry sigmas it
     does not give are the sensor noise's (1e-3 where that is 0)."""
@@ -455,7 +474,8 @@ def _validate(tree, ctx: KeyContext, default_name: str) -> Scenario:
                  'a single AUV is the leader: use vehicles: leader')
     navigation = _navigation_filter(ctx, tree.get('navigation_filter'), sensor_noise)
     markers = check_number(ctx, 'markers_period', tree.get('markers_period', 0.5), low=0.0)
-    return Scenario(current_compensation=compensation, navigation_filter=navigation,
+    free = _free(ctx, tree.get('free'), dt)
+    return Scenario(free=free, current_compensation=compensation, navigation_filter=navigation,
                     markers_period=markers, record_every=record_every, channel=channel, current=current,
                     plant_model=plant_model, sensor_noise=sensor_noise,
                     name=name, dt=dt, duration=duration, model=model, limits=limits,
