@@ -32,7 +32,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from auv_control.controller import VehicleController
 from auv_control.reference import Reference
-from auv_control.sample_clock import SampleClock, stamp_ns
+from auv_control.sample_clock import stamp_ns
 from auv_sim.bags import cdr
 from auv_sim import graph_plan
 from auv_sim.graph import free_node, scenario_params
@@ -84,18 +84,13 @@ class ControllerNode(LockstepNode):
 
     # -- free driver -------------------------------------------------------------
     def _init_free(self, v: str) -> None:
-        time_zero = self.declare_parameter('time_zero', -1.0).value
+        self.clock = free_node.sample_clock(self, self.scenario.dt)
         topic = self.declare_parameter('wrench_topic', '').value
         scale = list(self.declare_parameter('wrench_scale', [1.0, 1.0]).value)
         name = self.get_name()
-        if not (isinstance(time_zero, (int, float)) and time_zero == time_zero):
-            raise GraphConfigError(f'node {name}: parameter time_zero={time_zero!r}: a '
-                                   f'number of seconds (< 0: the first stamp)')
         if len(scale) != 2 or not all(s > 0.0 for s in scale):
             raise GraphConfigError(f'node {name}: parameter wrench_scale={scale!r}: two '
                                    f'numbers > 0 (m11 kg, m33 kg m^2)')
-        self.clock = SampleClock(self.scenario.dt, time_zero=(
-            None if time_zero < 0 else round(time_zero * 1e9)))
         self.wrench_scale = (float(scale[0]), float(scale[1]))
         self.wrench_pub = (self.create_publisher(WrenchStamped, topic, free_node.HELD_QOS)
                            if topic else None)

@@ -24,7 +24,6 @@ from typing import NoReturn
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 
-from auv_control.sample_clock import SampleClock
 from auv_formation.broadcaster import LeaderBroadcaster
 from auv_sim.bags import cdr
 from auv_sim.graph import free_node, ros_params, scenario_params
@@ -54,7 +53,7 @@ class BroadcasterNode(LockstepNode):
         self.odom = {}
         self.k = 0
         if self.free:
-            self.clock = SampleClock(sc.dt)
+            self.clock = free_node.sample_clock(self, sc.dt)
             self.runtime = scenario_params.RuntimeParameters(self, sc, self.role, leader)
             self.plan_sub(graph_plan.state_topic(sc, leader), Odometry, self._free_odom_cb,
                           free_node.ODOMETRY_QOS)

@@ -42,7 +42,6 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from auv_control.sample_clock import SampleClock
 from auv_formation.guidance import FollowerGuidance
 from auv_sim.bags import cdr
 from auv_sim import graph_plan
@@ -110,7 +109,7 @@ class GuidanceNode(LockstepNode):
                 f'node {self.get_name()}: channel.kind={self.scenario.channel.kind!r}: the '
                 f'acoustic channel runs in lockstep only (free mode takes the broadcast as '
                 f'it arrives: channel.kind ideal)')
-        self.clock = SampleClock(self.scenario.dt)
+        self.clock = free_node.sample_clock(self, self.scenario.dt)
         self.runtime = scenario_params.RuntimeParameters(self, self.scenario, self.role, f)
         self.sonar_latest = None
         self.visible = (0.0, 0.0, 0.0)

@@ -52,6 +52,10 @@ SCENARIO_METADATA = (AUV_ETC_METADATA, 'scenario')
 LOG_TIME_METADATA = (AUV_ETC_METADATA, 'log_time')
 #: The value of :data:`LOG_TIME_METADATA` in a bag whose log times are publication steps.
 LOG_TIME_PUBLICATION = 'publication step'
+#: Its value in a bag of a free-running graph (``auv-etc run --free``): each message is
+#: logged at the time the recorder received it, on its ROS clock (sim time from ``/clock``),
+#: as rosbag2 logs; the stamps stay in the messages.
+LOG_TIME_RECEIVE = 'receive time'
 #: rmw's "infinite" duration as rosbag2 (Jazzy) writes it in metadata.yaml v9.
 INFINITE = (9223372036, 854775807)
 _ENUMS = {'history': QosHistory, 'reliability': QosReliability,

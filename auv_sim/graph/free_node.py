@@ -45,6 +45,34 @@ STREAM_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 MODES = ('lockstep', 'free')
 
 
+def sample_clock(node, dt: float):
+    """The node's :class:`~auv_control.sample_clock.SampleClock` of its first sample
+    interval ``dt`` (s), with its ``time_zero`` parameter declared: s of the stamp that is
+    time zero (default -1: the first stamp; ``auv-etc run --free`` gives 0, the plant's
+    start, so that a node that missed the first samples keeps the run's time)."""
+    from auv_control.sample_clock import SampleClock
+    from auv_sim.graph.ros_params import GraphConfigError
+
+    time_zero = node.declare_parameter('time_zero', -1.0).value
+    if isinstance(time_zero, bool) or not isinstance(time_zero, (int, float)) \
+            or time_zero != time_zero:
+        raise GraphConfigError(f'node {node.get_name()}: parameter time_zero={time_zero!r}: '
+                               'a number of seconds (< 0: the first stamp)')
+    return SampleClock(dt, time_zero=None if time_zero < 0 else round(time_zero * 1e9))
+
+
+def history_depth(node, profile: QoSProfile) -> QoSProfile:
+    """``profile`` with the depth of the node's ``history_depth`` parameter (0, default:
+    the profile's own). Depth is not part of QoS matching; a recorded run
+    (``auv-etc run --free``) deepens every writer's history so that a recorder that falls
+    behind for a moment still gets every sample, every event included."""
+    depth = node.get_parameter('history_depth').value
+    if depth == 0:
+        return profile
+    return QoSProfile(reliability=profile.reliability, durability=profile.durability,
+                      history=profile.history, depth=depth)
+
+
 class FreeSpinner:
     """rclpy's single-threaded executor over the nodes, woken at least every 100 ms to
     look at the stop flag and the launcher

@@ -69,7 +69,8 @@ class LaunchFault(AuvEtcError):
 
 
 def graph_parameters(scenario, *, bag_dir: Path, progress_file: Path | None = None,
-                     composed: bool = False) -> dict[str, dict]:
+                     composed: bool = False, free: bool = False,
+                     rate: float = 1.0) -> dict[str, dict]:
     """Per-node parameters on top of :func:`auv_sim.graph.ros_params.node_parameters` (its
     ``extra``), for the launcher and the launch file alike.
 
@@ -82,6 +83,10 @@ def graph_parameters(scenario, *, bag_dir: Path, progress_file: Path | None = No
         Where the plant writes its progress (the launcher watches it).
     composed : bool
         All nodes in one process (no scheduling, no recorder lag bound).
+    free : bool
+        Free-running (:func:`free_parameters`).
+    rate : float
+        Free-running: the plant's real-time factor.
     """
     from auv_sim.graph import ros_params
     from auv_sim import graph_plan
@@ -111,12 +116,54 @@ def graph_parameters(scenario, *, bag_dir: Path, progress_file: Path | None = No
     if counters:
         extra['recorder']['publication_counters'] = [
             f'{topic} {status} {index}' for topic, (status, index) in counters.items()]
+    if free:
+        return free_parameters(scenario, extra, rate=rate)
     if multi:
         extra['recorder'].update(
             # the topics of every step (the markers come every markers_period only)
             progress_topics=[t for t in plan if t.startswith('/sim/')
                              and t != graph_plan.MARKERS_TOPIC], scheduling='idle')
     return extra
+
+
+#: s the free-running plant waits, once its own topics matched, before step 0: the
+#: followers' reference and the broadcast (topics between other nodes) match meanwhile.
+FREE_START_DELAY = 1.0
+#: Writer history of every free node of a recorded run: depth is not part of QoS
+#: matching, and a recorder that falls behind for a moment still gets every sample.
+FREE_HISTORY_DEPTH = 1000
+
+
+def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
+    """``extra`` of a lockstep graph made free-running (``auv-etc run --free``): every
+    node ``mode: free`` on normal scheduling; the plant at ``rate`` times real time,
+    waiting for its peers; the computing nodes on sim time with time zero at the plant's
+    start; the recorder logging receive time on sim time, ``/rosout`` recorded too (the
+    nodes' logs, parameter changes included)."""
+    from auv_sim import graph_plan
+
+    plan = graph_plan.topic_plan(scenario, recording=True)
+    for node in graph_plan.graph_nodes(scenario, recording=True):
+        params = extra.setdefault(node.name, {})
+        params.pop('scheduling', None)
+        if node.role == 'recorder':
+            params.update(log_time='receive', use_sim_time=True,
+                          topics=[t.name for t in plan.values()] + [ROSOUT],
+                          types=[t.type for t in plan.values()] + [ROSOUT_TYPE])
+            params.pop('publication_counters', None)
+            continue
+        params.update(mode='free', history_depth=FREE_HISTORY_DEPTH)
+        params.pop('recorder_max_lag', None)
+        if node.role == 'plant':
+            params.update(rate=float(rate), wait_for_peers=True,
+                          start_delay=FREE_START_DELAY)
+        else:
+            params.update(time_zero=0.0, use_sim_time=True)
+    return extra
+
+
+#: The nodes' log topic, and its type (rclpy's rosout publisher).
+ROSOUT, ROSOUT_TYPE = '/rosout', 'rcl_interfaces/msg/Log'
 
 
 @dataclass(frozen=True)

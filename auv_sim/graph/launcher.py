@@ -2,7 +2,7 @@
 
     auv-etc run SCENARIO [--set k=v ...] [--out DIR] [--json] [--plots DIR]
                 [--domain-id N] [--composed] [--via-ros2-run] [--cpu-placement auto|none]
-                [--exclude-topics REGEX] [--stall-timeout S] [--quiet]
+                [--exclude-topics REGEX] [--stall-timeout S] [--quiet] [--free [--rate R]]
 
 1. The scenario is loaded and validated first: bad input is reported (exit 2) before any
    process starts.
@@ -26,6 +26,11 @@
 5. End: the plant exits after step N. The launcher then stops the computing nodes (each
    first waits until the recorder has acknowledged every message it sent), then the
    recorder (it drains and closes the bag).
+   ``--free``: the graph free-running instead of in lockstep (every node ``mode: free``,
+   :func:`auv_sim.graph.launch_plan.free_parameters`): the plant integrates on its own
+   clock, ``--rate`` R times real time, publishing ``/clock``, and applies each command as
+   it arrives; each node acts on each message it receives; the recorder logs receive
+   time. The plant ends the run after step N as in lockstep.
 6. The summary is computed from the bag (:func:`auv_sim.bags.bag_record.record_from_bag`), the
    same keys as ``auv-etc sim``, plus the bag's path and size and the leader-velocity
    message counts as published, as received by each follower and as found in the bag.
@@ -123,6 +128,13 @@ def _parser() -> argparse.ArgumentParser:
                         'every other node its client) or auto (default): server above '
                         f'{DISCOVERY_SERVER_ABOVE} processes')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.add_argument('--free', action='store_true',
+                   help='free-running: the plant on its own clock, every node acting on '
+                        'each message it receives (default: lockstep, the graph equal to '
+                        'the engine bit for bit)')
+    p.add_argument('--rate', type=float, default=None, metavar='R',
+                   help='--free: the plant runs at R times real time, publishing /clock '
+                        '(default 1)')
     p.add_argument('--stall-timeout', type=float, default=STALL_TIMEOUT, metavar='S',
                    help=f'end the run (exit 1) after S s without a new step (default '
                         f'{STALL_TIMEOUT:g}); never while a node of the run is stopped '
@@ -229,11 +241,14 @@ class GraphRun:
     def __init__(self, scenario, run_dir: Path, domain_id: int, composed: bool = False,
                  via_ros2_run: bool = False, progress: bool = True,
                  cpu_placement_mode: str = 'auto', exclude_topics: str = '',
-                 stall_timeout: float = STALL_TIMEOUT, discovery: str = 'auto') -> None:
+                 stall_timeout: float = STALL_TIMEOUT, discovery: str = 'auto',
+                 free: bool = False, rate: float = 1.0) -> None:
         from auv_sim.graph import ros_params
         from auv_sim import graph_plan
 
         self.scenario = scenario
+        self.free = free
+        self.rate = rate
         self.stall_timeout = stall_timeout
         self.startup_timeout = None     # set by start(): startup_timeout(processes)
         self.run_dir = Path(run_dir).resolve()  # nodes run with cwd = run_dir
@@ -256,7 +271,8 @@ class GraphRun:
         from auv_sim.graph.launch_plan import graph_parameters
 
         extra = graph_parameters(scenario, bag_dir=self.bag_dir,
-                                 progress_file=self.progress_file, composed=composed)
+                                 progress_file=self.progress_file, composed=composed,
+                                 free=free, rate=rate)
         if exclude_topics:
             # the recorder leaves them out and their publishers do not wait for it there
             for node in self.nodes:
@@ -356,6 +372,7 @@ class GraphRun:
                     self.failure = 'plant finished but did not exit'
                     return EXIT_FAIL
                 self.timing['wall_step0_to_end_s'] = prog.get('wall_step0_to_end')
+                self.timing['latency'] = prog.get('latency')
                 if plant.returncode != 0 and not self.composed:
                     self.failure = f'plant exited with {plant.exit_text(plant.returncode)}'
                     self.failed_node = plant
@@ -459,6 +476,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{PROG}: --stall-timeout must be > 0 s, got {args.stall_timeout:g}',
               file=sys.stderr)
         return EXIT_USAGE
+    if args.rate is not None and not args.free:
+        print(f'{PROG}: --rate {args.rate:g}: needs --free (a lockstep graph runs as fast '
+              'as it can)', file=sys.stderr)
+        return EXIT_USAGE
+    if args.free:
+        problem = free_problem(args, scenario)
+        if problem:
+            print(f'{PROG}: --free: {problem}', file=sys.stderr)
+            return EXIT_USAGE
     if args.exclude_topics:
         try:
             check_exclude(scenario, args.exclude_topics)
@@ -480,6 +506,21 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_FAIL
 
 
+def free_problem(args, scenario) -> str:
+    """Why ``--free`` cannot run this (empty: it can)."""
+    from auv_sim import graph_plan
+
+    if args.rate is not None and not (args.rate > 0 and args.rate < float('inf')):
+        return f'--rate must be a real-time factor > 0, got {args.rate:g}'
+    if args.composed:
+        return '--composed runs the lockstep graph only (one executor, no clock of its own)'
+    if graph_plan.acoustic(scenario):
+        return (f'{scenario.source or scenario.name}: channel.kind='
+                f'{scenario.channel.kind!r}: the acoustic channel runs in lockstep only; '
+                f'free mode takes the broadcast as it arrives (channel.kind: ideal)')
+    return ''
+
+
 def _launch(args, scenario, run_dir: Path) -> int:
     from auv_sim.graph.ros_env import lease_domain
 
@@ -490,7 +531,8 @@ def _launch(args, scenario, run_dir: Path) -> int:
                        via_ros2_run=args.via_ros2_run, progress=not args.quiet,
                        cpu_placement_mode=args.cpu_placement,
                        exclude_topics=args.exclude_topics,
-                       stall_timeout=args.stall_timeout, discovery=args.discovery)
+                       stall_timeout=args.stall_timeout, discovery=args.discovery,
+                       free=args.free, rate=args.rate or 1.0)
         t0 = time.perf_counter()
         code = EXIT_FAIL
         try:
@@ -550,10 +592,13 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         'cpu_per_step_us': cpu_per_step(run.timing.get('cpu_s'),
                                          run.timing.get('cpu_at_start'),
                                          scenario.steps - run.timing.get('step_at_start', 0)),
+        'mode': 'free' if run.free else 'lockstep',
         'leader_velocity_counts': record.meta.get('leader_velocity_counts'),
         'topic_counts': record.meta.get('topic_counts'),
         'logs': str(run.log_dir),
     }
+    if run.free:
+        graph.update(free_figures(run, scenario, steps_wall))
     files = {}
     if args.plots:
         from auv_sim.results.plots import plot_all
@@ -578,6 +623,13 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
             print('CPU per step: ' + ', '.join(
                 f'{kind} {c["mean"]:.0f} us' + (f' (x{c["nodes"]})' if c['nodes'] > 1 else '')
                 for kind, c in cpu.items()))
+        lat = graph.get('latency_s')
+        if lat and lat.get('p50') is not None:
+            print(f'free-running at {run.rate:g}x asked, {graph["rate_achieved"]:.2f}x '
+                  f'achieved; command latency p50 {1e3 * lat["p50"]:.1f} ms, p99 '
+                  f'{1e3 * lat["p99"]:.1f} ms, max {1e3 * lat["max"]:.1f} ms; '
+                  f'{lat["late"]} of {lat["count"]} later than dt; '
+                  f'{graph["cpu_cores"]:.2f} cores')
         rtf = graph['real_time_factor']
         if rtf:
             print(f'graph: {scenario.steps + 1} steps in {steps_wall:.1f} s '
@@ -585,6 +637,18 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         for path in files.get('plots', []):
             print(f'plot: {path}')
     return EXIT_OK
+
+
+def free_figures(run: GraphRun, scenario, steps_wall) -> dict:
+    """``graph.rate`` (asked), ``rate_achieved`` (simulated over wall time of the steps),
+    ``latency_s`` (the plant's: count, late (> dt), p50, p99, max, min) and ``cpu_cores``
+    (CPU seconds of every process of the run over the steps' wall time)."""
+    cpu, start = run.timing.get('cpu_s') or {}, run.timing.get('cpu_at_start') or {}
+    used = [cpu[n] - start.get(n, 0.0) for n in cpu if cpu[n] is not None]
+    return {'rate': run.rate,
+            'rate_achieved': scenario.duration / steps_wall if steps_wall else None,
+            'latency_s': run.timing.get('latency'),
+            'cpu_cores': sum(used) / steps_wall if steps_wall and used else None}
 
 
 def _jsonable(value):

@@ -112,6 +112,12 @@ class LockstepNode(Node):
                 f'node {self.get_name()}: parameter mode={self.mode!r}: one of '
                 f'{", ".join(free_node.MODES)}')
         self.free = self.mode == 'free'
+        if self.free:
+            depth = self.declare_parameter('history_depth', 0).value
+            if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
+                raise ros_params.GraphConfigError(
+                    f'node {self.get_name()}: parameter history_depth={depth!r}: a whole '
+                    f'number >= 0 (0: each profile\'s own depth)')
         if self.free and not self.free_capable:
             raise ros_params.GraphConfigError(
                 f'node {self.get_name()}: parameter mode=\'free\': this node runs in lockstep '
@@ -174,7 +180,8 @@ class LockstepNode(Node):
         """The publisher of ``topic`` (lockstep: as the topic plan has it; free: with
         ``free_qos``, default :data:`auv_sim.graph.free_node.STREAM_QOS`)."""
         if self.free:
-            pub = self.create_publisher(msg_type, topic, free_qos or free_node.STREAM_QOS)
+            pub = self.create_publisher(msg_type, topic, free_node.history_depth(
+                self, free_qos or free_node.STREAM_QOS))
             self._pubs.append((pub, self._planned(topic, 'publisher')))
             return pub
         spec = self._plan[topic]
@@ -188,8 +195,8 @@ class LockstepNode(Node):
         """Raw subscription: ``callback(serialized bytes)`` (decode with auv_sim.bags.cdr);
         free: with ``free_qos`` (default :data:`auv_sim.graph.free_node.STREAM_QOS`)."""
         if self.free:
-            sub = self.create_subscription(msg_type, topic, callback,
-                                           free_qos or free_node.STREAM_QOS, raw=True)
+            sub = self.create_subscription(msg_type, topic, callback, free_node.history_depth(
+                self, free_qos or free_node.STREAM_QOS), raw=True)
             self._subs.append((sub, self._planned(topic, 'subscriber')))
             return sub
         spec = self._plan[topic]

@@ -107,8 +107,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from auv_sim.bags import cdr
-from auv_sim.bags.bag import (LOG_TIME_METADATA, LOG_TIME_PUBLICATION, SCENARIO_METADATA,
-                              BagError, BagWriter, QosProfile, normalize_type)
+from auv_sim.bags.bag import (LOG_TIME_METADATA, LOG_TIME_PUBLICATION, LOG_TIME_RECEIVE,
+                              SCENARIO_METADATA, BagError, BagWriter, QosProfile, normalize_type)
 from auv_sim.graph import lifeline
 from auv_sim.graph.lockstep_node import BAD_PARAMETERS, exit_process, init_ros, log_scheduling
 # the log times of counted topics: part of this module's API too
@@ -178,6 +178,14 @@ class Recorder(Node):
         counters = parse_publication_counters(
             self.declare_parameter('publication_counters', ['']).value)
         self.scheduling = self.declare_parameter('scheduling', 'normal').value
+        self.log_time = self.declare_parameter('log_time', 'stamp').value
+        if self.log_time not in ('stamp', 'receive'):
+            raise BagError(f'recorder: parameter log_time={self.log_time!r}: stamp (the '
+                           'lockstep graph: the publication step) or receive (free mode: '
+                           'the time it was received, on the ROS clock)')
+        if self.log_time == 'receive' and (counters or progress):
+            raise BagError('recorder: log_time receive takes no publication_counters and no '
+                           'progress_topics (lockstep only)')
         if self.scheduling not in SCHEDULING_POLICIES:
             raise BagError(f'recorder: parameter scheduling={self.scheduling!r}: one of '
                            f'{", ".join(SCHEDULING_POLICIES)}')
@@ -237,8 +245,8 @@ class Recorder(Node):
         self.bag = BagWriter(output, chunk_size=chunk_size)
         if scenario:
             name, key = SCENARIO_METADATA
-            self.bag.add_metadata(name, {key: scenario,
-                                         LOG_TIME_METADATA[1]: LOG_TIME_PUBLICATION})
+            self.bag.add_metadata(name, {key: scenario, LOG_TIME_METADATA[1]: (
+                LOG_TIME_PUBLICATION if self.log_time == 'stamp' else LOG_TIME_RECEIVE)})
         self._cids: dict[str, int] = {}
         self.subs = {}
         self.last_message = time.monotonic()
@@ -305,6 +313,17 @@ class Recorder(Node):
         cids = self._cids
         node = self
         at = _STAMP_OFFSET.get(self.types[topic], 4)
+        if self.log_time == 'receive':
+            now = self.get_clock().now
+
+            def received(data: bytes) -> int:
+                cid = cids.get(topic)
+                if cid is None:
+                    cid = node._add_channel(topic)
+                write(cid, now().nanoseconds, data)
+                sec, nsec = (little if data[1] & 1 else big)(data, at)
+                return sec * 1_000_000_000 + nsec
+            return received
 
         def callback(data: bytes) -> int:
             cid = cids.get(topic)

@@ -171,7 +171,7 @@ FREE_PROFILES = ('free: odometry', 'free: held', 'free: stream')
 #: modules: module -> source expression -> profile name (:func:`qos_profiles`).
 QOS_EXPRESSIONS = {
     'auv_sim.graph.lockstep_node': {'QOS': 'graph',
-                                    'free_qos or free_node.STREAM_QOS': FREE_PROFILES},
+                                    'free_node.history_depth(self, free_qos or free_node.STREAM_QOS)': FREE_PROFILES},
     'auv_control.controller_node': {'free_node.HELD_QOS': ('free: held',)},
     'auv_sim.graph.plant_node': {'QOS': 'graph'},
     'auv_sim.graph.recorder_node': {'self.qos': 'recorder'},
