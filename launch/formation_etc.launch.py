@@ -42,20 +42,35 @@ def _exit_handler(plan, name):
     return on_exit
 
 
-def _graph(context):
+#: The free-running launch's arguments on top (formation_free.launch.py).
+FREE_ARGUMENTS = {
+    'rate': ('1.0', "the plant's real-time factor (sim time, /clock)"),
+    'params_file': ('', 'a params YAML (<node>: ros__parameters:) over the scenario; '
+                        'default: config/ros/formation_free.params.yaml of the package'),
+}
+
+
+def _graph(context, free=False):
+    from pathlib import Path
+
     from auv_sim.graph.launch_plan import make_plan
 
     def arg(name):
         return LaunchConfiguration(name).perform(context)
 
+    extra_files = []
+    if free:
+        extra_files = [arg('params_file') or str(
+            Path(__file__).resolve().parents[1] / 'config' / 'ros' / 'formation_free.params.yaml')]
     plan = make_plan(arg('scenario'), overrides=arg('set'), out=arg('out'),
-                     localhost_only=arg('localhost_only'), domain_id=arg('domain_id'))
+                     localhost_only=arg('localhost_only'), domain_id=arg('domain_id'),
+                     free='true' if free else 'false', rate=arg('rate') if free else '1.0')
     actions = [SetEnvironmentVariable(k, v) for k, v in plan.set_env.items()]
     actions += [UnsetEnvironmentVariable(k) for k in plan.unset_env]
     for n in plan.nodes:
         extra = {'additional_env': dict(n.additional_env)} if n.additional_env else {}
         node = Node(package='auv_etc', executable=n.executable, name=n.name,
-                    parameters=[str(n.params_file)], output='screen',
+                    parameters=[str(n.params_file), *extra_files], output='screen',
                     sigterm_timeout=str(n.sigterm_timeout), **extra)
         # the handlers hold the plan, and with it the domain lease, until the launch ends
         actions += [node, RegisterEventHandler(OnProcessExit(
@@ -63,8 +78,14 @@ def _graph(context):
     return actions
 
 
-def generate_launch_description():
+def launch_description(*, free=False):
+    """The launch of the graph: lockstep, or free-running (formation_free.launch.py)."""
+    arguments = {**ARGUMENTS, **(FREE_ARGUMENTS if free else {})}
     return LaunchDescription(
         [DeclareLaunchArgument(name, default_value=default, description=text)
-         for name, (default, text) in ARGUMENTS.items()]
-        + [OpaqueFunction(function=_graph)])
+         for name, (default, text) in arguments.items()]
+        + [OpaqueFunction(function=_graph, kwargs={'free': free})])
+
+
+def generate_launch_description():
+    return launch_description()

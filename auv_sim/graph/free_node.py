@@ -61,11 +61,26 @@ def sample_clock(node, dt: float):
     return SampleClock(dt, time_zero=None if time_zero < 0 else round(time_zero * 1e9))
 
 
+def reader_qos(node, profile: QoSProfile) -> QoSProfile:
+    """A reader's ``profile``, or, with the node's ``lossless_inputs`` parameter true,
+    reliable with the ``history_depth`` of its writers: every sample acted on, none
+    dropped for a newer one (``auv-etc run --free``, whose plant publishes reliably and is
+    compared with the engine). Default (false): the profile itself, the odometry best
+    effort and the newest first, as a vehicle wants it."""
+    if not node.get_parameter('lossless_inputs').value:
+        return profile
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=profile.durability,
+                      history=profile.history,
+                      depth=max(profile.depth, node.get_parameter('history_depth').value))
+
+
 def history_depth(node, profile: QoSProfile) -> QoSProfile:
-    """``profile`` with the depth of the node's ``history_depth`` parameter (0, default:
-    the profile's own). Depth is not part of QoS matching; a recorded run
+    """A writer's ``profile`` with the depth of the node's ``history_depth`` parameter (0,
+    default: the profile's own). Depth is not part of QoS matching; a recorded run
     (``auv-etc run --free``) deepens every writer's history so that a recorder that falls
-    behind for a moment still gets every sample, every event included."""
+    behind for a moment still gets every sample, every event included. Readers keep
+    their profile's depth: a node that falls behind acts on the newest samples, not on a
+    backlog."""
     depth = node.get_parameter('history_depth').value
     if depth == 0:
         return profile
@@ -74,15 +89,26 @@ def history_depth(node, profile: QoSProfile) -> QoSProfile:
 
 
 class FreeSpinner:
-    """rclpy's single-threaded executor over the nodes, woken at least every 100 ms to
-    look at the stop flag and the launcher
-    (:class:`~auv_sim.graph.lockstep_node.StopRequested`, :mod:`auv_sim.graph.lifeline`).
+    """rclpy's EventsExecutor over the nodes (its SingleThreadedExecutor where there is
+    none), handed back control every 100 ms to look at the stop flag and the launcher
+    (:class:`~auv_sim.graph.lockstep_node.StopRequested`, :mod:`auv_sim.graph.lifeline`)
+    and at whether every node is ``finished``.
 
-    A node with a schedule of its own (the free-running plant) says how long the spinner
-    may wait (``free_timeout()``, s) and is called (``free_poll()``) after every wake-up:
-    it is woken at its next step's time to the operating system's sleep, not to a timer's
-    phase.
+    Per message the EventsExecutor costs a fraction of the other's, which rebuilds its wait
+    set on every ``spin_once``: in one free run of track_etc (20 s at 1x) the controller
+    took 765 against 1386 us of CPU a step, the plant 575 against 1036 us, and the
+    commands' p99 latency was 2.4 against 5.5 ms. Between two looks it runs
+    ``spin_until_future_complete`` on a future nothing completes, so that it dispatches
+    every callback in C++ for 100 ms at a time.
     """
+
+    #: s between two looks at the stop flag, the launcher and the nodes.
+    PERIOD = 0.1
+    #: s it goes on dispatching once told to stop (SIGINT, the launcher's end of a run):
+    #: what is in its queues already, the last odometry of a run included, is acted on
+    #: and answered before the node goes (the plant has waited for every acknowledgement
+    #: of its last step).
+    DRAIN = 0.5
 
     def __init__(self, nodes, launcher=None, stop=None) -> None:
         self.nodes = list(nodes)
@@ -90,18 +116,18 @@ class FreeSpinner:
         self.stop = stop
 
     def spin(self) -> None:
-        executor = SingleThreadedExecutor(context=self.nodes[0].context)
+        from rclpy.task import Future
+
+        context = self.nodes[0].context
+        executor = make_executor(context)
         for node in self.nodes:
             executor.add_node(node)
-        context = self.nodes[0].context
+        never = Future()
         try:
-            timeouts = [n.free_timeout for n in self.nodes if hasattr(n, 'free_timeout')]
-            polls = [n.free_poll for n in self.nodes if hasattr(n, 'free_poll')]
             while True:
-                executor.spin_once(timeout_sec=min([0.1] + [t() for t in timeouts]))
-                for poll in polls:
-                    poll()
+                executor.spin_until_future_complete(never, timeout_sec=self.PERIOD)
                 if self.stop is not None and self.stop():
+                    executor.spin_until_future_complete(never, timeout_sec=self.DRAIN)
                     raise KeyboardInterrupt
                 if self.launcher is not None and self.launcher.gone():
                     raise KeyboardInterrupt
@@ -113,3 +139,13 @@ class FreeSpinner:
             for node in self.nodes:
                 executor.remove_node(node)
             executor.shutdown(timeout_sec=0)
+
+
+def make_executor(context):
+    """rclpy's EventsExecutor (rclpy.experimental, Jazzy and later), else its
+    SingleThreadedExecutor."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)

@@ -136,7 +136,9 @@ FREE_HISTORY_DEPTH = 1000
 
 def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
     """``extra`` of a lockstep graph made free-running (``auv-etc run --free``): every
-    node ``mode: free`` on normal scheduling; the plant at ``rate`` times real time,
+    node ``mode: free`` on normal scheduling, its writers' history deep and its readers
+    reliable and as deep (``lossless_inputs``: every sample acted on, so that the run
+    compares with the engine); the plant at ``rate`` times real time,
     waiting for its peers; the computing nodes on sim time with time zero at the plant's
     start; the recorder logging receive time on sim time, ``/rosout`` recorded too (the
     nodes' logs, parameter changes included)."""
@@ -152,7 +154,7 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
                           types=[t.type for t in plan.values()] + [ROSOUT_TYPE])
             params.pop('publication_counters', None)
             continue
-        params.update(mode='free', history_depth=FREE_HISTORY_DEPTH)
+        params.update(mode='free', history_depth=FREE_HISTORY_DEPTH, lossless_inputs=True)
         params.pop('recorder_max_lag', None)
         if node.role == 'plant':
             params.update(rate=float(rate), wait_for_peers=True,
@@ -242,6 +244,19 @@ def _flag(name: str, value: str) -> bool:
     raise LaunchPlanError(f'launch argument {name}:={value!r}: true or false')
 
 
+def _rate(value: str) -> float:
+    import math
+
+    try:
+        rate = float(str(value).strip())
+    except ValueError as err:
+        raise LaunchPlanError(f'launch argument rate:={value!r}: a real-time factor > 0'
+                              ) from err
+    if not (math.isfinite(rate) and rate > 0):
+        raise LaunchPlanError(f'launch argument rate:={value!r}: a real-time factor > 0')
+    return rate
+
+
 def _domain(value: str) -> int | None:
     text = str(value).strip()
     if not text:
@@ -280,7 +295,8 @@ def environment_changes(domain_id: int, *, localhost_only: bool,
 
 def make_plan(scenario: str, *, overrides: str = '', out: str = '',
               localhost_only: str = 'true', domain_id: str = '',
-              base_env: dict | None = None) -> LaunchPlan:
+              base_env: dict | None = None, free: str = 'false',
+              rate: str = '1.0') -> LaunchPlan:
     """The plan for the launch arguments (all strings, as launch hands them over).
 
     Parameters
@@ -298,6 +314,11 @@ def make_plan(scenario: str, *, overrides: str = '', out: str = '',
         Empty (default): lease a free domain for the launch's lifetime; else pin it.
     base_env : dict, optional
         The environment the launch runs in (default ``os.environ``).
+    free : str
+        ``true``: free-running, as ``auv-etc run --free``
+        (:func:`free_parameters`); ``false`` (default): lockstep.
+    rate : str
+        Free-running: the plant's real-time factor (> 0).
 
     Raises
     ------
@@ -317,7 +338,13 @@ def make_plan(scenario: str, *, overrides: str = '', out: str = '',
 
     local = _flag('localhost_only', localhost_only)
     pinned = _domain(domain_id)
+    free_running = _flag('free', free)
+    factor = _rate(rate)
     sc = load_scenario(scenario, overrides.split())
+    if free_running and graph_plan.acoustic(sc):
+        raise LaunchPlanError(f'launch argument free:=true: channel.kind='
+                              f'{sc.channel.kind!r}: the acoustic channel runs in lockstep '
+                              'only (channel.kind: ideal)')
     run_dir = Path(out or Path('runs') / f'{sc.name}-{time.strftime("%Y%m%d-%H%M%S")}')
     run_dir = run_dir.resolve()
     bag_dir = run_dir / RUN_BAG
@@ -325,7 +352,7 @@ def make_plan(scenario: str, *, overrides: str = '', out: str = '',
         raise LaunchPlanError(f'launch argument out:={out!r}: {bag_dir} exists already')
     params = ros_params.write_params_files(
         sc, run_dir / 'params', recording=True,
-        extra=graph_parameters(sc, bag_dir=bag_dir))
+        extra=graph_parameters(sc, bag_dir=bag_dir, free=free_running, rate=factor))
     (run_dir / SCENARIO_FILE).write_text(
         json.dumps(scenario_to_dict(sc), indent=1, sort_keys=True))
     nodes = [NodeLaunch(n.name, n.executable, params[n.name],

@@ -118,6 +118,11 @@ class LockstepNode(Node):
                 raise ros_params.GraphConfigError(
                     f'node {self.get_name()}: parameter history_depth={depth!r}: a whole '
                     f'number >= 0 (0: each profile\'s own depth)')
+            lossless = self.declare_parameter('lossless_inputs', False).value
+            if not isinstance(lossless, bool):
+                raise ros_params.GraphConfigError(
+                    f'node {self.get_name()}: parameter lossless_inputs={lossless!r}: true '
+                    f'or false')
         if self.free and not self.free_capable:
             raise ros_params.GraphConfigError(
                 f'node {self.get_name()}: parameter mode=\'free\': this node runs in lockstep '
@@ -195,7 +200,7 @@ class LockstepNode(Node):
         """Raw subscription: ``callback(serialized bytes)`` (decode with auv_sim.bags.cdr);
         free: with ``free_qos`` (default :data:`auv_sim.graph.free_node.STREAM_QOS`)."""
         if self.free:
-            sub = self.create_subscription(msg_type, topic, callback, free_node.history_depth(
+            sub = self.create_subscription(msg_type, topic, callback, free_node.reader_qos(
                 self, free_qos or free_node.STREAM_QOS), raw=True)
             self._subs.append((sub, self._planned(topic, 'subscriber')))
             return sub

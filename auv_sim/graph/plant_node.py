@@ -32,6 +32,7 @@ from typing import NoReturn
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -378,6 +379,9 @@ class PlantNode(LockstepNode):
             for channel, suffix in enumerate(('surge_force', 'yaw_moment')):
                 self.plan_sub(f'/{v}/thruster/{suffix}', WrenchStamped,
                               self._free_thruster_cb(v, channel))
+        # a tick a step, on the steady clock: the plant is the run's time source
+        self.timer = self.create_timer(sc.dt / self.rate, self.free_poll,
+                                       clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'free-running at {self.rate:g}x real time; odometry every '
             f'{self.odometry_every} step(s), sonar every {self.sonar_every}')
@@ -399,17 +403,13 @@ class PlantNode(LockstepNode):
             received[channel] += 1
         return cb
 
-    def free_timeout(self) -> float:
-        """Seconds until the next step is due (the spinner sleeps no longer)."""
-        if self._wall0 is None or self.finished:
-            return 0.01
-        due = self._wall0 + (self.k + 1) * self.dt_ns / (self.rate * 1e9)
-        return max(0.0, due - time.perf_counter())
-
     def free_poll(self) -> None:
-        """Every step that is due: integrated (commands held from their arrival) and
-        published; at the start, step 0 once the peers matched (``wait_for_peers``) and
-        ``start_delay`` s passed; after step N, the end."""
+        """The tick of the plant's timer (a step's period on the steady clock): every step
+        that is due integrated (commands held from their arrival) and published; at the
+        start, step 0 once the peers matched (``wait_for_peers``) and ``start_delay`` s
+        passed, at a tick, which is the plant's time zero; after step N, the end. A step
+        is due at the tick nearest its time: the ticks keep the phase of the first,
+        and a tick that comes a little early must not leave its step to the next."""
         if self.finished:
             return
         now = time.perf_counter()
@@ -426,8 +426,8 @@ class PlantNode(LockstepNode):
             self.publish_step(0)
             return
         n, dt_ns = self.n_steps, self.dt_ns
-        sim_ns = self._sim_ns(now)
-        while self.k < n and (self.k + 1) * dt_ns <= sim_ns:
+        due = self._sim_ns(now) + dt_ns // 2
+        while self.k < n and (self.k + 1) * dt_ns <= due:
             self.zoh.step(current=self.current)
             self.publish_step(self.k + 1)
         if self.k >= n:
