@@ -115,6 +115,7 @@ class GuidanceNode(LockstepNode):
         self.visible = (0.0, 0.0, 0.0)
         self.received = 0
         self.without_sonar = 0
+        self._first = None          # (sample, odometry) that came before any fix
         qos = free_node.ODOMETRY_QOS
         self.plan_sub(graph_plan.state_topic(self.scenario, f), Odometry,
                       self._free_odom_cb, qos)
@@ -125,6 +126,10 @@ class GuidanceNode(LockstepNode):
     def _free_sonar_cb(self, data) -> None:
         _sec, _nsec, x, y, _z, qx, qy, qz, qw = self._sonar_decode(data)
         self.sonar_latest = (x, y, heading_from_quaternion(qx, qy, qz, qw))
+        if self._first is not None:
+            sample, d = self._first
+            self._first = None
+            self._act_free(sample, d)
 
     def _free_broadcast_cb(self, data) -> None:
         d = self._twist_decode(data)
@@ -138,9 +143,16 @@ class GuidanceNode(LockstepNode):
         if sample is None:
             return
         if self.sonar_latest is None:
-            # no fix of the leader yet: nothing to guide by (the controller waits too)
-            self.without_sonar += 1
+            # no fix of the leader yet: nothing to guide by (the controller waits too);
+            # the newest such sample is acted on when the first fix comes
+            if self._first is not None:
+                self.without_sonar += 1
+            self._first = (sample, d)
             return
+        self._act_free(sample, d)
+
+    def _act_free(self, sample, d) -> None:
+        sec, nsec = d[0], d[1]
         new = self.runtime.take()
         if new is not None:
             self.guidance.advance_to(sample.t_ns)

@@ -168,13 +168,14 @@ class Context:
         self.is_shutdown = False
 
 
-def load_launch(monkeypatch, **arguments):
+def load_launch(monkeypatch, launch_file=LAUNCH_FILE, **arguments):
     """generate_launch_description() of the file, its OpaqueFunction run in a context
     holding the declared defaults overridden by ``arguments`` (``ros2 launch ... k:=v``).
     Returns (description, actions of the OpaqueFunction, context)."""
     for name, mod in _stand_in_modules().items():
         monkeypatch.setitem(sys.modules, name, mod)
-    spec = importlib.util.spec_from_file_location('formation_etc_launch', LAUNCH_FILE)
+    spec = importlib.util.spec_from_file_location(Path(launch_file).stem.replace('.', '_'),
+                                                  launch_file)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     description = module.generate_launch_description()

@@ -181,25 +181,37 @@ def record_decoders(scenario) -> dict:
     return out
 
 
-def _missing(topic, out, what, path):
+def _missing(topic, out, what, path, fill=False):
+    """Raise when a step has no row; ``fill`` (a free-running bag, whose samples need not
+    come every step, :data:`~auv_sim.bags.bag.LOG_TIME_RECEIVE`): a step without a row
+    holds the row before it (what was in force then), and only a missing first row
+    raises."""
+    if fill and out and out[0] is not None:
+        held = out[0]
+        for k, row in enumerate(out):
+            if row is None:
+                out[k] = held
+            else:
+                held = row
+        return
     missing = [k for k, row in enumerate(out) if row is None]
     if missing:
         raise BagRecordError(f'{path}: {topic}: {len(missing)} of {len(out)} steps missing '
                              f'(first: step {missing[0]}) for {what}')
 
 
-def _rows(rows, path, topic, n_rows, dt_ns, what):
+def _rows(rows, path, topic, n_rows, dt_ns, what, fill=False):
     """Decoded ``(stamp, *fields)`` of ``topic`` -> fields indexed by step 0..n_rows-1."""
     out = [None] * n_rows
     for _, (t, *rest) in rows.get(topic, ()):
         k = (t + dt_ns // 2) // dt_ns
         if 0 <= k < n_rows:
             out[k] = rest
-    _missing(topic, out, what, path)
+    _missing(topic, out, what, path, fill)
     return out
 
 
-def _status_rows(rows, path, topic, n_rows, what):
+def _status_rows(rows, path, topic, n_rows, what, fill=False):
     out = [None] * n_rows
     last = None
     for _, pos in rows.get(topic, ()):
@@ -207,7 +219,7 @@ def _status_rows(rows, path, topic, n_rows, what):
         if 0 <= k < n_rows:
             out[k] = pos
             last = pos
-    _missing(topic, out, what, path)
+    _missing(topic, out, what, path, fill)
     return out, last
 
 
@@ -236,12 +248,13 @@ def _channel_counts(scenario, last, layout) -> dict:
         busy_time=at['busy_time']))
 
 
-def _vehicle_state(scenario, msgs, path, v) -> np.ndarray:
+def _vehicle_state(scenario, msgs, path, v, fill=False) -> np.ndarray:
     """x, y, yaw (unwrapped, from the quaternion, in the initial yaw's turn), u, v, r of
     vehicle ``v`` by step, from its odometry (its ground truth with noisy sensors)."""
     # x, y, qz, qw, u, v, r
     odom = np.array(_rows(msgs, path, graph_plan.truth_topic(scenario, v.name),
-                          scenario.steps + 1, graph_plan.dt_ns(scenario), f'{v.name} state'),
+                          scenario.steps + 1, graph_plan.dt_ns(scenario), f'{v.name} state',
+                          fill),
                     dtype=float)
     psi = np.arctan2(2.0 * (odom[:, 3] * odom[:, 2]), 1.0 - 2.0 * (odom[:, 2] ** 2))
     psi = np.unwrap(psi)
@@ -263,7 +276,7 @@ def _actuator_events(bag, msgs, name: str, n: int, dt_ns: int) -> dict:
     return events
 
 
-def _vehicle_records(scenario, bag, msgs, path) -> dict[str, VehicleRecord]:
+def _vehicle_records(scenario, bag, msgs, path, fill=False) -> dict[str, VehicleRecord]:
     """Per vehicle: its state, its controller's status (reference, error, continuous and
     held commands) and its actuator updates."""
     from auv_control.trigger import actuator_trigger_from_config
@@ -275,10 +288,10 @@ def _vehicle_records(scenario, bag, msgs, path) -> dict[str, VehicleRecord]:
     t = np.arange(n_rows, dtype=float) * dt
     vehicles = {}
     for v in scenario.vehicles:
-        state = _vehicle_state(scenario, msgs, path, v)
+        state = _vehicle_state(scenario, msgs, path, v, fill)
         ctrl = graph_plan.plan_node_name('controller', v.name)
         status, _ = _status_rows(msgs, path, graph_plan.status_topic(ctrl), n_rows,
-                                 f'{v.name} controller')
+                                 f'{v.name} controller', fill)
         st = np.array(status, dtype=float)
         vehicles[v.name] = VehicleRecord(
             name=v.name, t=t, state=state, reference=st[:, 8:11], error=st[:, 5:8],
@@ -323,7 +336,8 @@ def _acoustic_link(msgs, follower: str, slot, gs, delivered, got: int,
                         delivery_steps=np.searchsorted(count, np.arange(1, got + 1)))
 
 
-def _formation_record(scenario, bag, msgs, path, vehicles) -> tuple[FormationRecord, dict]:
+def _formation_record(scenario, bag, msgs, path, vehicles,
+                      fill=False) -> tuple[FormationRecord, dict]:
     """The formation's record (broadcasts; per follower its slot, the leader velocity it
     used and what it received, through the acoustic channel when there is one) and
     ``meta['leader_velocity_counts']``."""
@@ -334,7 +348,7 @@ def _formation_record(scenario, bag, msgs, path, vehicles) -> tuple[FormationRec
     lv = graph_plan.LEADER_VELOCITY_TOPIC
     steps, values = _broadcasts(bag, msgs, n, dt_ns)
     _, bstat = _status_rows(msgs, path, graph_plan.status_topic('leader_broadcaster'),
-                            n_rows, 'broadcaster')
+                            n_rows, 'broadcaster', fill)
     followers = {}
     received = {}
     sea = graph_plan.acoustic(scenario)
@@ -342,7 +356,7 @@ def _formation_record(scenario, bag, msgs, path, vehicles) -> tuple[FormationRec
         cs, clast, layout = _channel_status(scenario, msgs, path, n_rows)
     for f in scenario.followers:
         g = graph_plan.plan_node_name('guidance', f.name)
-        gst, last = _status_rows(msgs, path, graph_plan.status_topic(g), n_rows, g)
+        gst, last = _status_rows(msgs, path, graph_plan.status_topic(g), n_rows, g, fill)
         gs = np.array(gst, dtype=float)
         # noisy sensors: the true slot, from the leader's true state (as the engine)
         slot = (slot_from_pose(vehicles[scenario.leader.name].state, f.offset)
@@ -382,7 +396,7 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
         The rows :func:`read_topics` gave for (at least) :func:`record_decoders`, when the
         caller read the bag already; default: read here, in one pass.
     """
-    from auv_sim.bags.bag import open_bag
+    from auv_sim.bags.bag import LOG_TIME_METADATA, LOG_TIME_RECEIVE, open_bag
     from auv_sim.scenario import scenario_to_dict
 
     path = locate_bag(path)
@@ -400,18 +414,22 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
         _check_topics(bag, [t for t in plan if (t.endswith('/odom') or '/sim/' in t)
                             and t != graph_plan.MARKERS_TOPIC])
         msgs = rows if rows is not None else read_topics(bag, record_decoders(scenario))[0]
-        vehicles = _vehicle_records(scenario, bag, msgs, path)
+        # a free-running graph's bag: samples need not come every step
+        name, key = LOG_TIME_METADATA
+        fill = bag.mcap_metadata(name).get(key) == LOG_TIME_RECEIVE
+        vehicles = _vehicle_records(scenario, bag, msgs, path, fill)
         formation = None
         counts_meta = None
         if scenario.is_formation:
-            formation, counts_meta = _formation_record(scenario, bag, msgs, path, vehicles)
+            formation, counts_meta = _formation_record(scenario, bag, msgs, path, vehicles,
+                                                       fill)
         current = None
         if scenario.current.kind != 'none':
             current = np.array(_rows(msgs, path, graph_plan.CURRENT_TOPIC, n + 1, dt_ns,
-                                     'ocean current'), dtype=float)[:, :2]
+                                     'ocean current', fill), dtype=float)[:, :2]
         topic_counts = bag.counts()
         complete = bag.complete
-    meta = {'engine': 'ros2-graph', 'steps': n, 'bag': str(path),
+    meta = {'engine': 'ros2-graph', 'steps': n, 'bag': str(path), 'free_running': fill,
             'bag_complete': complete, 'topic_counts': topic_counts,
             'limits': {'surge_force_limit': float(scenario.limits.surge_force_limit),
                        'yaw_moment_limit': float(scenario.limits.yaw_moment_limit)},

@@ -22,7 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from auv_sim.bags.bag import LOG_TIME_METADATA, LOG_TIME_PUBLICATION, BagError, open_bag
+from auv_sim.bags import cdr
+from auv_sim.bags.bag import (LOG_TIME_METADATA, LOG_TIME_PUBLICATION, LOG_TIME_RECEIVE,
+                              BagError, open_bag)
 from auv_sim.validation import AuvEtcError
 
 LEADER_VELOCITY = '/formation/leader_velocity'
@@ -119,11 +121,35 @@ def _scan_topics(bag) -> list[str]:
             or t in (LEADER_VELOCITY, BROADCASTER_STATUS)]
 
 
-def _scan(read, topics) -> tuple[dict, dict]:
+def _scan(read, topics, stamped: bool = False) -> tuple[dict, dict]:
+    """Per topic the times of its messages, ns: their log times, or with ``stamped`` (a
+    bag logged at receive time) their header stamps, which :func:`scan_decoders` decoded
+    (an int, or the first element of a tuple)."""
     rows, last = read
-    times = {t: np.asarray([log_ns for log_ns, _ in rows[t]], dtype=np.int64)
+
+    def at(log_ns, decoded):
+        if not stamped or decoded is None:
+            return log_ns
+        return decoded if isinstance(decoded, int) else decoded[0]
+    times = {t: np.asarray([at(*row) for row in rows[t]], dtype=np.int64)
              for t in topics if t in rows}
     return times, {t: last[t] for t in times if t.startswith('/sim/') and t in last}
+
+
+def log_time_is_receive(bag) -> bool:
+    """The bag's log times are receive times (a free-running graph's,
+    :data:`auv_sim.bags.bag.LOG_TIME_RECEIVE`): its events' times are their stamps."""
+    name, key = LOG_TIME_METADATA
+    return bag.mcap_metadata(name).get(key) == LOG_TIME_RECEIVE
+
+
+def scan_decoders(bag) -> dict:
+    """Decoders of the topics :func:`bag_numbers` scans: none (log times suffice), or in
+    a bag logged at receive time the header stamp of each thruster command and broadcast
+    (when it happened)."""
+    stamped = log_time_is_receive(bag)
+    return {t: cdr.stamp_ns if stamped and not t.startswith('/sim/') else None
+            for t in _scan_topics(bag)}
 
 
 def bag_numbers(bag, read=None) -> dict:
@@ -147,8 +173,8 @@ def bag_numbers(bag, read=None) -> dict:
     if bag.start_ns is not None and bag.end_ns is not None:
         facts['duration'] = _f((bag.end_ns - bag.start_ns) / 1e9)
     if read is None:
-        read = _read(bag, dict.fromkeys(_scan_topics(bag)))
-    times, last = _scan(read, _scan_topics(bag))
+        read = _read(bag, scan_decoders(bag))
+    times, last = _scan(read, _scan_topics(bag), stamped=log_time_is_receive(bag))
 
     actuators: dict = {}
     for topic in sorted(times):
@@ -355,7 +381,7 @@ def build_report(path, scenario=None) -> BagReport:
             raise ReportError(f'{path}: no readable message in the bag{extra}')
         _check_known_types(bag)
         # one pass over the bag for everything below (each pass decompresses all of it)
-        decoders = dict.fromkeys(_scan_topics(bag))
+        decoders = scan_decoders(bag)
         decoders.update({t: twist_decoder() for t in bag.topics if _ACOUSTIC_RE.match(t)})
         if scenario is not None and not scenario_error:
             decoders.update(dict.fromkeys(_every_step_topics(bag, scenario)))

@@ -139,8 +139,8 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
     node ``mode: free`` on normal scheduling, its writers' history deep and its readers
     reliable and as deep (``lossless_inputs``: every sample acted on, so that the run
     compares with the engine); the plant at ``rate`` times real time,
-    waiting for its peers; the computing nodes on sim time with time zero at the plant's
-    start; the recorder logging receive time on sim time, ``/rosout`` recorded too (the
+    waiting for its peers; the computing nodes with time zero at the plant's start; the
+    recorder logging receive time on sim time, ``/rosout`` recorded too (the
     nodes' logs, parameter changes included)."""
     from auv_sim import graph_plan
 
@@ -149,7 +149,9 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
         params = extra.setdefault(node.name, {})
         params.pop('scheduling', None)
         if node.role == 'recorder':
-            params.update(log_time='receive', use_sim_time=True,
+            # the events executor: the poll executor's pass over every subscription each
+            # 5 ms costs per second of wall time, which a free run has many of
+            params.update(log_time='receive', use_sim_time=True, executor='events',
                           topics=[t.name for t in plan.values()] + [ROSOUT],
                           types=[t.type for t in plan.values()] + [ROSOUT_TYPE])
             params.pop('publication_counters', None)
@@ -160,7 +162,9 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
             params.update(rate=float(rate), wait_for_peers=True,
                           start_delay=FREE_START_DELAY)
         else:
-            params.update(time_zero=0.0, use_sim_time=True)
+            # time zero at the plant's start; no use_sim_time: they act on the stamps,
+            # and /clock would cost each a Python callback a step
+            params['time_zero'] = 0.0
     return extra
 
 

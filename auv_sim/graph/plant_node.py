@@ -319,6 +319,16 @@ class PlantNode(LockstepNode):
             self.clock_pub.publish(self.clock_enc.pack(sec, nsec))
             return
         sonar = None
+        if self.free and fix:
+            # a free guidance acts on its odometry with the latest fix it has: the fix of
+            # the same step goes out first (in lockstep each waits for both)
+            xl, yl, psil = states[self.leader][:3]
+            qz, qw = quaternion_from_yaw(psil)
+            sonar = self.sonar_enc.pack(sec, nsec, xl, yl, qz, qw)
+            for _name, _pub, _enc, sonar_pub in self.publish_order:
+                if sonar_pub is not None:
+                    sonar_pub.publish(sonar)
+            fix = False
         for name, pub, enc, sonar_pub in self.publish_order:
             if odometry:
                 x, y, psi, u, v, r = states[name]
@@ -340,17 +350,22 @@ class PlantNode(LockstepNode):
         when ``odometry``, the sonar when ``fix``."""
         leader = states[self.leader][:3]
         for name, pub, enc, sonar_pub, truth_pub, sensors in self.noisy_order:
+            measured = None
             if odometry:
                 x, y, psi, u, v, r = states[name]
                 qz, qw = quaternion_from_yaw(psi)
                 truth_pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
                 (x, y, psi), (u, v, r) = sensors.odometry((x, y, psi), (u, v, r))
                 qz, qw = quaternion_from_yaw(psi)
-                pub.publish(enc.pack(sec, nsec, x, y, qz, qw, u, v, r))
+                measured = enc.pack(sec, nsec, x, y, qz, qw, u, v, r)
+                if not self.free:
+                    pub.publish(measured)
             if sonar_pub is not None and fix:
                 xl, yl, psil = sensors.sonar(leader)
                 qz, qw = quaternion_from_yaw(psil)
                 sonar_pub.publish(self.sonar_enc.pack(sec, nsec, xl, yl, qz, qw))
+            if measured is not None and self.free:     # after its fix, as above
+                pub.publish(measured)
 
     # -- free driver ----------------------------------------------------------------
     def _init_free(self) -> None:
