@@ -41,7 +41,9 @@ from auv_sim.graph.ros_params import GraphConfigError
 from auv_sim.measurement import (heading_from_quaternion, quaternion_from_yaw,
                                  yaw_from_quaternion)
 
-#: Samples a free follower keeps while it waits for their references.
+#: Samples a free follower keeps while it waits for their references (with
+#: ``lossless_inputs``, its ``history_depth``: a guidance that lags at the start, as on a
+#: loaded machine, must not cost samples the record needs).
 FREE_PENDING = 16
 
 
@@ -96,6 +98,10 @@ class ControllerNode(LockstepNode):
                            if topic else None)
         self.runtime = scenario_params.RuntimeParameters(self, self.scenario, self.role, v)
         self.missed_references = 0
+        self.trimmed = 0
+        self.pending_limit = (max(FREE_PENDING, self.get_parameter('history_depth').value)
+                              if self.get_parameter('lossless_inputs').value
+                              else FREE_PENDING)
         self._acted_ns = -1
         self.odom_sub = self.plan_sub(f'/{v}/odom', Odometry, self._free_odom_cb,
                                       free_node.ODOMETRY_QOS)
@@ -143,20 +149,27 @@ class ControllerNode(LockstepNode):
             return
         # samples before this one that never got their reference are skipped: the
         # controller's states ahead go from the last acted sample to this one
-        self.missed_references += sum(1 for s in self.odom if s < stamp)
-        for s in [s for s in self.odom if s < stamp]:
-            del self.odom[s]
+        skipped = [s for s in self.odom if s < stamp]
+        if skipped:
+            self.missed_references += len(skipped)
+            self.get_logger().warn(
+                f'{len(skipped)} sample(s) without a reference skipped (stamps '
+                f'{", ".join(f"{s / 1e9:.3f}" for s in skipped[:3])} s); '
+                f'{self.missed_references} in all', throttle_duration_sec=5.0)
+            for s in skipped:
+                del self.odom[s]
         self._act_free(sample, header, state, ref)
 
     def _trim(self) -> None:
         for pending in (self.odom, self.refs):
-            while len(pending) > FREE_PENDING:
+            while len(pending) > self.pending_limit:
                 del pending[min(pending)]
+                self.trimmed += 1
 
     def _act_free(self, sample, header, state, ref) -> None:
         out = self.controller.step_at(sample.t_ns, state, ref)
         self._acted_ns = sample.t_ns
-        self._publish(out, header, sample.k)
+        self._publish(out, header, free_node.step_of(sample, self.dt_ns))
 
     # -- lockstep driver ---------------------------------------------------------
     def _odom_cb(self, data) -> None:

@@ -72,7 +72,7 @@ class BroadcasterNode(LockstepNode):
             self.broadcaster.advance_to(sample.t_ns)
             self.broadcaster.retune(new)
         sent = self.broadcaster.step_at(sample.t_ns, (0.0, 0.0, 0.0, u, v, r))
-        self._publish(sent, (sec, nsec), sample.k)
+        self._publish(sent, (sec, nsec), free_node.step_of(sample, self.dt_ns))
 
     def _odom_cb(self, data) -> None:
         sec, nsec, _x, _y, _z, _qx, _qy, _qz, _qw, u, v, _w, _p, _q, r = \

@@ -159,7 +159,8 @@ class GuidanceNode(LockstepNode):
             self.guidance.retune(new)
         visible = self.visible
         g = self.guidance.step_at(sample.t_ns, (d[2], d[3]), self.sonar_latest, visible)
-        self._publish(g, (sec, nsec), sample.k, float(self.received), visible)
+        self._publish(g, (sec, nsec), free_node.step_of(sample, self.dt_ns),
+                      float(self.received), visible)
 
     # -- lockstep driver ---------------------------------------------------------
     def _odom_cb(self, data) -> None:

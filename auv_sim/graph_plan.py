@@ -209,8 +209,11 @@ def markers_every(scenario: Scenario) -> int:
     return max(1, int(round(period / scenario.dt))) if period > 0 else 0
 
 
-def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpec]:
-    """Every topic of the run: type, publisher, subscribers (recorder last)."""
+def topic_plan(scenario: Scenario, recording: bool = True, free: bool = False
+               ) -> dict[str, TopicSpec]:
+    """Every topic of the run: type, publisher, subscribers (recorder last); ``free``: of
+    the free-running graph, the same topics, where a guidance node reads no
+    broadcaster status (it counts the broadcasts it receives)."""
     rec = ('recorder',) if recording else ()
     formation = scenario.is_formation
     leader = scenario.leader.name
@@ -270,7 +273,7 @@ def topic_plan(scenario: Scenario, recording: bool = True) -> dict[str, TopicSpe
             plan_node_name('controller', v.name), ['plant'])
     if formation:
         add(status_topic('leader_broadcaster'), STATUS, 'leader_broadcaster',
-            ('plant', CHANNEL_NODE) if sea else ('plant',) + guidances)
+            ('plant', CHANNEL_NODE) if sea else ('plant',) + (() if free else guidances))
         # The plant reads the channel's and the guidance nodes' statuses only until each
         # has announced itself (step -1; announce_only): a node announces once all its
         # readers have matched their writers, and a guidance node whose readers had not

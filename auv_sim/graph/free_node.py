@@ -45,6 +45,13 @@ STREAM_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 MODES = ('lockstep', 'free')
 
 
+def step_of(sample, dt_ns: int) -> int:
+    """The step of the scenario's grid nearest a sample's time (its status's ``step``):
+    the record of a free run holds each status at the step it was sampled at, whatever
+    samples came before it or were dropped."""
+    return (sample.t_ns + dt_ns // 2) // dt_ns
+
+
 def sample_clock(node, dt: float):
     """The node's :class:`~auv_control.sample_clock.SampleClock` of its first sample
     interval ``dt`` (s), with its ``time_zero`` parameter declared: s of the stamp that is

@@ -139,7 +139,8 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
     node ``mode: free`` on normal scheduling, its writers' history deep and its readers
     reliable and as deep (``lossless_inputs``: every sample acted on, so that the run
     compares with the engine); the plant at ``rate`` times real time,
-    waiting for its peers; the computing nodes with time zero at the plant's start; the
+    waiting for its peers and their announcements; the computing nodes announcing
+    themselves once their topics matched, with time zero at the plant's start; the
     recorder logging receive time on sim time, ``/rosout`` recorded too (the
     nodes' logs, parameter changes included)."""
     from auv_sim import graph_plan
@@ -164,7 +165,7 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
         else:
             # time zero at the plant's start; no use_sim_time: they act on the stamps,
             # and /clock would cost each a Python callback a step
-            params['time_zero'] = 0.0
+            params.update(time_zero=0.0, announce=True)
     return extra
 
 

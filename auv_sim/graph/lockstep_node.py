@@ -139,7 +139,7 @@ class LockstepNode(Node):
         self.dt_ns = graph_plan.dt_ns(self.scenario)
         self.n_steps = self.scenario.steps
         self.plan_name = graph_plan.plan_node_name(self.role, self.vehicle)
-        self._plan = graph_plan.topic_plan(self.scenario, self.recording)
+        self._plan = graph_plan.topic_plan(self.scenario, self.recording, free=self.free)
         self.startup_poll = startup_poll(
             len(graph_plan.graph_nodes(self.scenario, self.recording)))
         # the recorder does not subscribe to topics it excludes: expect one peer less there
@@ -160,6 +160,23 @@ class LockstepNode(Node):
             # no steps to finish: stopping it is its normal end (exit 0, last
             # acknowledgements awaited as after step N)
             self.announced = self.steps_done = True
+            # with announce (auv-etc run --free): a status of step -1 once every topic
+            # of its plan matched, which the plant waits for before step 0
+            if self.declare_parameter('announce', False).value:
+                self._announce_timer = self.create_timer(STARTUP_POLL, self._free_announce)
+                self._announce_since = time.perf_counter()
+
+    def _free_announce(self) -> None:
+        if self.status_pub is None or not self.matched():
+            if self._announce_since is not None and \
+                    time.perf_counter() - self._announce_since > 5.0:
+                self._announce_since = None
+                self.get_logger().warn('not announced yet: still waiting for '
+                                       + '; '.join(self.unmatched()))
+            return
+        self._announce_timer.cancel()
+        self.destroy_timer(self._announce_timer)
+        self.on_matched()
 
     def bind_vehicle(self, vehicle: str | None, allowed) -> str:
         """The vehicle this node serves: ``vehicle`` when given (composed mode), else the

@@ -385,6 +385,16 @@ class PlantNode(LockstepNode):
             raise ros_params.GraphConfigError(f'node {name}: parameter start_delay='
                                               f'{self.start_delay!r}: seconds >= 0')
         self.wait_for_peers = bool(self.declare_parameter('wait_for_peers', False).value)
+        # with wait_for_peers, step 0 also waits for every other node's announcement
+        # (its own topics matched, auv-etc run --free gives them announce: true)
+        self._announcing = {}
+        self._announced_nodes = set()
+        if self.wait_for_peers:
+            for node in graph_plan.graph_nodes(sc, self.recording):
+                if node.role not in ('plant', 'recorder'):
+                    self._announcing[node.name] = self.plan_sub(
+                        graph_plan.status_topic(node.name), JointState,
+                        self._announced_cb(node.name))
         self.odometry_every, self.sonar_every = sc.free.every(sc.dt)
         self.zoh = ZohSchedule(self.plant, self.dt_ns)
         self.latency = LatencyStats(sc.dt)
@@ -429,16 +439,23 @@ class PlantNode(LockstepNode):
             return
         now = time.perf_counter()
         if self.k < 0:
-            if self.wait_for_peers and not self.matched():
+            if self.wait_for_peers and not (
+                    self.matched() and len(self._announced_nodes) == len(self._announcing)):
                 self._maybe_report_stall()
                 return
             if self._ready_at is None:
                 self._ready_at = now
-                self.get_logger().info('publishers and subscriptions matched')
+                self.get_logger().info('publishers and subscriptions matched' + (
+                    '; every node announced' if self._announcing else ''))
             if now - self._ready_at < self.start_delay:
                 return
             self._wall0 = self.t_start = now
             self.publish_step(0)
+            # the announcements are in: their statuses are the recorder's from now on
+            for sub in self._announcing.values():
+                self.destroy_subscription(sub)
+            self._subs = [(s, n) for s, n in self._subs
+                          if s not in self._announcing.values()]
             return
         n, dt_ns = self.n_steps, self.dt_ns
         due = self._sim_ns(now) + dt_ns // 2
@@ -467,7 +484,11 @@ class PlantNode(LockstepNode):
         if now - self._last_advance < STALL_REPORT or self._stall_logged:
             return
         self._stall_logged = True
-        if not self.announced:
+        if self.free:       # before step 0: its topics, the others' announcements
+            what = '; '.join(self.unmatched() + [
+                f'{node} to announce itself' for node in self._announcing
+                if node not in self._announced_nodes])
+        elif not self.announced:
             what = '; '.join(self.unmatched())
         else:
             k = self.k
