@@ -29,8 +29,10 @@ import pytest
 import graphrun
 from test_node_free import client  # noqa: F401 - the parameter-services fixture
 
-#: The free formation's run: 200 s (the error is averaged over 150..200 s) at 4x.
-DURATION, RATE = 200, 4.0
+#: The free formation's run: 170 s (the error is averaged over 150..170 s) at 2x, which
+#: this 2-core machine keeps up with (formation_etc takes about half a core at 1x; at
+#: 4x it falls behind: bench/free_running.py measures how far).
+DURATION, RATE = 170, 2.0
 
 
 def _engine(scenario: str, *overrides: str) -> dict:
@@ -69,7 +71,9 @@ def test_the_run_reports_its_mode_rate_latency_and_cores(free_formation):
     assert 0.5 * RATE < g['rate_achieved'] <= 1.01 * RATE
     lat = g['latency_s']
     commands = sum(n for topic, n in g['topic_counts'].items() if '/thruster/' in topic)
-    assert lat['count'] == commands
+    # the plant counts what came up to its last step; the answers to that step's odometry
+    # (one a channel and vehicle) come after it, into the bag alone
+    assert commands - 2 * 3 <= lat['count'] <= commands
     assert 0 <= lat['late'] <= lat['count']
     assert lat['min'] <= lat['p50'] <= lat['p99'] <= lat['max']
     assert 0 < g['cpu_cores'] < 2.5
@@ -103,9 +107,10 @@ def test_a_run_sampled_at_20_hz(tmp_path):
     counts = got['graph']['topic_counts']
     assert counts['/leader/odom'] == 20 * 20 + 1
     assert counts['/follower_1/sonar/leader_pose'] == 20 * 20 + 1
-    assert counts['/sim/follower_1_controller/status'] == 20 * 20 + 1
+    # its announcement (step -1), then one a sample
+    assert counts['/sim/follower_1_controller/status'] == 1 + 20 * 20 + 1
     # a continuous actuator: one update per sample, every 5th step
-    assert got['graph']['topic_counts']['/leader/thruster/surge_force'] == 20 * 20 + 1
+    assert counts['/leader/thruster/surge_force'] == 20 * 20 + 1
     assert got['vehicles']['leader']['final_distance_m'] < 10.0
 
 

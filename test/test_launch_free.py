@@ -5,7 +5,7 @@ sources), then played as launch runs the nodes, real processes, to a complete ba
 What is checked: every node gets the run's params file and then the params YAML (the
 later file wins in rcl); every key of the shipped YAML is a parameter its node declares
 (rcl would ignore a misspelt one silently); a value of the YAML changes what the node
-does (a leader threshold ten times the preset's: fewer leader actuator updates in the
+does (the broadcaster's thresholds ten times the preset's: fewer broadcasts in the
 bag); the launch ends when the plant has done its last step, every node exits 0, the bag
 is complete, logged at receive time, and holds ``/rosout``.
 """
@@ -105,12 +105,13 @@ def test_the_free_launch_runs_to_a_complete_bag_and_the_yaml_acts(monkeypatch, t
         counts = bag.counts()
     assert counts['/rosout'] > 0 and counts['/leader/odom'] == DURATION * 100 + 1
     coarse = yaml.safe_load(PARAMS_YAML.read_text())
-    coarse['leader_controller']['ros__parameters']['actuator_trigger.C'] = [1.0, 1.0]
+    coarse['leader_broadcaster']['ros__parameters']['communication_trigger.A'] = [
+        0.1, 0.05, 0.05]
     changed = tmp_path / 'coarse.params.yaml'
     changed.write_text(yaml.safe_dump(coarse))
     _, coarse_report = _play(monkeypatch, tmp_path, 'coarse', changed)
 
-    def leader_updates(r):
-        return sum(r['actuator_events']['leader'][ch]['count'] for ch in ('tau_u', 'tau_r'))
-    assert leader_updates(coarse_report) < 0.7 * leader_updates(report), (
-        leader_updates(coarse_report), leader_updates(report))
+    def broadcasts(r):
+        return r['communication_cost']['messages']
+    assert 0 < broadcasts(coarse_report) < 0.7 * broadcasts(report), (
+        broadcasts(coarse_report), broadcasts(report))
