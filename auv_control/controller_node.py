@@ -86,7 +86,8 @@ class ControllerNode(LockstepNode):
 
     # -- free driver -------------------------------------------------------------
     def _init_free(self, v: str) -> None:
-        self.clock = free_node.sample_clock(self, self.scenario.dt)
+        self.clock = free_node.sample_clock(
+            self, self.scenario.dt, self.declare_parameter('time_zero', -1.0).value)
         topic = self.declare_parameter('wrench_topic', '').value
         scale = list(self.declare_parameter('wrench_scale', [1.0, 1.0]).value)
         name = self.get_name()

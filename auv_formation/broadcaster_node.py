@@ -53,7 +53,8 @@ class BroadcasterNode(LockstepNode):
         self.odom = {}
         self.k = 0
         if self.free:
-            self.clock = free_node.sample_clock(self, sc.dt)
+            self.clock = free_node.sample_clock(
+                self, sc.dt, self.declare_parameter('time_zero', -1.0).value)
             self.runtime = scenario_params.RuntimeParameters(self, sc, self.role, leader)
             self.plan_sub(graph_plan.state_topic(sc, leader), Odometry, self._free_odom_cb,
                           free_node.ODOMETRY_QOS)

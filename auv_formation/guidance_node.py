@@ -109,7 +109,8 @@ class GuidanceNode(LockstepNode):
                 f'node {self.get_name()}: channel.kind={self.scenario.channel.kind!r}: the '
                 f'acoustic channel runs in lockstep only (free mode takes the broadcast as '
                 f'it arrives: channel.kind ideal)')
-        self.clock = free_node.sample_clock(self, self.scenario.dt)
+        self.clock = free_node.sample_clock(
+            self, self.scenario.dt, self.declare_parameter('time_zero', -1.0).value)
         self.runtime = scenario_params.RuntimeParameters(self, self.scenario, self.role, f)
         self.sonar_latest = None
         self.visible = (0.0, 0.0, 0.0)

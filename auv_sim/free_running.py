@@ -41,8 +41,8 @@ class ZohSchedule:
     ----------
     t_ns : int
         Time of the plant's states, ns (``k * dt_ns``).
-    held : dict of str to [float, float]
-        Per vehicle the command held now (tau1, tau2), unsaturated.
+    held : dict
+        Vehicle name -> [tau1, tau2], the command held now, unsaturated.
     """
 
     def __init__(self, plant, dt_ns: int) -> None:
@@ -126,7 +126,7 @@ class LatencyStats:
 
     def add(self, latency: float) -> None:
         """One latency, s. A negative one (the stamp's clock ahead of the plant's, across
-        hosts) is binned as 0; :attr:`min` keeps it."""
+        hosts) is binned as 0; ``min`` keeps it."""
         self.count += 1
         self.max = max(self.max, latency)
         self.min = min(self.min, latency)

@@ -52,15 +52,14 @@ def step_of(sample, dt_ns: int) -> int:
     return (sample.t_ns + dt_ns // 2) // dt_ns
 
 
-def sample_clock(node, dt: float):
+def sample_clock(node, dt: float, time_zero):
     """The node's :class:`~auv_control.sample_clock.SampleClock` of its first sample
-    interval ``dt`` (s), with its ``time_zero`` parameter declared: s of the stamp that is
-    time zero (default -1: the first stamp; ``auv-etc run --free`` gives 0, the plant's
-    start, so that a node that missed the first samples keeps the run's time)."""
+    interval ``dt`` (s) and its ``time_zero`` parameter's value: s of the stamp that is
+    time zero (-1, the default: the first stamp; ``auv-etc run --free`` gives 0, the
+    plant's start, so that a node that missed the first samples keeps the run's time)."""
     from auv_control.sample_clock import SampleClock
     from auv_sim.graph.ros_params import GraphConfigError
 
-    time_zero = node.declare_parameter('time_zero', -1.0).value
     if isinstance(time_zero, bool) or not isinstance(time_zero, (int, float)) \
             or time_zero != time_zero:
         raise GraphConfigError(f'node {node.get_name()}: parameter time_zero={time_zero!r}: '

@@ -170,8 +170,10 @@ FREE_PROFILES = ('free: odometry', 'free: held', 'free: stream')
 #: The QoS argument of every ``create_publisher`` / ``create_subscription`` of the node
 #: modules: module -> source expression -> profile name (:func:`qos_profiles`).
 QOS_EXPRESSIONS = {
-    'auv_sim.graph.lockstep_node': {'QOS': 'graph',
-                                    'free_node.history_depth(self, free_qos or free_node.STREAM_QOS)': FREE_PROFILES},
+    'auv_sim.graph.lockstep_node': {
+        'QOS': 'graph',
+        'free_node.history_depth(self, free_qos or free_node.STREAM_QOS)': FREE_PROFILES,
+        'free_node.reader_qos(self, free_qos or free_node.STREAM_QOS)': FREE_PROFILES},
     'auv_control.controller_node': {'free_node.HELD_QOS': ('free: held',)},
     'auv_sim.graph.plant_node': {'QOS': 'graph'},
     'auv_sim.graph.recorder_node': {'self.qos': 'recorder'},
@@ -212,8 +214,9 @@ _LOCKSTEP = {
     'mode': (
         '`lockstep` (default): the step protocol of this package\'s graph, bit for bit the '
         'engine; `free`: acts on each message it receives at the time of its header stamp, '
-        'on any plant ({{doc}}`/howto/own_vehicle`); the controller, the follower guidance '
-        'and the leader broadcaster have it, the other nodes stop with exit 2. In free mode '
+        'on any plant ({{doc}}`/howto/own_vehicle`); the plant, the controller, the follower '
+        'guidance and the leader broadcaster have it, the acoustic channel stops with exit '
+        '2. In free mode '
         'every scenario key the node reads is also a parameter of its dotted name '
         '(`gains.k_u`, `actuator_trigger.C`, `offset`, ...; gains and thresholds settable '
         'while it runs).'),
@@ -224,6 +227,19 @@ _LOCKSTEP = {
     'recorder_exclude_regex': (
         "The recorder's `exclude_regex` (`auv-etc run --exclude-topics`): on the topics it "
         "matches this node's publishers do not wait for the recorder's subscription."),
+    'history_depth': (
+        'Free mode: the KEEP_LAST depth of its writers (0, default: each profile\'s own). '
+        'Depth is not part of QoS matching; `auv-etc run --free` gives 1000, so that a '
+        'recorder that falls behind for a moment still gets every sample.'),
+    'lossless_inputs': (
+        'Free mode: `true` makes its readers reliable and `history_depth` deep: every '
+        'sample is acted on, none dropped for a newer one (`auv-etc run --free`, whose plant '
+        'publishes reliably). Default `false`: the odometry best effort, newest first, as a '
+        'vehicle wants it.'),
+    'announce': (
+        'Free mode: publish a status of step -1 once every topic of its plan matched '
+        '(`auv-etc run --free`: the plant waits for every announcement before step 0). '
+        'Default `false`.'),
 }
 
 #: What each declared parameter means: executable -> parameter -> text (``{name}`` fields
@@ -235,6 +251,15 @@ MEANINGS = {
             'at the end) with the step, the number of steps, dt and its wall times; '
             '`auv-etc run` reads its progress line and its stall detection from it. Empty: '
             'none.'),
+        'rate': (
+            'Free mode: the real-time factor the plant integrates at, > 0 (default 1): its '
+            'clock runs `rate` times the wall\'s, and it publishes `/clock` every step.'),
+        'start_delay': (
+            'Free mode: seconds it waits, once ready, before step 0 (default 0).'),
+        'wait_for_peers': (
+            'Free mode: step 0 waits until its topics matched their planned peers and every '
+            'node announced itself (`announce`); `auv-etc run --free` sets it. Default '
+            '`false`: it starts at once, a simulator that needs no one.'),
         'recorder_max_lag': (
             'Steps the plant may run ahead of the recorder, 0..{qos_depth_1} (0: no bound): '
             'step k + 1 goes out only once `/sim/recorder/status` says the recorder has step '
@@ -256,8 +281,18 @@ MEANINGS = {
             'Free mode: [m11 kg, m33 kg m^2] the wrench multiplies the inputs by: the law\'s '
             'inputs are per unit mass and inertia (m/s^2, rad/s^2).'),
     }),
-    'leader_broadcaster': dict(_LOCKSTEP),
-    'follower_guidance': dict(_LOCKSTEP),
+    'leader_broadcaster': dict(_LOCKSTEP, **{
+        'time_zero': (
+            'Free mode: the stamp (s) that is time zero of the scenario\'s reference '
+            'schedule; < 0 (default): the first stamp. Earlier stamps are '
+            'dropped.'),
+    }),
+    'follower_guidance': dict(_LOCKSTEP, **{
+        'time_zero': (
+            'Free mode: the stamp (s) that is time zero of the scenario\'s reference '
+            'schedule; < 0 (default): the first stamp. Earlier stamps are '
+            'dropped.'),
+    }),
     'acoustic_channel': dict(_LOCKSTEP),
     'recorder': {
         'topics': 'Absolute names of the topics to record.',
@@ -290,6 +325,11 @@ MEANINGS = {
             'wake-ups an executor needs per message); `events` (rclpy\'s EventsExecutor) or '
             '`single` (SingleThreadedExecutor) wake on every message.'),
         'poll_period': 'Seconds between two passes of the `poll` executor.',
+        'log_time': (
+            '`stamp` (default): each message is logged at its publication step (the '
+            'lockstep graph); `receive`: at the time it was received on the node\'s ROS '
+            'clock, as rosbag2 logs (`auv-etc run --free`, sim time from the plant\'s '
+            '`/clock`); the bag\'s `auv_etc` metadata says which.'),
         'progress_topics': (
             'Topics published once every step, stamped `k * dt`. With them (and `dt` > 0) '
             'the recorder publishes on `/sim/recorder/status`, every `status_period` s, the '
