@@ -121,17 +121,29 @@ class LatencyStats:
         self.bins = [0] * (int(math.ceil(limit / resolution)) + 1)
         self.count = 0
         self.late = 0
+        self.late_samples = 0
+        self._late_stamps: dict[int, None] = {}
         self.max = -math.inf
         self.min = math.inf
 
-    def add(self, latency: float) -> None:
-        """One latency, s. A negative one (the stamp's clock ahead of the plant's, across
-        hosts) is binned as 0; ``min`` keeps it."""
+    #: Late stamps remembered to count each sample once (its commands come together).
+    RECENT = 64
+
+    def add(self, latency: float, stamp: int | None = None) -> None:
+        """One latency, s, of a command stamped ``stamp`` (ns; the sample it answers). A
+        negative one (the stamp's clock ahead of the plant's, across hosts) is binned as
+        0; ``min`` keeps it. A late one also counts its sample in ``late_samples``, once
+        however many of its commands are late."""
         self.count += 1
         self.max = max(self.max, latency)
         self.min = min(self.min, latency)
         if latency > self.late_after:
             self.late += 1
+            if stamp is not None and stamp not in self._late_stamps:
+                self.late_samples += 1
+                self._late_stamps[stamp] = None
+                if len(self._late_stamps) > self.RECENT:
+                    del self._late_stamps[next(iter(self._late_stamps))]
         i = int(latency / self.resolution) if latency > 0 else 0
         self.bins[min(i, len(self.bins) - 1)] += 1
 
@@ -153,9 +165,10 @@ class LatencyStats:
         return self.max
 
     def summary(self) -> dict:
-        """``count``, ``late`` (above ``late_after``), ``p50``, ``p99``, ``max``, ``min``
-        (s; None with no latency)."""
+        """``count``, ``late`` (above ``late_after``), ``late_samples`` (the samples with a
+        late command), ``p50``, ``p99``, ``max``, ``min`` (s; None with no latency)."""
         empty = not self.count
-        return {'count': self.count, 'late': self.late, 'late_after': self.late_after,
+        return {'count': self.count, 'late': self.late, 'late_samples': self.late_samples,
+                'late_after': self.late_after,
                 'p50': self.quantile(0.5), 'p99': self.quantile(0.99),
                 'max': None if empty else self.max, 'min': None if empty else self.min}

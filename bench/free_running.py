@@ -12,7 +12,10 @@ Runs, each through ``auv-etc run --json`` on a leased domain, one after the othe
    20 Hz): nothing lost, p99 latency, ``graph.cpu_cores``;
 3. the highest rate (of 1, 2, 4, 8, 16) at which formation_etc and formation_10 keep the
    late commands within 1 % of the steps (100 s runs);
-4. formation_etc in lockstep, for its real-time factor and its bit-for-bit record.
+4. formation_etc in lockstep, for its real-time factor and its bit-for-bit record;
+5. ``--sampling``: formation_etc (200 s) free at 2x with the odometry and sonar at 50,
+   20 and 10 Hz (the rates of real navigation) against 100 Hz: the slot errors and the
+   actuator updates (the ``sampling`` block of the page).
 
 Prints a table; ``--write-doc`` also puts it into doc/reference/speed.md (the
 ``free-running`` block). ``--quick``: 60 s runs instead of 400 / 100 s (a smoke run, not
@@ -70,7 +73,7 @@ def _updates(summary: dict, topic_counts: dict | None = None) -> int:
 
 def late_share(got: dict, steps: int) -> float | None:
     lat = got.get('graph', {}).get('latency_s') or {}
-    return None if not lat else lat['late'] / steps
+    return None if not lat else lat['late_samples'] / steps
 
 
 def row(name: str, got: dict, eng: dict | None, steps: int) -> dict:
@@ -84,7 +87,7 @@ def row(name: str, got: dict, eng: dict | None, steps: int) -> dict:
            'p50_ms': None if lat.get('p50') is None else 1e3 * lat['p50'],
            'p99_ms': None if lat.get('p99') is None else 1e3 * lat['p99'],
            'max_ms': None if lat.get('max') is None else 1e3 * lat['max'],
-           'late_pct': None if not lat else 100 * lat['late'] / steps,
+           'late_pct': None if not lat else 100 * lat['late_samples'] / steps,
            'broadcasts': counts.get('published'),
            'lossless': bool(counts) and counts.get('in_bag') == counts.get('published')
            and all(r == counts.get('published') for r in counts.get('received', {}).values()),
@@ -125,7 +128,7 @@ def _f(value, fmt='{:.2f}'):
 def table(rows: list[dict], rates: list[dict]) -> str:
     lines = ['| run | rate asked / achieved | mean error after 150 s, m (engine) | '
              'broadcasts (engine) | actuator updates (engine) | latency p50 / p99 / max, ms | '
-             'late > dt, % of steps | lost | cores |',
+             'steps with a command later than dt, % | lost | cores |',
              '|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         if 'failed' in r:
@@ -154,13 +157,43 @@ def table(rows: list[dict], rates: list[dict]) -> str:
     return '\n'.join(lines)
 
 
+def sampling(tmp: Path, duration: float = 200, rate: float = 2.0) -> str:
+    """formation_etc free at ``rate``, odometry and sonar at 100, 50, 20 and 10 Hz."""
+    eng = engine('formation_etc', [f'duration={duration}'])
+    lines = ['| odometry and sonar | mean error after 150 s, m (engine at 100 Hz) | '
+             'broadcasts | samples with a command later than dt, % |', '|---|---|---|---|']
+    for hz in (100, 50, 20, 10):
+        over = [f'duration={duration}', f'free.odometry_rate={hz}', f'free.sonar_rate={hz}']
+        got = run('formation_etc', tmp / f'hz{hz}', over, ['--free', '--rate', str(rate)])
+        if 'failed' in got:
+            lines.append(f'| {hz} Hz | failed: {got["failed"]} | | |')
+            continue
+        errors = ' / '.join(f'{got["formation"][f]["mean_error_m_after_150s"]:.3f} '
+                            f'({eng["formation"][f]["mean_error_m_after_150s"]:.3f})'
+                            for f in sorted(eng['formation']))
+        samples = round(duration * hz)
+        lines.append(f'| {hz} Hz | {errors} | '
+                     f'{got["graph"]["leader_velocity_counts"]["published"]} | '
+                     f'{100 * late_share(got, samples):.2f} |')
+    return '\n'.join(lines)
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--quick', action='store_true', help='60 s runs (a smoke run)')
+    p.add_argument('--sampling', action='store_true',
+                   help='only the sampling runs (50, 20, 10 Hz odometry)')
     p.add_argument('--write-doc', action='store_true',
                    help='write the table into doc/reference/speed.md')
     args = p.parse_args()
     long, short = (60, 60) if args.quick else (400, 100)
+    if args.sampling:
+        with tempfile.TemporaryDirectory(prefix='free_running_') as tmp:
+            text = sampling(Path(tmp), *((60,) if args.quick else ()))
+        print(text)
+        if args.write_doc and not args.quick:
+            write_block(text, 'free-sampling', DOC / 'reference' / 'speed.md')
+        return 0
     rows, rates = [], []
     with tempfile.TemporaryDirectory(prefix='free_running_') as tmp:
         tmp = Path(tmp)

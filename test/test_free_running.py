@@ -96,6 +96,17 @@ def test_latency_quantiles_by_hand():
                                [0.050, 0.099, 0.1 - 1e-6, 0.001 - 1e-6], rtol=1e-12)
 
 
+def test_a_sample_with_several_late_commands_counts_once():
+    """Six commands of each of three samples, the second sample's all late and one of the
+    third's: 7 late commands, 2 late samples."""
+    stats = LatencyStats(0.010)
+    for k, latencies in enumerate(([0.002] * 6, [0.015] * 6, [0.003] * 5 + [0.012])):
+        for latency in latencies:
+            stats.add(latency, k * DT_NS)
+    s = stats.summary()
+    assert (s['count'], s['late'], s['late_samples']) == (18, 7, 2)
+
+
 def test_latency_beyond_the_limit_and_below_zero():
     stats = LatencyStats(0.01, resolution=1e-3, limit=0.01)
     for value in (-0.002, 0.004, 3.0):

@@ -74,7 +74,7 @@ def test_the_run_reports_its_mode_rate_latency_and_cores(free_formation):
     # the plant counts what came up to its last step; the answers to that step's odometry
     # (one a channel and vehicle) come after it, into the bag alone
     assert commands - 2 * 3 <= lat['count'] <= commands
-    assert 0 <= lat['late'] <= lat['count']
+    assert 0 <= lat['late_samples'] <= lat['late'] <= lat['count']
     assert lat['min'] <= lat['p50'] <= lat['p99'] <= lat['max']
     assert 0 < g['cpu_cores'] < 2.5
 

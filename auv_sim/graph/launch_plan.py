@@ -169,6 +169,34 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
     return extra
 
 
+def free_problem(scenario, *, rate: float | None, composed: bool) -> str:
+    """Why ``auv-etc run --free`` cannot run this (empty: it can)."""
+    from auv_sim import graph_plan
+
+    if rate is not None and not (rate > 0 and rate < float('inf')):
+        return f'--rate must be a real-time factor > 0, got {rate:g}'
+    if composed:
+        return '--composed runs the lockstep graph only (one executor, no clock of its own)'
+    if graph_plan.acoustic(scenario):
+        return (f'{scenario.source or scenario.name}: channel.kind='
+                f'{scenario.channel.kind!r}: the acoustic channel runs in lockstep only; '
+                f'free mode takes the broadcast as it arrives (channel.kind: ideal)')
+    return ''
+
+
+def free_figures(timing: dict, scenario, steps_wall, *, rate: float) -> dict:
+    """``graph.rate`` (asked), ``rate_achieved`` (simulated over wall time of the steps),
+    ``latency_s`` (the plant's: count, late (> dt), p50, p99, max, min) and ``cpu_cores``
+    (CPU seconds of every process of the run over the steps' wall time), from the
+    launcher's ``timing`` of the run."""
+    cpu, start = timing.get('cpu_s') or {}, timing.get('cpu_at_start') or {}
+    used = [cpu[n] - start.get(n, 0.0) for n in cpu if cpu[n] is not None]
+    return {'rate': rate,
+            'rate_achieved': scenario.duration / steps_wall if steps_wall else None,
+            'latency_s': timing.get('latency'),
+            'cpu_cores': sum(used) / steps_wall if steps_wall and used else None}
+
+
 #: The nodes' log topic, and its type (rclpy's rosout publisher).
 ROSOUT, ROSOUT_TYPE = '/rosout', 'rcl_interfaces/msg/Log'
 

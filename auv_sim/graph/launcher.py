@@ -63,7 +63,9 @@ from pathlib import Path
 from auv_sim.graph import lifeline
 # the run's bounds, shared with the launch file: part of this module's API too
 from auv_sim.graph.launch_plan import (RECORDER_MAX_LAG, RECORDER_QUEUE_DEPTH,
-                                       RECORDER_STOP_TIMEOUT, STOP_TIMEOUT)
+                                       RECORDER_STOP_TIMEOUT, STOP_TIMEOUT, free_figures,
+                                       free_problem)
+from auv_sim.graph.run_signals import RunSignals
 # the processes of a run: part of this module's API too
 from auv_sim.graph.processes import (Child, LaunchError, cpu_placement, cpu_per_step,
                                      executable)
@@ -172,55 +174,6 @@ def check_exclude(scenario, regex: str) -> str:
         raise LaunchError(f'--exclude-topics {regex!r} would exclude topics the summary needs: '
                           f'{", ".join(needed)}')
     return regex
-
-
-class _Signals:
-    """SIGINT, SIGTERM and SIGHUP end the run (the first one received is kept). On SIGHUP
-    the terminal is gone, and writing to it would fail (EIO) in the middle of the stop:
-    stdout and stderr that were a terminal go to ``hangup_log`` from then on."""
-
-    def __init__(self, hangup_log: Path | None = None) -> None:
-        self.received = 0
-        self.hangup_log = hangup_log
-
-    def __call__(self, signum, _frame) -> None:
-        if not self.received:
-            self.received = signum
-        if signum == signal.SIGHUP and self.hangup_log is not None:
-            self._leave_terminal()
-
-    def _leave_terminal(self) -> None:
-        fd = None
-        for stream in self._terminal:
-            with contextlib.suppress(OSError, ValueError, AttributeError):
-                if fd is None:
-                    fd = os.open(self.hangup_log, os.O_WRONLY | os.O_CREAT | os.O_APPEND,
-                                 0o644)
-                with contextlib.suppress(OSError, ValueError):
-                    stream.flush()
-                os.dup2(fd, stream.fileno())
-        if fd is not None:
-            os.close(fd)
-        self.hangup_log = None
-
-    @property
-    def exit_code(self) -> int:
-        return EXIT_HANGUP if self.received == signal.SIGHUP else EXIT_INTERRUPTED
-
-    def __enter__(self):
-        # which streams are a terminal, asked now: once it has hung up, isatty() says no
-        self._terminal = []
-        for stream in (sys.stdout, sys.stderr):
-            with contextlib.suppress(OSError, ValueError, AttributeError):
-                if os.isatty(stream.fileno()):
-                    self._terminal.append(stream)
-        self._old = {s: signal.signal(s, self)
-                     for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for s, h in self._old.items():
-            signal.signal(s, h)
 
 
 def _read_progress(path: Path) -> dict:
@@ -338,7 +291,7 @@ class GraphRun:
                 return c
         raise KeyError(name)
 
-    def watch(self, signals: _Signals) -> int:
+    def watch(self, signals: RunSignals) -> int:
         """Until the plant is done (0), a fault (1) or a signal (130)."""
         plant = self._child('composed' if self.composed else 'plant')
         t0 = time.perf_counter()
@@ -481,7 +434,7 @@ def main(argv: list[str] | None = None) -> int:
               'as it can)', file=sys.stderr)
         return EXIT_USAGE
     if args.free:
-        problem = free_problem(args, scenario)
+        problem = free_problem(scenario, rate=args.rate, composed=args.composed)
         if problem:
             print(f'{PROG}: --free: {problem}', file=sys.stderr)
             return EXIT_USAGE
@@ -506,27 +459,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_FAIL
 
 
-def free_problem(args, scenario) -> str:
-    """Why ``--free`` cannot run this (empty: it can)."""
-    from auv_sim import graph_plan
-
-    if args.rate is not None and not (args.rate > 0 and args.rate < float('inf')):
-        return f'--rate must be a real-time factor > 0, got {args.rate:g}'
-    if args.composed:
-        return '--composed runs the lockstep graph only (one executor, no clock of its own)'
-    if graph_plan.acoustic(scenario):
-        return (f'{scenario.source or scenario.name}: channel.kind='
-                f'{scenario.channel.kind!r}: the acoustic channel runs in lockstep only; '
-                f'free mode takes the broadcast as it arrives (channel.kind: ideal)')
-    return ''
-
-
 def _launch(args, scenario, run_dir: Path) -> int:
     from auv_sim.graph.ros_env import lease_domain
 
     run_dir.mkdir(parents=True, exist_ok=True)
     lease = lease_domain(args.domain_id)
-    with lease, _Signals(hangup_log=run_dir / HANGUP_LOG) as signals:
+    with lease, RunSignals(hangup_log=run_dir / HANGUP_LOG,
+                           exit_codes=(EXIT_INTERRUPTED, EXIT_HANGUP)) as signals:
         run = GraphRun(scenario, run_dir, lease.domain_id, composed=args.composed,
                        via_ros2_run=args.via_ros2_run, progress=not args.quiet,
                        cpu_placement_mode=args.cpu_placement,
@@ -598,7 +537,7 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         'logs': str(run.log_dir),
     }
     if run.free:
-        graph.update(free_figures(run, scenario, steps_wall))
+        graph.update(free_figures(run.timing, scenario, steps_wall, rate=run.rate))
     files = {}
     if args.plots:
         from auv_sim.results.plots import plot_all
@@ -628,7 +567,8 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
             print(f'free-running at {run.rate:g}x asked, {graph["rate_achieved"]:.2f}x '
                   f'achieved; command latency p50 {1e3 * lat["p50"]:.1f} ms, p99 '
                   f'{1e3 * lat["p99"]:.1f} ms, max {1e3 * lat["max"]:.1f} ms; '
-                  f'{lat["late"]} of {lat["count"]} later than dt; '
+                  f'{lat["late"]} of {lat["count"]} later than dt ({lat["late_samples"]} '
+                  f'of {scenario.steps + 1} steps); '
                   f'{graph["cpu_cores"]:.2f} cores')
         rtf = graph['real_time_factor']
         if rtf:
@@ -637,18 +577,6 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         for path in files.get('plots', []):
             print(f'plot: {path}')
     return EXIT_OK
-
-
-def free_figures(run: GraphRun, scenario, steps_wall) -> dict:
-    """``graph.rate`` (asked), ``rate_achieved`` (simulated over wall time of the steps),
-    ``latency_s`` (the plant's: count, late (> dt), p50, p99, max, min) and ``cpu_cores``
-    (CPU seconds of every process of the run over the steps' wall time)."""
-    cpu, start = run.timing.get('cpu_s') or {}, run.timing.get('cpu_at_start') or {}
-    used = [cpu[n] - start.get(n, 0.0) for n in cpu if cpu[n] is not None]
-    return {'rate': run.rate,
-            'rate_achieved': scenario.duration / steps_wall if steps_wall else None,
-            'latency_s': run.timing.get('latency'),
-            'cpu_cores': sum(used) / steps_wall if steps_wall and used else None}
 
 
 def _jsonable(value):

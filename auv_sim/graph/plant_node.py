@@ -424,7 +424,8 @@ class PlantNode(LockstepNode):
             arrival = self._sim_ns(time.perf_counter())
             fields = decode(data)
             zoh.command(name, channel, fields[field], arrival)
-            latency.add((arrival - (fields[0] * 1_000_000_000 + fields[1])) / 1e9)
+            stamp = fields[0] * 1_000_000_000 + fields[1]
+            latency.add((arrival - stamp) / 1e9, stamp)
             received[channel] += 1
         return cb
 
