@@ -93,7 +93,9 @@ def row(name: str, got: dict, eng: dict | None, steps: int) -> dict:
            and all(r == counts.get('published') for r in counts.get('received', {}).values()),
            'updates': _updates(got, g.get('topic_counts'))}
     if 'formation' in got:
-        out['errors'] = {f: v['mean_error_m_after_150s'] for f, v in got['formation'].items()}
+        errors = {f: v['mean_error_m_after_150s'] for f, v in got['formation'].items()}
+        if any(e is not None for e in errors.values()):      # runs of 150 s or more
+            out['errors'] = errors
     if eng is not None:
         out['engine_broadcasts'] = eng['communication']['leader_velocity']['messages']
         # a continuous actuator updates every step: steps + 1 per channel and vehicle
@@ -135,8 +137,9 @@ def table(rows: list[dict], rates: list[dict]) -> str:
             lines.append(f'| {r["case"]} | failed: {r["failed"]} |||||||')
             continue
         errors = ' / '.join(
-            f'{r["errors"][f]:.3f} ({r["engine_errors"][f]:.3f})' if 'engine_errors' in r
-            else f'{r["errors"][f]:.3f}' for f in sorted(r.get('errors', {}))) or '–'
+            f'{_f(r["errors"][f], "{:.3f}")} ({_f(r["engine_errors"][f], "{:.3f}")})'
+            if 'engine_errors' in r else _f(r['errors'][f], '{:.3f}')
+            for f in sorted(r.get('errors', {}))) or '–'
         b = (f'{r["broadcasts"]} ({r["engine_broadcasts"]})' if 'engine_broadcasts' in r
              else _f(r['broadcasts'], '{}'))
         lines.append(
@@ -211,9 +214,9 @@ def main() -> int:
                         run('formation_50', tmp / 'f50', f50, ['--free']), None, 6000))
         for scenario in ('formation_etc', 'formation_10'):
             rates.append(highest_rate(scenario, tmp, short))
+    print(json.dumps({'rows': rows, 'rates': rates}, indent=1, default=str), file=sys.stderr)
     text = table(rows, rates)
     print(text)
-    print(json.dumps({'rows': rows, 'rates': rates}, indent=1, default=str), file=sys.stderr)
     if args.write_doc and not args.quick:
         write_block(text, 'free-running', DOC / 'reference' / 'speed.md')
     return 0
