@@ -55,6 +55,10 @@ class ControllerNode(LockstepNode):
                  **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         v = self.bind_vehicle(vehicle, (x.name for x in self.scenario.vehicles))
+        # free mode's own, declared in both modes so that the node lists them alike
+        self._free_params = (self.declare_parameter('time_zero', -1.0).value,
+                             self.declare_parameter('wrench_topic', '').value,
+                             list(self.declare_parameter('wrench_scale', [1.0, 1.0]).value))
         if self.free:
             self.scenario = scenario_params.declare(self, self.scenario, self.role, v)
         self.controller = VehicleController(self.scenario, v, sampled=self.free)
@@ -86,10 +90,8 @@ class ControllerNode(LockstepNode):
 
     # -- free driver -------------------------------------------------------------
     def _init_free(self, v: str) -> None:
-        self.clock = free_node.sample_clock(
-            self, self.scenario.dt, self.declare_parameter('time_zero', -1.0).value)
-        topic = self.declare_parameter('wrench_topic', '').value
-        scale = list(self.declare_parameter('wrench_scale', [1.0, 1.0]).value)
+        time_zero, topic, scale = self._free_params
+        self.clock = free_node.sample_clock(self, self.scenario.dt, time_zero)
         name = self.get_name()
         if len(scale) != 2 or not all(s > 0.0 for s in scale):
             raise GraphConfigError(f'node {name}: parameter wrench_scale={scale!r}: two '

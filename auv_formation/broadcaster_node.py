@@ -42,6 +42,8 @@ class BroadcasterNode(LockstepNode):
             raise ros_params.GraphConfigError(
                 f'scenario {sc.name!r} has no followers: nothing to broadcast')
         leader = sc.leader.name
+        # free mode's own, declared in both modes so that the node lists it alike
+        self._time_zero = self.declare_parameter('time_zero', -1.0).value
         if self.free:
             self.scenario = sc = scenario_params.declare(self, sc, self.role, leader)
         self.broadcaster = LeaderBroadcaster(sc, sampled=self.free)
@@ -53,8 +55,7 @@ class BroadcasterNode(LockstepNode):
         self.odom = {}
         self.k = 0
         if self.free:
-            self.clock = free_node.sample_clock(
-                self, sc.dt, self.declare_parameter('time_zero', -1.0).value)
+            self.clock = free_node.sample_clock(self, sc.dt, self._time_zero)
             self.runtime = scenario_params.RuntimeParameters(self, sc, self.role, leader)
             self.plan_sub(graph_plan.state_topic(sc, leader), Odometry, self._free_odom_cb,
                           free_node.ODOMETRY_QOS)

@@ -60,6 +60,8 @@ class GuidanceNode(LockstepNode):
                  **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         f = self.bind_vehicle(vehicle, (v.name for v in self.scenario.followers))
+        # free mode's own, declared in both modes so that the node lists it alike
+        self._time_zero = self.declare_parameter('time_zero', -1.0).value
         if self.free:
             self.scenario = scenario_params.declare(self, self.scenario, self.role, f)
         self.guidance = FollowerGuidance(self.scenario, f, sampled=self.free)
@@ -109,8 +111,7 @@ class GuidanceNode(LockstepNode):
                 f'node {self.get_name()}: channel.kind={self.scenario.channel.kind!r}: the '
                 f'acoustic channel runs in lockstep only (free mode takes the broadcast as '
                 f'it arrives: channel.kind ideal)')
-        self.clock = free_node.sample_clock(
-            self, self.scenario.dt, self.declare_parameter('time_zero', -1.0).value)
+        self.clock = free_node.sample_clock(self, self.scenario.dt, self._time_zero)
         self.runtime = scenario_params.RuntimeParameters(self, self.scenario, self.role, f)
         self.sonar_latest = None
         self.visible = (0.0, 0.0, 0.0)

@@ -491,7 +491,7 @@ def built(tmp_path_factory):
 
 
 ROS_TYPES = {'STRING': 'string', 'BOOL': 'bool', 'INTEGER': 'integer', 'DOUBLE': 'double',
-             'STRING_ARRAY': 'string[]'}
+             'STRING_ARRAY': 'string[]', 'DOUBLE_ARRAY': 'double[]'}
 
 
 def default_text(value) -> str:

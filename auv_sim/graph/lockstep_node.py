@@ -112,17 +112,18 @@ class LockstepNode(Node):
                 f'node {self.get_name()}: parameter mode={self.mode!r}: one of '
                 f'{", ".join(free_node.MODES)}')
         self.free = self.mode == 'free'
-        if self.free:
-            depth = self.declare_parameter('history_depth', 0).value
-            if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
-                raise ros_params.GraphConfigError(
-                    f'node {self.get_name()}: parameter history_depth={depth!r}: a whole '
-                    f'number >= 0 (0: each profile\'s own depth)')
-            lossless = self.declare_parameter('lossless_inputs', False).value
-            if not isinstance(lossless, bool):
-                raise ros_params.GraphConfigError(
-                    f'node {self.get_name()}: parameter lossless_inputs={lossless!r}: true '
-                    f'or false')
+        # free mode's own, declared in both modes so that every node lists them alike
+        depth = self.declare_parameter('history_depth', 0).value
+        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
+            raise ros_params.GraphConfigError(
+                f'node {self.get_name()}: parameter history_depth={depth!r}: a whole '
+                f'number >= 0 (0: each profile\'s own depth)')
+        lossless = self.declare_parameter('lossless_inputs', False).value
+        if not isinstance(lossless, bool):
+            raise ros_params.GraphConfigError(
+                f'node {self.get_name()}: parameter lossless_inputs={lossless!r}: true '
+                f'or false')
+        announce = self.declare_parameter('announce', False).value
         if self.free and not self.free_capable:
             raise ros_params.GraphConfigError(
                 f'node {self.get_name()}: parameter mode=\'free\': this node runs in lockstep '
@@ -162,7 +163,7 @@ class LockstepNode(Node):
             self.announced = self.steps_done = True
             # with announce (auv-etc run --free): a status of step -1 once every topic
             # of its plan matched, which the plant waits for before step 0
-            if self.declare_parameter('announce', False).value:
+            if announce:
                 self._announce_timer = self.create_timer(STARTUP_POLL, self._free_announce)
                 self._announce_since = time.perf_counter()
 

@@ -61,6 +61,10 @@ class PlantNode(LockstepNode):
         self.declare_parameter('progress_file', '')
         self.progress_file = self.get_parameter('progress_file').value
         self.declare_parameter('recorder_max_lag', 0)
+        # free mode's own, declared in both modes so that the node lists them alike
+        self._free_declared = (self.declare_parameter('rate', 1.0).value,
+                               self.declare_parameter('start_delay', 0.0).value,
+                               self.declare_parameter('wait_for_peers', False).value)
         self.recorder_max_lag = int(self.get_parameter('recorder_max_lag').value)
         if not 0 <= self.recorder_max_lag < graph_plan.QOS_DEPTH:
             raise ros_params.GraphConfigError(
@@ -373,18 +377,18 @@ class PlantNode(LockstepNode):
         applies each command from its arrival and measures its latency."""
         sc = self.scenario
         name = self.get_name()
-        self.rate = self.declare_parameter('rate', 1.0).value
+        self.rate = self._free_declared[0]
         if isinstance(self.rate, bool) or not isinstance(self.rate, (int, float)) \
                 or not math.isfinite(self.rate) or self.rate <= 0:
             raise ros_params.GraphConfigError(f'node {name}: parameter rate={self.rate!r}: '
                                               'a real-time factor > 0')
         self.rate = float(self.rate)
-        self.start_delay = self.declare_parameter('start_delay', 0.0).value
+        self.start_delay = self._free_declared[1]
         if isinstance(self.start_delay, bool) or not isinstance(self.start_delay, (int, float)) \
                 or not 0 <= self.start_delay < math.inf:
             raise ros_params.GraphConfigError(f'node {name}: parameter start_delay='
                                               f'{self.start_delay!r}: seconds >= 0')
-        self.wait_for_peers = bool(self.declare_parameter('wait_for_peers', False).value)
+        self.wait_for_peers = bool(self._free_declared[2])
         # with wait_for_peers, step 0 also waits for every other node's announcement
         # (its own topics matched, auv-etc run --free gives them announce: true)
         self._announcing = {}
