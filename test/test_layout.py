@@ -36,6 +36,7 @@ PARTS = (
     ('auv_sim.paths', ('auv_sim.paths',)),
     ('auv_sim.model', ('auv_sim.model',)),
     ('auv_sim.measurement', ('auv_sim.measurement',)),
+    ('auv_sim.free_running', ('auv_sim.free_running',)),
     ('auv_sim.sea', ('auv_sim.sea',)),
     ('auv_sim.scenario', ('auv_sim.scenario',)),
     ('auv_sim.graph_plan', ('auv_sim.graph_plan',)),

@@ -229,3 +229,15 @@ def test_discovery_server_run_opens_udp_on_loopback_only(domain, tmp_path):
                              nodes=('bin/discovery_server', 'bin/plant'))
     server = held_by(w, receiving, 'bin/discovery_server')
     assert discovery_server_port(domain) in {s.port for s in server}, w.report(server)
+
+
+def test_free_run_opens_udp_on_loopback_only(domain, tmp_path):
+    """``auv-etc run --free``: the free-running plant and nodes, the recorder on its
+    events executor: UDP on 127.0.0.1 alone, as in lockstep."""
+    w = sockets.watch([AUV_ETC, 'run', 'track_etc', '--set', 'duration=5', '--free',
+                       '--rate', '2', '--out', str(tmp_path / 'run'), '--domain-id',
+                       str(domain), '--quiet'], env=graphrun.env(), timeout=300,
+                      log_dir=tmp_path / 'logs')
+    assert w.returncode == 0, w.stderr[-3000:]
+    _ros_sockets(w, 'auv-etc run --free', nodes=('bin/plant', 'bin/controller',
+                                                  'bin/recorder'))

@@ -820,14 +820,20 @@ def _frame_text(expr: ast.AST | str) -> str:
     raise NodeReferenceError(f'cannot read the frame {ast.unparse(expr)!r}')
 
 
+#: Modules beside its own whose code builds an executable's messages (the plant's
+#: ``/sim/markers``, :mod:`auv_sim.graph.markers`).
+FRAME_HELPERS = {'plant': ('auv_sim.graph.markers',)}
+
+
 def frames(executable: str) -> dict[str, set[tuple]]:
     """Encoder class (or ``'header.frame_id'``) -> the (frame_id, child_frame_id) the
-    executable's code gives it: its module and the modules of its base classes, whole
-    (a helper class such as the plant's marker builder included)."""
+    executable's code gives it: its module and the modules of its base classes, whole,
+    and its :data:`FRAME_HELPERS` (the plant's marker builder)."""
     from auv_sim.bags import cdr
 
     out: dict[str, set[tuple]] = {}
     modules = dict.fromkeys(scope.module for scope in scopes(executable))
+    modules.update(dict.fromkeys(FRAME_HELPERS.get(executable, ())))
     for module_name in modules:
         for call in ast.walk(_parsed(module_name)[1]):
             if isinstance(call, ast.Call):
