@@ -383,6 +383,16 @@ def _formation_record(scenario, bag, msgs, path, vehicles,
     return formation, counts_meta
 
 
+def log_time_is_receive(bag) -> bool:
+    """The bag's log times are receive times (a free-running graph's,
+    :data:`auv_sim.bags.bag.LOG_TIME_RECEIVE`): its events' times are their stamps, and
+    its samples need not come every step."""
+    from auv_sim.bags.bag import LOG_TIME_METADATA, LOG_TIME_RECEIVE
+
+    name, key = LOG_TIME_METADATA
+    return bag.mcap_metadata(name).get(key) == LOG_TIME_RECEIVE
+
+
 def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
     """Read a bag of ``auv-etc run`` into a RunRecord (same keys as the engine's).
 
@@ -396,7 +406,7 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
         The rows :func:`read_topics` gave for (at least) :func:`record_decoders`, when the
         caller read the bag already; default: read here, in one pass.
     """
-    from auv_sim.bags.bag import LOG_TIME_METADATA, LOG_TIME_RECEIVE, open_bag
+    from auv_sim.bags.bag import open_bag
     from auv_sim.scenario import scenario_to_dict
 
     path = locate_bag(path)
@@ -415,8 +425,7 @@ def record_from_bag(path, scenario=None, *, rows=None) -> RunRecord:
                             and t != graph_plan.MARKERS_TOPIC])
         msgs = rows if rows is not None else read_topics(bag, record_decoders(scenario))[0]
         # a free-running graph's bag: samples need not come every step
-        name, key = LOG_TIME_METADATA
-        fill = bag.mcap_metadata(name).get(key) == LOG_TIME_RECEIVE
+        fill = log_time_is_receive(bag)
         vehicles = _vehicle_records(scenario, bag, msgs, path, fill)
         formation = None
         counts_meta = None

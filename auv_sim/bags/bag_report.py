@@ -23,8 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from auv_sim.bags import cdr
-from auv_sim.bags.bag import (LOG_TIME_METADATA, LOG_TIME_PUBLICATION, LOG_TIME_RECEIVE,
-                              BagError, open_bag)
+from auv_sim.bags.bag import LOG_TIME_METADATA, LOG_TIME_PUBLICATION, BagError, open_bag
 from auv_sim.validation import AuvEtcError
 
 LEADER_VELOCITY = '/formation/leader_velocity'
@@ -136,17 +135,12 @@ def _scan(read, topics, stamped: bool = False) -> tuple[dict, dict]:
     return times, {t: last[t] for t in times if t.startswith('/sim/') and t in last}
 
 
-def log_time_is_receive(bag) -> bool:
-    """The bag's log times are receive times (a free-running graph's,
-    :data:`auv_sim.bags.bag.LOG_TIME_RECEIVE`): its events' times are their stamps."""
-    name, key = LOG_TIME_METADATA
-    return bag.mcap_metadata(name).get(key) == LOG_TIME_RECEIVE
-
-
 def scan_decoders(bag) -> dict:
     """Decoders of the topics :func:`bag_numbers` scans: none (log times suffice), or in
     a bag logged at receive time the header stamp of each thruster command and broadcast
     (when it happened)."""
+    from auv_sim.bags.bag_record import log_time_is_receive
+
     stamped = log_time_is_receive(bag)
     return {t: cdr.stamp_ns if stamped and not t.startswith('/sim/') else None
             for t in _scan_topics(bag)}
@@ -172,6 +166,8 @@ def bag_numbers(bag, read=None) -> dict:
     }
     if bag.start_ns is not None and bag.end_ns is not None:
         facts['duration'] = _f((bag.end_ns - bag.start_ns) / 1e9)
+    from auv_sim.bags.bag_record import log_time_is_receive
+
     if read is None:
         read = _read(bag, scan_decoders(bag))
     times, last = _scan(read, _scan_topics(bag), stamped=log_time_is_receive(bag))

@@ -15,7 +15,7 @@ Pure logic stays in auv_control / auv_formation; this is glue.
 """
 from __future__ import annotations
 
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 #: Odometry and sonar in: best effort, so that it matches best-effort and reliable
@@ -124,8 +124,10 @@ class FreeSpinner:
     def spin(self) -> None:
         from rclpy.task import Future
 
+        from auv_sim.graph.recorder_spin import make_executor
+
         context = self.nodes[0].context
-        executor = make_executor(context)
+        executor = make_executor('events', context=context)
         for node in self.nodes:
             executor.add_node(node)
         never = Future()
@@ -146,12 +148,3 @@ class FreeSpinner:
                 executor.remove_node(node)
             executor.shutdown(timeout_sec=0)
 
-
-def make_executor(context):
-    """rclpy's EventsExecutor (rclpy.experimental, Jazzy and later), else its
-    SingleThreadedExecutor."""
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:
-        return SingleThreadedExecutor(context=context)
-    return EventsExecutor(context=context)

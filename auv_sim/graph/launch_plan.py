@@ -184,15 +184,13 @@ def free_problem(scenario, *, rate: float | None, composed: bool) -> str:
     return ''
 
 
-def free_figures(timing: dict, scenario, steps_wall, *, rate: float) -> dict:
-    """``graph.rate`` (asked), ``rate_achieved`` (simulated over wall time of the steps),
-    ``latency_s`` (the plant's: count, late (> dt), p50, p99, max, min) and ``cpu_cores``
-    (CPU seconds of every process of the run over the steps' wall time), from the
-    launcher's ``timing`` of the run."""
+def free_figures(timing: dict, steps_wall, *, rate: float) -> dict:
+    """``graph.rate`` (asked), ``latency_s`` (the plant's: count, late (> dt),
+    late_samples, p50, p99, max, min) and ``cpu_cores`` (CPU seconds of every process of
+    the run over the steps' wall time), from the launcher's ``timing`` of the run."""
     cpu, start = timing.get('cpu_s') or {}, timing.get('cpu_at_start') or {}
     used = [cpu[n] - start.get(n, 0.0) for n in cpu if cpu[n] is not None]
     return {'rate': rate,
-            'rate_achieved': scenario.duration / steps_wall if steps_wall else None,
             'latency_s': timing.get('latency'),
             'cpu_cores': sum(used) / steps_wall if steps_wall and used else None}
 

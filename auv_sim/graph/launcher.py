@@ -537,7 +537,9 @@ def _report(args, scenario, run: GraphRun, wall: float) -> int:
         'logs': str(run.log_dir),
     }
     if run.free:
-        graph.update(free_figures(run.timing, scenario, steps_wall, rate=run.rate))
+        # rate achieved: the run's real-time factor, simulated over the steps' wall time
+        graph.update(free_figures(run.timing, steps_wall, rate=run.rate),
+                     rate_achieved=graph['real_time_factor'])
     files = {}
     if args.plots:
         from auv_sim.results.plots import plot_all

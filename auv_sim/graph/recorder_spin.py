@@ -80,17 +80,18 @@ class PollSpinner:
             time.sleep(min(self.period, timeout_sec))
 
 
-def make_executor(kind: str, node=None):
-    """The recorder's executor for parameter ``executor`` (``kind``): ``poll`` (a
-    :class:`PollSpinner` of ``node``), ``events`` (rclpy's EventsExecutor, when there is
-    one) or else a SingleThreadedExecutor."""
+def make_executor(kind: str, node=None, context=None):
+    """The recorder's executor for parameter ``executor`` (``kind``), and the free nodes'
+    (``events``): ``poll`` (a :class:`PollSpinner` of ``node``), ``events`` (rclpy's
+    EventsExecutor, when there is one) or else a SingleThreadedExecutor; ``context``:
+    the rclpy context to spin in (default: rclpy's)."""
     if kind == 'poll' and node is not None:
         return PollSpinner(node, node.poll_period)
     if kind == 'events':
         try:
             from rclpy.experimental import EventsExecutor
 
-            return EventsExecutor()
+            return EventsExecutor(context=context)
         except (ImportError, AttributeError):
             pass
-    return SingleThreadedExecutor()
+    return SingleThreadedExecutor(context=context)
