@@ -41,7 +41,11 @@ def test_foreign_plant_at_2x_tracks_as_the_engine(rosprocs, tmp_path, preset):
     m, lim = sc.model, sc.limits
     ctrl = rosprocs.start('controller', [
         str(BIN / 'controller'), '--ros-args', '-p', f'scenario:={preset}',
-        '-p', 'vehicle:=auv', '-p', 'mode:=free', '-p', 'use_sim_time:=true'])
+        '-p', 'vehicle:=auv', '-p', 'mode:=free', '-p', 'use_sim_time:=true',
+        # the reference starts at the plant's t = 0, as the engine's does; by default it
+        # would start at the first sample the controller takes, and one lost to discovery
+        # shifts the whole reference by a step (0.08 s late: 0.09 m of mean error)
+        '-p', 'time_zero:=0.0'])
     out = tmp_path / 'plant.json'
     plant = rosprocs.python('foreign_plant', str(HERE / 'foreign_plant.py'),
                             '--duration', str(DURATION), '--rate', '2', '--dt', str(sc.dt),

@@ -93,15 +93,15 @@ def test_killed_launcher_takes_every_node_along(request, tmp_path, how):
 
 
 def test_sigint_then_sigkill_leaves_nothing_behind(tmp_path):
-    """Ctrl-C, then SIGKILL a second later while the launcher is still stopping the run
-    (the recorder first, then the others)."""
+    """Ctrl-C, then SIGKILL 0.1 s later while the launcher is still stopping the run
+    (every node at once; the recorder drains until 0.5 s without a message)."""
     out = tmp_path / 'run'
     proc = graphrun.start('formation_etc', out, LONG)
     try:
         wait_for_steps(out, proc, 300)
         os.killpg(proc.pid, signal.SIGINT)
-        time.sleep(1.0)
-        assert proc.poll() is None, 'the launcher was done within a second: no test'
+        time.sleep(0.1)
+        assert proc.poll() is None, 'the launcher was done within 0.1 s: no test'
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
         no_process_left(out)

@@ -429,7 +429,7 @@ def test_cpu_placement_of_every_thread_of_every_node(request, tmp_path, mode, ho
                          ids=['SIGINT-direct', 'SIGTERM-direct', 'SIGINT-via-ros2-run'])
 def test_signal_to_launcher_exits_130(request, tmp_path, sig, how):
     """Ctrl-C (SIGINT, from a terminal to the launcher's process group, which holds no
-    node) or SIGTERM: every node stops, the recorder first, the bag complete."""
+    node) or SIGTERM: every node stops, the recorder with them, the bag complete."""
     launch = make_launch(request, how, tmp_path)
     out = tmp_path / 'run'
     proc = launch.start(out, 'duration=40')       # far from done at the signal

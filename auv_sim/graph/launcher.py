@@ -36,8 +36,8 @@
    message counts as published, as received by each follower and as found in the bag.
 
 Faults: a node that exits during the run (or a stall) stops the run within about a
-second: the recorder is stopped first (it finalizes the bag with what it has), then the
-others; exit 1 naming the node, with the tail of its log. SIGINT/SIGTERM: the same, exit
+second: every node is stopped at once, the recorder draining what is in flight and
+finalizing the bag with what it has; exit 1 naming the node, with the tail of its log. SIGINT/SIGTERM: the same, exit
 130. SIGHUP (the terminal closed, an ssh connection dropped): the same, exit 129, and
 what the launcher still has to say goes to ``DIR/launcher.log`` instead of the terminal
 that is gone. No process is left behind (each group is SIGKILLed at the end).
@@ -379,18 +379,21 @@ class GraphRun:
 
     def stop(self, clean: bool) -> None:
         """Clean end: computing nodes first (each flushes to the recorder), then the
-        recorder. Fault / signal: recorder first (it finalizes what it has), then the rest.
+        recorder. Fault / signal: every node at once, the recorder included (as a
+        terminal's Ctrl-C reaches a whole foreground process group): the recorder drains
+        what is in flight until quiet, which it is once the others have stopped; stopped
+        alone first, it would have kept recording the running graph until ``drain_max``.
         SIGINT goes to each process group, and a group is waited for until none of its
         processes is left (a node behind ``ros2 run`` included); then every group is
         SIGKILLed, so nothing outlives the run."""
         recorder = [c for c in self.children if c.name == 'recorder']
         server = [c for c in self.children if c.name == DISCOVERY_SERVER]
         others = [c for c in self.children if c not in recorder + server]
-        order = [others, recorder] if clean else [recorder, others]
+        order = [others, recorder] if clean else [recorder + others]
         for group in order + [server]:      # the discovery server after every other
             for c in group:
                 c.signal(signal.SIGINT)
-            timeout = RECORDER_STOP_TIMEOUT if group is recorder else STOP_TIMEOUT
+            timeout = RECORDER_STOP_TIMEOUT if set(recorder) & set(group) else STOP_TIMEOUT
             deadline = time.monotonic() + timeout
             for c in group:
                 c.wait(max(0.1, deadline - time.monotonic()))
