@@ -27,8 +27,8 @@ transform (x_fd, y_fd, yaw psi_fd), velocity (u_fd, v_fd, r_fd), acceleration
 Free mode (``mode: free``): acts on each odometry (or navigation estimate) of its
 follower, at its stamp, with the latest sonar fix and the latest broadcast received
 (``/formation/leader_velocity``, transient local: a late joiner gets the value in force);
-the reference carries the odometry's stamp. The acoustic channel node runs in lockstep
-only, so free mode takes ``channel.kind: ideal``.
+the reference carries the odometry's stamp. With an acoustic channel it takes each
+delivery as it arrives (the newest sample wins).
 
 Parameters: ``scenario``, ``recording``, ``vehicle`` (the follower), ``mode``; free: the
 scenario keys it uses (:mod:`auv_sim.graph.scenario_params`).
@@ -47,7 +47,6 @@ from auv_sim.bags import cdr
 from auv_sim import graph_plan
 from auv_sim.graph import free_node, scenario_params
 from auv_sim.graph.lockstep_node import LockstepNode, run_node, stamp_of, step_of
-from auv_sim.graph.ros_params import GraphConfigError
 from auv_sim.measurement import (heading_from_quaternion, quaternion_from_yaw,
                                  yaw_from_quaternion)
 
@@ -106,11 +105,6 @@ class GuidanceNode(LockstepNode):
 
     # -- free driver -------------------------------------------------------------
     def _init_free(self, f: str) -> None:
-        if graph_plan.acoustic(self.scenario):
-            raise GraphConfigError(
-                f'node {self.get_name()}: channel.kind={self.scenario.channel.kind!r}: the '
-                f'acoustic channel runs in lockstep only (free mode takes the broadcast as '
-                f'it arrives: channel.kind ideal)')
         self.clock = free_node.sample_clock(self, self.scenario.dt, self._time_zero)
         self.runtime = scenario_params.RuntimeParameters(self, self.scenario, self.role, f)
         self.sonar_latest = None
@@ -122,8 +116,22 @@ class GuidanceNode(LockstepNode):
         self.plan_sub(graph_plan.state_topic(self.scenario, f), Odometry,
                       self._free_odom_cb, qos)
         self.plan_sub(f'/{f}/sonar/leader_pose', PoseStamped, self._free_sonar_cb, qos)
-        self.plan_sub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped,
-                      self._free_broadcast_cb, free_node.HELD_QOS)
+        if graph_plan.acoustic(self.scenario):
+            # what reached this follower over the modem, as it arrives
+            self.held_sample = -1
+            self.plan_sub(graph_plan.acoustic_topic(f), TwistStamped,
+                          self._free_delivery_cb, free_node.HELD_QOS)
+        else:
+            self.plan_sub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped,
+                          self._free_broadcast_cb, free_node.HELD_QOS)
+
+    def _free_delivery_cb(self, data) -> None:
+        d = self._twist_decode(data)
+        self.received += 1
+        ns = d[0] * 1_000_000_000 + d[1]
+        if ns > self.held_sample:    # the newest sample wins, as in lockstep
+            self.held_sample = ns
+            self.visible = (d[2], d[3], d[7])
 
     def _free_sonar_cb(self, data) -> None:
         _sec, _nsec, x, y, _z, qx, qy, qz, qw = self._sonar_decode(data)

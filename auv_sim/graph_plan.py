@@ -212,8 +212,9 @@ def markers_every(scenario: Scenario) -> int:
 def topic_plan(scenario: Scenario, recording: bool = True, free: bool = False
                ) -> dict[str, TopicSpec]:
     """Every topic of the run: type, publisher, subscribers (recorder last); ``free``: of
-    the free-running graph, the same topics, where a guidance node reads no
-    broadcaster status (it counts the broadcasts it receives)."""
+    the free-running graph, the same topics, where no node reads the broadcaster's or
+    the channel's status but the plant (for their announcement): a guidance node counts
+    the broadcasts or deliveries it receives, the channel the broadcasts."""
     rec = ('recorder',) if recording else ()
     formation = scenario.is_formation
     leader = scenario.leader.name
@@ -273,7 +274,7 @@ def topic_plan(scenario: Scenario, recording: bool = True, free: bool = False
             plan_node_name('controller', v.name), ['plant'])
     if formation:
         add(status_topic('leader_broadcaster'), STATUS, 'leader_broadcaster',
-            ('plant', CHANNEL_NODE) if sea else ('plant',) + (() if free else guidances))
+            ('plant',) + (() if free else (CHANNEL_NODE,) if sea else guidances))
         # The plant reads the channel's and the guidance nodes' statuses only until each
         # has announced itself (step -1; announce_only): a node announces once all its
         # readers have matched their writers, and a guidance node whose readers had not
@@ -284,8 +285,9 @@ def topic_plan(scenario: Scenario, recording: bool = True, free: bool = False
         # status of step k implies both: it acts on k only with its guidance's
         # reference of k, and the guidance only with the channel's deliveries up to k.
         if sea:
-            # read by the guidance nodes (deliveries up to step k)
-            add(status_topic(CHANNEL_NODE), STATUS, CHANNEL_NODE, guidances + ('plant',))
+            # read by the guidance nodes (deliveries up to step k); free: by none
+            add(status_topic(CHANNEL_NODE), STATUS, CHANNEL_NODE,
+                (() if free else guidances) + ('plant',))
         for g in guidances:
             add(status_topic(g), STATUS, g, ['plant'])
     return plan

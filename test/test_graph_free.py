@@ -141,7 +141,6 @@ def test_a_gain_set_while_the_run_goes_is_logged_in_the_bag(rosprocs, client, tm
     (['--rate', '2'], ['--rate', 'needs --free']),
     (['--free', '--rate', '0'], ['--rate', '> 0']),
     (['--free', '--composed'], ['--composed', 'lockstep']),
-    (['--free', '--set', 'channel.kind=acoustic'], ['channel.kind', 'lockstep only']),
     (['--free', '--set', 'free.odometry_rate=30'], ['free.odometry_rate', '1/(n dt)']),
 ])
 def test_bad_free_runs_exit_2_before_anything_starts(tmp_path, args, words):

@@ -68,11 +68,11 @@ def test_the_params_yaml_names_declared_parameters_only():
 
 @pytest.mark.parametrize('bad, needle', [(('rate', '0'), 'rate'),
                                          (('rate', 'fast'), 'rate'),
-                                         (('set', 'channel.kind=acoustic'), 'acoustic')])
+                                         (('set', 'free.odometry_rate=30'), 'odometry_rate')])
 def test_bad_arguments_fail_before_any_node(monkeypatch, tmp_path, bad, needle):
-    from auv_sim.graph.launch_plan import LaunchPlanError
+    from auv_sim.validation import AuvEtcError
 
-    with pytest.raises(LaunchPlanError, match=needle):
+    with pytest.raises(AuvEtcError, match=needle):
         lf.load_launch(monkeypatch, FREE_LAUNCH, out=str(tmp_path / 'run'),
                        **{bad[0]: bad[1]})
 

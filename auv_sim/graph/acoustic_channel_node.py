@@ -27,7 +27,17 @@ is delivered before k + 1, and the queue is advanced by time, not by call), so t
 deliveries and every random draw are the engine's; the counts of the status of step
 k < N lack step k's offer, the final status has them all.
 
-Parameters: ``scenario``, ``recording``.
+Free mode (``mode: free``): the link steps on each set of the followers' true positions
+of one sample (the plant publishes every vehicle's odometry at the same stamps), at the
+sample's stamp; each broadcast is offered as it arrives, at its own sample time (the
+engine's send time), before the link steps past it. A delivery goes out, as in lockstep,
+at the first sample whose time has reached its arrival, stamped with its sample time, and
+reliable, transient local, keep last 1 (a held value, as the broadcast it carries). The
+deliveries are those of the engine's link within the odometry's sample interval; a
+broadcast that comes after the link has stepped past its sample is sent from its sample
+time still (the frame's time tag), and reaches the followers at the next sample.
+
+Parameters: ``scenario``, ``recording``, ``mode``; free: ``time_zero``.
 """
 from __future__ import annotations
 
@@ -41,12 +51,13 @@ from sensor_msgs.msg import JointState
 from auv_sim import graph_plan
 from auv_sim.bags import cdr
 from auv_sim.sea.channel import AcousticLink
-from auv_sim.graph import ros_params
+from auv_sim.graph import free_node, ros_params
 from auv_sim.graph.lockstep_node import LockstepNode, run_node, stamp_of, step_of
 
 
 class AcousticChannelNode(LockstepNode):
     role = 'channel'
+    free_capable = True
 
     def __init__(self, node_name: str = graph_plan.CHANNEL_NODE, **kwargs) -> None:
         super().__init__(node_name, **kwargs)
@@ -61,7 +72,10 @@ class AcousticChannelNode(LockstepNode):
                                  rng=np.random.default_rng(sc.channel.seed))
         self.dt = sc.dt
         self.enc = cdr.Vector6StampedEncoder(f'{self.leader}/base_link')
-        self.pubs = {f: self.plan_pub(graph_plan.acoustic_topic(f), TwistStamped)
+        # free mode's own, declared in both modes so that the node lists it alike
+        self._time_zero = self.declare_parameter('time_zero', -1.0).value
+        self.pubs = {f: self.plan_pub(graph_plan.acoustic_topic(f), TwistStamped,
+                                      free_node.HELD_QOS)
                      for f in self.followers}
         self.make_status(graph_plan.channel_status(sc))
         self._twist_decode = cdr.vector6_stamped_decoder()
@@ -74,12 +88,91 @@ class AcousticChannelNode(LockstepNode):
         self.offered_upto = -1        # broadcaster steps offered to the link so far
         self.k = 0
         self.truth_subs = {}
+        if self.free:
+            self._init_free()
+            return
         for v in [self.leader] + self.followers:
             topic = graph_plan.truth_topic(sc, v)
             self.truth_subs[v] = self.plan_sub(topic, Odometry, self._truth_cb(v))
         self.plan_sub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped, self._broadcast_cb)
         self.plan_sub(graph_plan.status_topic('leader_broadcaster'), JointState,
                       self._bstatus_cb)
+
+    # -- free driver -------------------------------------------------------------
+    def _init_free(self) -> None:
+        sc = self.scenario
+        self.clock = free_node.sample_clock(self, sc.dt, self._time_zero)
+        self.stepped = -1            # the last sample step the link was stepped to
+        self.pending = []            # broadcasts not yet offered: (step, t, velocity)
+        for v in [self.leader] + self.followers:
+            self.plan_sub(graph_plan.truth_topic(sc, v), Odometry, self._free_truth_cb(v),
+                          free_node.ODOMETRY_QOS)
+        self.plan_sub(graph_plan.LEADER_VELOCITY_TOPIC, TwistStamped,
+                      self._free_broadcast_cb, free_node.HELD_QOS)
+
+    def _free_truth_cb(self, vehicle):
+        decode = cdr.odometry_decoder()
+        leader = vehicle == self.leader
+
+        def cb(data):
+            d = decode(data)
+            ns = d[0] * 1_000_000_000 + d[1]
+            k = (ns + self.dt_ns // 2) // self.dt_ns
+            if leader:
+                self.leader_at[k] = (d[2], d[3])
+                self._offer_free()
+                return
+            if k <= self.stepped:
+                return               # a sample the link has stepped past: too late
+            here = self.positions.setdefault(k, {})
+            here[vehicle] = (d[2], d[3])
+            if len(here) == len(self.followers):
+                self._step_free(k, d[0], d[1])
+        return cb
+
+    def _free_broadcast_cb(self, data) -> None:
+        d = self._twist_decode(data)
+        ns = d[0] * 1_000_000_000 + d[1]
+        self.pending.append(((ns + self.dt_ns // 2) // self.dt_ns, ns * 1e-9,
+                             (d[2], d[3], d[7])))
+        self.n_broadcasts += 1
+        self._offer_free()
+
+    def _leader_position(self, j: int):
+        """The leader's true position at sample step ``j``: that sample's, else (a sample
+        lost on a best-effort reader) the newest before it; None before any."""
+        at = self.leader_at.get(j)
+        if at is None:
+            older = [i for i in self.leader_at if i <= j]
+            if older:
+                at = self.leader_at[max(older)]
+        return at
+
+    def _offer_free(self) -> None:
+        """Offer the broadcasts that came, in order, once the leader's position at their
+        sample is known; keep the leader's positions of the samples still to offer."""
+        while self.pending:
+            j, t, velocity = self.pending[0]
+            at = self._leader_position(j)
+            if at is None:
+                return
+            self.link.offer(j, t, velocity, at)
+            self.pending.pop(0)
+        if len(self.leader_at) > 64:
+            newest = max(self.leader_at)
+            for i in [i for i in self.leader_at if i < newest - 32]:
+                del self.leader_at[i]
+
+    def _step_free(self, k: int, sec: int, nsec: int) -> None:
+        sample = self.clock.accept_stamp(sec, nsec)
+        here = self.positions.pop(k)
+        for old in [i for i in self.positions if i < k]:
+            del self.positions[old]   # samples a follower's odometry never completed
+        if sample is None:
+            return
+        self._offer_free()
+        self.stepped = k
+        self._deliver(k, sample.t_ns * 1e-9, here, (sec, nsec))
 
     # -- callbacks ----------------------------------------------------------------
     def _truth_cb(self, vehicle):
@@ -142,12 +235,19 @@ class AcousticChannelNode(LockstepNode):
         if k >= 1 and self.offered_upto < k - 1:
             self._offer(k - 1)
         self.positions.pop(k)
-        t = k * self.dt
+        self._deliver(k, k * self.dt, here, None, offer_last=final)
+        self.step_done(k)
+
+    def _deliver(self, k: int, t: float, here, header, offer_last: bool = False) -> None:
+        """Step the link to step ``k`` (time ``t``, s; the followers at ``here``), publish
+        what it delivers and the status (stamped ``header``; lockstep: ``k * dt``)."""
         for d in self.link.step(k, t, here):
             sec, nsec = stamp_of(d.sample_step, self.dt_ns)
+            if header is not None:
+                sec, nsec = divmod(round(d.sample_time * 1e9), 1_000_000_000)
             u, v, r = d.velocity.tolist()
             self.pubs[d.follower].publish(self.enc.pack(sec, nsec, u, v, 0.0, 0.0, 0.0, r))
-        if final:
+        if offer_last:
             self._offer(k)
         c = self.link.counters(t)
         values = [float(c.offered), float(c.sent), float(c.superseded), float(c.queued),
@@ -155,8 +255,7 @@ class AcousticChannelNode(LockstepNode):
         for f in self.followers:
             values += [float(c.delivered[f]), float(c.lost[f]), float(c.lost_range[f]),
                        float(c.in_flight[f])]
-        self.publish_status(k, values)
-        self.step_done(k)
+        self.publish_status(k, values, header)
 
 
 def main(args=None) -> NoReturn:

@@ -171,16 +171,10 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
 
 def free_problem(scenario, *, rate: float | None, composed: bool) -> str:
     """Why ``auv-etc run --free`` cannot run this (empty: it can)."""
-    from auv_sim import graph_plan
-
     if rate is not None and not (rate > 0 and rate < float('inf')):
         return f'--rate must be a real-time factor > 0, got {rate:g}'
     if composed:
         return '--composed runs the lockstep graph only (one executor, no clock of its own)'
-    if graph_plan.acoustic(scenario):
-        return (f'{scenario.source or scenario.name}: channel.kind='
-                f'{scenario.channel.kind!r}: the acoustic channel runs in lockstep only; '
-                f'free mode takes the broadcast as it arrives (channel.kind: ideal)')
     return ''
 
 
@@ -372,10 +366,6 @@ def make_plan(scenario: str, *, overrides: str = '', out: str = '',
     free_running = _flag('free', free)
     factor = _rate(rate)
     sc = load_scenario(scenario, overrides.split())
-    if free_running and graph_plan.acoustic(sc):
-        raise LaunchPlanError(f'launch argument free:=true: channel.kind='
-                              f'{sc.channel.kind!r}: the acoustic channel runs in lockstep '
-                              'only (channel.kind: ideal)')
     run_dir = Path(out or Path('runs') / f'{sc.name}-{time.strftime("%Y%m%d-%H%M%S")}')
     run_dir = run_dir.resolve()
     bag_dir = run_dir / RUN_BAG

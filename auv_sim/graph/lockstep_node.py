@@ -127,7 +127,8 @@ class LockstepNode(Node):
         if self.free and not self.free_capable:
             raise ros_params.GraphConfigError(
                 f'node {self.get_name()}: parameter mode=\'free\': this node runs in lockstep '
-                f'only (free mode: plant, controller, follower_guidance, leader_broadcaster)')
+                f'only (free mode: plant, controller, follower_guidance, leader_broadcaster, '
+                f'acoustic_channel)')
         self.scenario = ros_params.scenario_parameter(self.get_parameter('scenario').value,
                                                       self.get_name())
         self.recording = bool(self.get_parameter('recording').value)

@@ -293,7 +293,11 @@ MEANINGS = {
             'schedule; < 0 (default): the first stamp. Earlier stamps are '
             'dropped.'),
     }),
-    'acoustic_channel': dict(_LOCKSTEP),
+    'acoustic_channel': dict(_LOCKSTEP, **{
+        'time_zero': (
+            'Free mode: the stamp (s) that is time zero; < 0 (default): the first '
+            'stamp. Earlier stamps are dropped.'),
+    }),
     'recorder': {
         'topics': 'Absolute names of the topics to record.',
         'types': (
