@@ -9,7 +9,8 @@ Runs, each through ``auv-etc run --json`` on a leased domain, one after the othe
    published = in bag = received by each follower, the commands later than one step
    (latency > dt) as a share of the steps;
 2. formation_50, 60 s, free at 1x with ``free.odometry_rate: 20`` (and the sonar at
-   20 Hz): nothing lost, p99 latency, ``graph.cpu_cores``;
+   20 Hz), a process per node and ``--composed`` (the plant, the recorder, and the other
+   101 nodes in one process): nothing lost, p99 latency, ``graph.cpu_cores``;
 3. the highest rate (of 1, 2, 4, 8, 16) at which formation_etc and formation_10 keep the
    late commands within 1 % of the steps (100 s runs);
 4. formation_etc in lockstep, for its real-time factor and its bit-for-bit record;
@@ -76,7 +77,10 @@ def late_share(got: dict, steps: int) -> float | None:
     return None if not lat else lat['late_samples'] / steps
 
 
-def row(name: str, got: dict, eng: dict | None, steps: int) -> dict:
+def row(name: str, got: dict, eng: dict | None, steps: int, samples: int | None = None
+        ) -> dict:
+    """One run's figures; ``samples``: odometry samples per vehicle (default ``steps``,
+    a sample every step), what the share of late samples is of."""
     if 'failed' in got:
         return {'case': name, 'failed': got['failed']}
     g = got['graph']
@@ -87,7 +91,7 @@ def row(name: str, got: dict, eng: dict | None, steps: int) -> dict:
            'p50_ms': None if lat.get('p50') is None else 1e3 * lat['p50'],
            'p99_ms': None if lat.get('p99') is None else 1e3 * lat['p99'],
            'max_ms': None if lat.get('max') is None else 1e3 * lat['max'],
-           'late_pct': None if not lat else 100 * lat['late_samples'] / steps,
+           'late_pct': None if not lat else 100 * lat['late_samples'] / (samples or steps),
            'broadcasts': counts.get('published'),
            'lossless': bool(counts) and counts.get('in_bag') == counts.get('published')
            and all(r == counts.get('published') for r in counts.get('received', {}).values()),
@@ -210,8 +214,11 @@ def main() -> int:
         rows.append(row('formation_etc lockstep', run('formation_etc', tmp / 'lock', over),
                         eng, steps))
         f50 = ['duration=60', 'free.odometry_rate=20', 'free.sonar_rate=20']
-        rows.append(row('formation_50 free 1x, 20 Hz, 60 s',
-                        run('formation_50', tmp / 'f50', f50, ['--free']), None, 6000))
+        for composed in ((), ('--composed',)):
+            rows.append(row('formation_50 free 1x, 20 Hz, 60 s' + (', composed' if composed
+                                                                   else ''),
+                            run('formation_50', tmp / f'f50{len(composed)}', f50,
+                                ['--free', *composed]), None, 6000, samples=1200))
         for scenario in ('formation_etc', 'formation_10'):
             rates.append(highest_rate(scenario, tmp, short))
     print(json.dumps({'rows': rows, 'rates': rates}, indent=1, default=str), file=sys.stderr)

@@ -8,8 +8,9 @@ mean slot error after 150 s within 0.05 m, broadcasts within 15 %, every broadca
 published is in the bag and was received by each follower, the odometry stamped on the
 step grid and the commands with the odometry they answer; the latency figures the run
 reports are the plant's (count = commands in the bag); the record of a run sampled at
-20 Hz; a gain set with the parameter services while the run goes is logged, and the bag
-holds the log line; bad combinations are refused before anything starts (exit 2).
+20 Hz, composed (three processes); a gain set with the parameter services while the run
+goes is logged, and the bag holds the log line; bad combinations are refused before
+anything starts (exit 2).
 
 The 1 % bound on late commands, the 1x runs and formation_50 are measured by
 ``bench/free_running.py`` (timing on a shared 2-core machine is not a test's to assert).
@@ -100,10 +101,18 @@ def test_the_bag_logs_receive_time_and_keeps_the_stamps(free_formation):
     assert commands and all(s % 10_000_000 == 0 for s in commands)
 
 
-def test_a_run_sampled_at_20_hz(tmp_path):
+def test_a_run_sampled_at_20_hz_composed(tmp_path):
+    """Sampled at 20 Hz, and composed: the plant and the recorder processes of their
+    own, every other node in one."""
     got = graphrun.run('formation_etc', tmp_path / 'run', 'duration=20',
                        'free.odometry_rate=20', 'free.sonar_rate=20',
-                       extra=['--free', '--rate', '2'], timeout=600)
+                       extra=['--free', '--composed', '--rate', '2'], timeout=600)
+    assert got['graph']['composed'] and got['graph']['mode'] == 'free'
+    assert sorted(p.name for p in (tmp_path / 'run' / 'logs').iterdir()) == [
+        'composed.log', 'plant.log', 'recorder.log']
+    lv = got['graph']['leader_velocity_counts']
+    assert lv['published'] > 0 and lv['in_bag'] == lv['published']
+    assert lv['received'] == {f: lv['published'] for f in ('follower_1', 'follower_2')}
     counts = got['graph']['topic_counts']
     assert counts['/leader/odom'] == 20 * 20 + 1
     assert counts['/follower_1/sonar/leader_pose'] == 20 * 20 + 1
@@ -140,7 +149,6 @@ def test_a_gain_set_while_the_run_goes_is_logged_in_the_bag(rosprocs, client, tm
 @pytest.mark.parametrize('args, words', [
     (['--rate', '2'], ['--rate', 'needs --free']),
     (['--free', '--rate', '0'], ['--rate', '> 0']),
-    (['--free', '--composed'], ['--composed', 'lockstep']),
     (['--free', '--set', 'free.odometry_rate=30'], ['free.odometry_rate', '1/(n dt)']),
 ])
 def test_bad_free_runs_exit_2_before_anything_starts(tmp_path, args, words):

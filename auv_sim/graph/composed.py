@@ -1,6 +1,11 @@
 """Every node of a run in one process, on one executor (``auv-etc run --composed``).
 
-    python -m auv_sim.graph.composed --ros-args --params-file plant.params.yaml ...
+    python -m auv_sim.graph.composed [--free] --ros-args --params-file plant.params.yaml ...
+
+With ``--free`` (``auv-etc run --free --composed``) the process holds the computing
+nodes whose params files it is given (controllers, broadcaster, guidance, channel), in
+free mode, on one :class:`~auv_sim.graph.free_node.FreeSpinner`; the plant, which keeps
+real time on its own clock, and the recorder run as processes of their own.
 
 The params files are the ones the launcher writes for the separate processes (one
 ``<node>: ros__parameters:`` section each); every node is created with its own name, so
@@ -20,12 +25,19 @@ import rclpy.signals
 from rclpy.executors import ExternalShutdownException
 
 
-def build_nodes(node_args):
-    """Create every node whose section the params files hold; plant last."""
+def _computing_node(role: str, name: str):
+    """The node of a computing ``role`` (controller, broadcaster, guidance, channel)."""
     from auv_control.controller_node import ControllerNode
     from auv_formation.broadcaster_node import BroadcasterNode
     from auv_formation.guidance_node import GuidanceNode
     from auv_sim.graph.acoustic_channel_node import AcousticChannelNode
+
+    return {'controller': ControllerNode, 'broadcaster': BroadcasterNode,
+            'guidance': GuidanceNode, 'channel': AcousticChannelNode}[role](name)
+
+
+def build_nodes(node_args):
+    """Create every node whose section the params files hold; plant last."""
     from auv_sim import graph_plan
     from auv_sim.graph.plant_node import PlantNode
     from auv_sim.graph.recorder_node import Recorder
@@ -38,16 +50,72 @@ def build_nodes(node_args):
         if node.role == 'recorder':
             recorder = Recorder()
             nodes.append(recorder)
-        elif node.role == 'controller':
-            nodes.append(ControllerNode(node.name))
-        elif node.role == 'broadcaster':
-            nodes.append(BroadcasterNode(node.name))
-        elif node.role == 'guidance':
-            nodes.append(GuidanceNode(node.name))
-        elif node.role == 'channel':
-            nodes.append(AcousticChannelNode(node.name))
+        elif node.role != 'plant':
+            nodes.append(_computing_node(node.role, node.name))
     nodes.append(plant)
     return plant, recorder, nodes
+
+
+def params_sections(argv) -> dict[str, dict]:
+    """Node name -> its ``ros__parameters`` for every ``--params-file`` of ``argv``."""
+    import yaml
+
+    out = {}
+    for i, arg in enumerate(argv[:-1]):
+        if arg == '--params-file':
+            with open(argv[i + 1]) as f:
+                for name, section in (yaml.safe_load(f) or {}).items():
+                    out[name.lstrip('/')] = section.get('ros__parameters', {})
+    return out
+
+
+def build_free_nodes(argv):
+    """The computing nodes whose sections the params files hold, in the graph's order."""
+    from auv_sim import graph_plan
+    from auv_sim.graph.ros_params import GraphConfigError, scenario_parameter
+
+    sections = params_sections(argv)
+    if not sections:
+        raise GraphConfigError('composed --free: no --params-file given')
+    first = next(iter(sections))
+    scenario = scenario_parameter(sections[first].get('scenario', ''), first)
+    wanted = [n for n in graph_plan.graph_nodes(scenario, recording=True)
+              if n.name in sections]
+    unknown = set(sections) - {n.name for n in wanted}
+    if unknown or any(n.role in ('plant', 'recorder') for n in wanted):
+        raise GraphConfigError(f'composed --free: computing nodes only, got '
+                               f'{sorted(sections)}')
+    return [_computing_node(n.role, n.name) for n in wanted]
+
+
+def main_free(args) -> int:
+    """The computing nodes of a free run in this one process (``auv-etc run --free
+    --composed``), until SIGINT or the launcher's end; each waits for its last
+    acknowledgements before it goes."""
+    from auv_sim.graph import free_node, lifeline
+    from auv_sim.graph.lockstep_node import BAD_PARAMETERS, StopRequested
+
+    StopRequested.install()
+    launcher = lifeline.install()
+    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    nodes = []
+    code = 0
+    try:
+        nodes = build_free_nodes(args)
+        free_node.FreeSpinner(nodes, launcher=launcher,
+                              stop=lambda: StopRequested.flag).spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except BAD_PARAMETERS as exc:
+        print(f'error: {type(exc).__name__}: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        for node in nodes:
+            if not node.flush():
+                node.get_logger().warn('not every message was acknowledged in time')
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
 
 
 def main(args=None) -> int:
@@ -56,6 +124,10 @@ def main(args=None) -> int:
     from auv_sim.graph.lockstep_node import FastSpinner, StopRequested, startup_poll
 
     from auv_sim.graph import lifeline
+
+    if args is not None and '--free' in args[:args.index('--ros-args')
+                                              if '--ros-args' in args else len(args)]:
+        return main_free(args)
 
     StopRequested.install()
     launcher = lifeline.install()

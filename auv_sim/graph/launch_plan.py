@@ -169,12 +169,10 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
     return extra
 
 
-def free_problem(scenario, *, rate: float | None, composed: bool) -> str:
+def free_problem(scenario, *, rate: float | None) -> str:
     """Why ``auv-etc run --free`` cannot run this (empty: it can)."""
     if rate is not None and not (rate > 0 and rate < float('inf')):
         return f'--rate must be a real-time factor > 0, got {rate:g}'
-    if composed:
-        return '--composed runs the lockstep graph only (one executor, no clock of its own)'
     return ''
 
 

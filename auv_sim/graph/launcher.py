@@ -14,7 +14,8 @@
    ``--ros-args -r __node:=<name> --params-file <file>``: console scripts next to
    ``sys.executable`` (venv), else ``<prefix>/lib/auv_etc`` of a colcon install, or
    through ``ros2 run`` (``--via-ros2-run``). ``--composed`` runs every node in one process
-   on one executor instead (:mod:`auv_sim.graph.composed`). Each process writes its log to
+   on one executor instead (:mod:`auv_sim.graph.composed`); with ``--free``, the plant and
+   the recorder in processes of their own and every other node in one. Each process writes its log to
    ``DIR/logs/<node>.log`` and runs in its own process group, which every signal goes to
    (so that it reaches the node behind ``ros2 run``, a child of the ``ros2`` process).
    With ``--cpu-placement auto`` (default) each node process is pinned to a CPU by lane
@@ -96,6 +97,8 @@ def startup_timeout(processes: int) -> float:
     many (a 50-follower run's 104 processes: 1268 s)."""
     return STARTUP_TIMEOUT * max(1.0, processes / STARTUP_PROCESSES) ** 2
 STALL_TIMEOUT = 60.0      # s without a new step
+#: Processes of a free composed run (--free --composed): the plant, the recorder, the rest.
+FREE_COMPOSED_PROCESSES = 3
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -110,7 +113,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--domain-id', type=int, default=None, metavar='N',
                    help='ROS_DOMAIN_ID to use (default: a free one, leased)')
     p.add_argument('--composed', action='store_true',
-                   help='all nodes in one process on one executor')
+                   help='all nodes in one process on one executor (with --free: the '
+                        'plant and the recorder in processes of their own, the rest in '
+                        'one)')
     p.add_argument('--via-ros2-run', action='store_true',
                    help='start the nodes through "ros2 run auv_etc <node>"')
     p.add_argument('--cpu-placement', choices=('auto', 'none'), default='auto',
@@ -213,7 +218,8 @@ class GraphRun:
         self.log_dir = self.run_dir / 'logs'
         self.progress_file = self.run_dir / 'progress.json'
         self.nodes = graph_plan.graph_nodes(scenario, recording=True)
-        # composed: one process, one participant, nothing to discover
+        # composed: one process (free: the plant, the recorder and the rest), nothing
+        # much to discover
         self.discovery = ('simple' if composed else
                           discovery_for(len(self.nodes), discovery))
         self.placement = {}
@@ -245,8 +251,8 @@ class GraphRun:
     def _env(self, role: str = 'simple') -> dict:
         from auv_sim.graph.ros_env import ros_environment
 
-        env = ros_environment(self.domain_id,   # composed: one process, one participant
-                              participants=1 if self.composed else self.participants,
+        env = ros_environment(self.domain_id,   # composed: a participant per process
+                              participants=self.participants,
                               profile_dir=self.run_dir, role=role)
         env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
         # every node watches this process: it stops when the launcher is gone
@@ -255,11 +261,14 @@ class GraphRun:
 
     @property
     def participants(self) -> int:
-        """DDS participants of the run: a process per node, and the discovery server."""
+        """DDS participants of the run: a process per node (composed: one; free and
+        composed: the plant, the recorder and the rest), and the discovery server."""
+        if self.composed:
+            return FREE_COMPOSED_PROCESSES if self.free else 1
         return run_participants(len(self.nodes), self.discovery)
 
     def start(self) -> None:
-        self.startup_timeout = startup_timeout(1 if self.composed else self.participants)
+        self.startup_timeout = startup_timeout(self.participants)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         if self.discovery == 'server':      # first: the clients find it as they come up
             argv = executable(DISCOVERY_SERVER, self.via_ros2_run) + [   # names its run
@@ -269,14 +278,19 @@ class GraphRun:
                                        self.log_dir / f'{DISCOVERY_SERVER}.log',
                                        self.run_dir, via_ros2_run=self.via_ros2_run))
         env = self._env(node_role(self.discovery))
+        own = self.nodes
         if self.composed:
-            argv = [sys.executable, '-m', 'auv_sim.graph.composed', '--ros-args']
+            # free: the plant keeps real time in a process of its own, and the recorder,
+            # which takes every message, takes them in its own
+            own = [n for n in self.nodes if self.free and n.role in ('recorder', 'plant')]
+            argv = [sys.executable, '-m', 'auv_sim.graph.composed'] + (
+                ['--free'] if self.free else []) + ['--ros-args']
             for node in self.nodes:
-                argv += ['--params-file', str(self.params[node.name])]
+                if node not in own:
+                    argv += ['--params-file', str(self.params[node.name])]
             self.children.append(Child('composed', argv, env, self.log_dir / 'composed.log',
                                        self.run_dir))
-            return
-        for node in self.nodes:
+        for node in own:
             argv = executable(node.executable, self.via_ros2_run) + [
                 '--ros-args', '-r', f'__node:={node.name}',
                 '--params-file', str(self.params[node.name])]
@@ -293,7 +307,7 @@ class GraphRun:
 
     def watch(self, signals: RunSignals) -> int:
         """Until the plant is done (0), a fault (1) or a signal (130)."""
-        plant = self._child('composed' if self.composed else 'plant')
+        plant = self._child('composed' if self.composed and not self.free else 'plant')
         t0 = time.perf_counter()
         last_step, last_change = -1, t0
         last_print = 0.0
@@ -326,7 +340,7 @@ class GraphRun:
                     return EXIT_FAIL
                 self.timing['wall_step0_to_end_s'] = prog.get('wall_step0_to_end')
                 self.timing['latency'] = prog.get('latency')
-                if plant.returncode != 0 and not self.composed:
+                if plant.returncode != 0 and plant.name == 'plant':
                     self.failure = f'plant exited with {plant.exit_text(plant.returncode)}'
                     self.failed_node = plant
                     return EXIT_FAIL
@@ -437,7 +451,7 @@ def main(argv: list[str] | None = None) -> int:
               'as it can)', file=sys.stderr)
         return EXIT_USAGE
     if args.free:
-        problem = free_problem(scenario, rate=args.rate, composed=args.composed)
+        problem = free_problem(scenario, rate=args.rate)
         if problem:
             print(f'{PROG}: --free: {problem}', file=sys.stderr)
             return EXIT_USAGE
