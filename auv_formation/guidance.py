@@ -28,6 +28,14 @@ a virtual AUV at the slot, heading along the slot's course less its drift angle,
 speeds of (122) for the rigid slot's exact speed and r_fd = r_l, so that a formation whose
 leader stops (and says so) is point-stabilized.
 
+A formation that stops at a goal (the leader's ``reference.kind: goal``;
+:attr:`auv_sim.scenario.schema.Scenario.formation_goal`) has its slots at the goal: every
+guidance takes the goal (x_g, y_g, psi_g) for the leader's pose and (0, 0, 0) for its
+velocity, so that the slot is the follower's station ``p_g + R(psi_g) L``, fixed, and the
+follower stabilizes to it instead of chasing the leader, whose point stabilization swings
+its heading (0.42 rad peak to peak on formation_stabilize, 2.9 m at a slot 7.1 m off).
+The broadcast is received and reported, not used.
+
 ``formation.guidance: ilos`` replaces the LOS heading (115) by integral LOS (ILOS;
 :func:`auv_formation.kernels.ilos_heading`), the slot and the virtual-structure speeds
 (122) staying as in LOS:
@@ -167,6 +175,8 @@ class FollowerGuidance:
             raise GuidanceError(f'formation.ilos.sigma: need a finite sigma >= 0, got '
                                 f'{self.sigma!r}')
         self.v_fd = 0.0
+        #: the formation's goal (x, y, psi) when it stops at one: the slot is its station
+        self.station = scenario.formation_goal
         nf = scenario.navigation_filter
         # navigation filter on: the leader's pose from a Kalman tracker of the sonar
         self.tracker = tracker_prior() if nf.kind != 'none' else None
@@ -221,14 +231,20 @@ class FollowerGuidance:
         if k != self._k_next:
             raise GuidanceError(f'{self.name}: expected step {self._k_next}, got {k}')
         xl, yl, pl = leader_measured_pose
+        u_l, v_l, r_l = leader_velocity_hat
+        held = (u_l, v_l, r_l)
+        if self.station is not None:
+            # the slot of the formation at rest at its goal, whatever the leader does
+            # on its way there: neither its sonar pose nor its broadcast
+            xl, yl, pl = self.station
+            u_l = v_l = r_l = 0.0
         Lx, Ly = self.offset
         if self.kind == 'slot':
-            u_l, v_l, r_l = leader_velocity_hat
             r = slot_reference(xl, yl, pl, own_measured_state[0], own_measured_state[1],
                                u_l, v_l, r_l, self.v_fd, Lx, Ly, self.b, self.c, self.dt)
             self.v_fd = r[11]
             self._k_next = k + 1
-            return r[:11] + (u_l, v_l, r_l)
+            return r[:11] + held
         if self.kind == 'ilos':
             x_fd, y_fd, psi_fd, e_x, e_y, self.y_int = ilos_heading(
                 xl, yl, pl, own_measured_state[0], own_measured_state[1], Lx, Ly, self.k_D1,
@@ -237,13 +253,11 @@ class FollowerGuidance:
             x_fd, y_fd, psi_fd, e_x, e_y = slot_and_los(
                 xl, yl, pl, own_measured_state[0], own_measured_state[1], Lx, Ly, self.k_D1,
                 self.k_D2)
-        u_l, v_l, r_l = leader_velocity_hat
         v_fd = self.v_fd
         u_fd, vdot_fd, udot_fd, self.v_fd = virtual_structure(u_l, v_l, r_l, v_fd, self.L2,
                                                               self.b, self.c, self.dt)
         self._k_next = k + 1
-        return (x_fd, y_fd, psi_fd, u_fd, v_fd, r_l, udot_fd, vdot_fd, 0.0, e_x, e_y,
-                u_l, v_l, r_l)
+        return (x_fd, y_fd, psi_fd, u_fd, v_fd, r_l, udot_fd, vdot_fd, 0.0, e_x, e_y) + held
 
     def retune(self, scenario) -> None:
         """Take the LOS / ILOS constants and this follower's offset of ``scenario`` from the

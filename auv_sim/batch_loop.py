@@ -117,7 +117,8 @@ I_GUIDE = 14        # formation.guidance: GUIDE_KINDS
 I_CSIG = 15         # communication_trigger.signal: SIGNALS
 I_COMP = 16         # current_compensation: COMP_VEHICLES (0: none)
 I_NAV = 17          # navigation_filter: 0 none, 1 ekf
-NI = 18
+I_STATION = 18      # 1: the formation stops at the leader's goal (Scenario.formation_goal)
+NI = 19
 # layout of a run's float parameter row
 (F_DT, F_A, F_B, F_C, F_D, F_KAPPA, F_T1M, F_T2M, F_KH, F_PDT) = range(10)
 F_AC = 10           # actuator trigger (97): C0, C1, D0, D1
@@ -229,6 +230,8 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
         # the run's rows taken once (a view made at every step costs two atomic updates
         # of its reference count)
         table, g_r, fmap_r, o_ndl_r = refs[ints[r, I_REF]], guid[r], fmap[r], o_ndl[r]
+        station, goal_r = ints[r, I_STATION], table[0]
+        true_slot = sensor[0] and station == 0
         o_ev_r, evf_r, o_f_r, o_sat_r = o_ev[r], ev_flags[r], o_f[r], o_sat[r]
         for k in range(n + 1):
             if sensor[0]:
@@ -251,10 +254,10 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
                 else:
                     wire = ideal_link(fired, nv, bc, wire, hv)
                 guide(nv, y, son, hv, v_fd, y_int, g_r, ref, ints[r, I_GUIDE], navigating,
-                      trk, f)
+                      trk, f, station, goal_r)
             control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, evf_r, keep,
                     ints[r, I_COMP], obs, f, navigating, nav)
-            record(k, n, nv, x, ref, cmd, held, g_r, sensor[0], settle, ctl[0], plant[5],
+            record(k, n, nv, x, ref, cmd, held, g_r, true_slot, settle, ctl[0], plant[5],
                    plant[6], reach, o_f_r, o_sat_r, o_late, r)
             if k == n:
                 break
@@ -557,7 +560,7 @@ def acoustic_link(k, fired, x, bc, hv, h_sample, fmap_r, o_dl, o_ndl_r, pdt, cha
 
 
 @_stage
-def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f):
+def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f, station, goal):
     """3. Follower guidance: ``ref[i]`` of every follower at step k, ``v_fd`` (and
     ``y_int``) to k + 1.
 
@@ -570,6 +573,8 @@ def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f):
     message carries it. With the navigation filter the leader's pose is the
     follower's tracker's (``trk[i]``: updated with the sonar, predicted with the held
     leader velocity after the guidance; :class:`auv_formation.guidance.FollowerGuidance`).
+    ``station`` 1: the formation stops at its goal (``goal``, the leader's reference row,
+    x, y, psi first), which replaces the leader's pose, and its velocity is 0.
     """
     for i in range(1, nv):
         xl, yl, pl = son[i, 0], son[i, 1], son[i, 2]
@@ -583,10 +588,14 @@ def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f):
                                              f[F_NAV + 19], f[F_NAV + 20])
             for m in range(9):
                 trk[i, m] = t[m]
+        u_l, v_l, r_l = hv[i, 0], hv[i, 1], hv[i, 2]
+        if station:
+            xl, yl, pl = goal[0], goal[1], goal[2]
+            u_l = v_l = r_l = 0.0
         if kind == 1:
             s = guid_kernels.slot_reference(
-                xl, yl, pl, y[i, 0], y[i, 1], hv[i, 0], hv[i, 1],
-                hv[i, 2], v_fd[i], g[i, 0], g[i, 1], g[i, 5], g[i, 6], g[i, 7])
+                xl, yl, pl, y[i, 0], y[i, 1], u_l, v_l, r_l, v_fd[i], g[i, 0], g[i, 1],
+                g[i, 5], g[i, 6], g[i, 7])
             x_fd, y_fd, psi_fd, u_fd, udot_fd, vdot_fd, v_next = (s[0], s[1], s[2], s[3],
                                                                    s[6], s[7], s[11])
         else:
@@ -598,8 +607,8 @@ def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f):
                 x_fd, y_fd, psi_fd, _, _ = guid_kernels.slot_and_los(
                     xl, yl, pl, y[i, 0], y[i, 1], g[i, 0], g[i, 1], g[i, 2], g[i, 3])
             u_fd, vdot_fd, udot_fd, v_next = guid_kernels.virtual_structure(
-                hv[i, 0], hv[i, 1], hv[i, 2], v_fd[i], g[i, 4], g[i, 5], g[i, 6], g[i, 7])
-        rf = (x_fd, y_fd, measurement.roundtrip_yaw(psi_fd), u_fd, v_fd[i], hv[i, 2],
+                u_l, v_l, r_l, v_fd[i], g[i, 4], g[i, 5], g[i, 6], g[i, 7])
+        rf = (x_fd, y_fd, measurement.roundtrip_yaw(psi_fd), u_fd, v_fd[i], r_l,
               udot_fd, vdot_fd, 0.0)
         for m in range(9):
             ref[i, m] = rf[m]

@@ -237,6 +237,7 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
             flts[loop.F_CDYN:loop.F_CDYN + 4] = (com.theta, com.a, com.b, com.eta0)
         ints[loop.I_GUIDE] = loop.GUIDE_KINDS[guids[0].kind]
         ints[loop.I_CSIG] = loop.SIGNALS[sc.communication_trigger.signal]
+        ints[loop.I_STATION] = sc.formation_goal is not None
         for i, g in enumerate(guids, start=1):
             guid[i] = (g.offset[0], g.offset[1], g.k_D1, g.k_D2, g.L2, g.b, g.c, g.dt,
                        g.sigma)

@@ -4,12 +4,14 @@ Usage: ``python bench/beyond_thesis.py [--write-doc] [--figure PNG]``.
 
 Every number is computed here by the in-process engine from the presets and ``--set``-style
 overrides, never typed; ``--write-doc`` replaces the block between the ``beyond``
-markers of doc/reference/results.md, ``--figure`` draws the stopping formation (thesis
-guidance against ``formation_stabilize``; the guide doc/howto/at_sea.md shows it as
-doc/figures/beyond_formation_stop.png). The options compared:
+markers of doc/reference/results.md, ``--figure`` draws the stopping formation
+(``formation_stabilize`` with the thesis's excitation and with its own; the guide
+doc/howto/at_sea.md shows it as doc/figures/beyond_formation_stop.png). The options compared:
 
 - ``gains.omega_g`` (with ``C_delta``, ``k_delta``): the slower excitation of
   ``stabilize_smooth_etc``;
+- formation_stabilize's excitation (omega_g 0.5, C_delta 1, k_delta 3.5), which every
+  vehicle of a stopping formation needs to reach its station;
 - ``formation.guidance: slot``: the slot as a full reference;
 - ``communication_trigger.signal: reference``: the link carries the leader's reference
   velocity.
@@ -37,6 +39,9 @@ from doc_block import DOC, write_block  # bench/, beside this script
 PAGE = DOC / 'reference' / 'results.md'
 
 SMOOTH = ['gains.omega_g=0.5', 'gains.C_delta=1.5', 'gains.k_delta=2.5']
+#: formation_stabilize's excitation, and the thesis's (thesis.yaml) to compare with
+STATION_GAINS = ['gains.omega_g=0.5', 'gains.C_delta=1.0', 'gains.k_delta=3.5']
+THESIS_GAINS = ['gains.omega_g=1.0', 'gains.C_delta=2.0', 'gains.k_delta=1.8']
 SLOT_REF = ['formation.guidance=slot', 'communication_trigger.signal=reference']
 STOP = ['reference={kind: goal, goal: [30, 20, 0.5], segments: null}']
 CHATTER_FROM = 200.0        # s: a stabilization has settled by then (its excitation goes on)
@@ -47,6 +52,7 @@ CASES = [
     ('tracking', 'omega_g 0.5 (smooth gains)', 'track_etc', SMOOTH),
     ('stabilization', 'thesis', 'stabilize_etc', []),
     ('stabilization', 'stabilize_smooth_etc', 'stabilize_smooth_etc', []),
+    ('stabilization', "formation_stabilize's gains", 'stabilize_etc', STATION_GAINS),
     ('formation tracking', 'thesis (LOS, measured)', 'formation_etc', []),
     ('formation tracking', 'LOS, reference signal', 'formation_etc',
      ['communication_trigger.signal=reference']),
@@ -57,14 +63,16 @@ CASES = [
     ('formation tracking at sea', 'LOS, reference signal', 'formation_etc_sea',
      ['communication_trigger.signal=reference']),
     ('formation tracking at sea', 'slot, reference signal', 'formation_etc_sea', SLOT_REF),
-    ('formation stabilization', 'thesis (LOS, measured)', 'formation_etc',
+    ('formation stabilization', "LOS, measured, the thesis's gains", 'formation_etc',
      STOP + ['actuator_trigger.kind=relative']),
-    ('formation stabilization', 'LOS, reference signal', 'formation_stabilize',
+    ('formation stabilization', "formation_stabilize with the thesis's gains",
+     'formation_stabilize', THESIS_GAINS),
+    ('formation stabilization', 'formation_stabilize + smooth gains', 'formation_stabilize',
+     SMOOTH),
+    ('formation stabilization', 'formation_stabilize, LOS', 'formation_stabilize',
      ['formation.guidance=los']),
     ('formation stabilization', 'formation_stabilize (slot, reference)',
      'formation_stabilize', []),
-    ('formation stabilization', 'formation_stabilize + smooth gains', 'formation_stabilize',
-     SMOOTH),
 ]
 
 
@@ -136,11 +144,9 @@ def figure(thesis, new, path: str) -> None:
             ax.plot(*v.state[-1, :2], 's', color=colors.get(name))
         late = rec.vehicles['leader'].t >= 150.0
         for f, link in rec.formation.followers.items():
-            # where the slot swings once the leader is there (it turns with psi_l)
-            ax.plot(link.slot[late, 0], link.slot[late, 1], color='gold', lw=0.8,
-                    zorder=3, label='slots (112) after 150 s' if f == 'follower_1' else None)
+            # each follower's station: the goal plus its rotated offset
             ax.plot(*link.slot[late].mean(axis=0), 'x', color='k', ms=9, mew=2, zorder=4,
-                    label='mean slot after 150 s' if f == 'follower_1' else None)
+                    label='stations' if f == 'follower_1' else None)
         ax.plot(30.0, 20.0, '*', color='k', ms=12, label='leader goal')
         n = len(rec.formation.broadcast_steps)
         ax.set_title(f"{title}: {n} broadcast{'s' if n != 1 else ''}", fontsize=10)
@@ -170,9 +176,10 @@ def main() -> None:
         write_block(text, 'beyond', PAGE)
     if args.figure:
         by_setting = {(c[0], c[1]): r['record'] for c, r in results}
-        figure(('thesis: LOS + virtual structure, measured velocity',
-                by_setting[('formation stabilization', 'thesis (LOS, measured)')]),
-               ('formation_stabilize: slot reference, reference velocity',
+        figure(("formation_stabilize with the thesis's excitation",
+                by_setting[('formation stabilization',
+                            "formation_stabilize with the thesis's gains")]),
+               ('formation_stabilize: omega_g 0.5, C_delta 1, k_delta 3.5',
                 by_setting[('formation stabilization',
                             'formation_stabilize (slot, reference)')]), args.figure)
 

@@ -264,6 +264,19 @@ def test_integral_los_bit_for_bit(preset, overrides):
     assert results[1]['final_state']['follower_1'] != results[0]['final_state']['follower_1']
 
 
+@pytest.mark.parametrize('guidance', ['slot', 'los', 'ilos'])
+def test_a_stopping_formation_s_stations_bit_for_bit(guidance):
+    # the leader's reference a goal: every follower's slot is its station at the goal
+    # (Scenario.formation_goal), the same in both engines, with noisy sensors and the
+    # navigation filter too (the station, exact, is the record's slot then)
+    runs = [load_scenario('formation_stabilize', [f'formation.guidance={guidance}',
+                                                  'duration=40', *extra])
+            for extra in ([], [NOISE, 'navigation_filter.kind=ekf'])]
+    results = run_batch(runs, keep_events=True, final_states=True)
+    for run, r in zip(runs, results):
+        assert _compare(run, r) == 0.0
+
+
 def test_acoustic_runs_split_into_calls_within_the_table_budget(monkeypatch):
     # a budget of one acoustic run's tables (loss draws, deliveries): every acoustic run
     # gets a call of its own, the ideal one joins the call before it; the results are the

@@ -404,12 +404,31 @@ def test_slot_guidance_with_the_reference_signal_beats_los_on_formation_etc(runs
     assert len(slot.formation.broadcast_steps) < len(los.formation.broadcast_steps) / 50
 
 
-def test_formation_stabilize_sends_one_broadcast_and_beats_the_thesis_guidance(runs):
+def test_formation_stabilize_holds_its_stations_within_0_3_m_on_one_broadcast(runs):
+    from auv_sim.results.summary import summarize
+
     sc, rec = runs('formation_stabilize')
     assert rec.formation.broadcast_steps.tolist() == [0]
-    thesis = run_scenario(load_scenario('formation_etc', [
-        'reference={kind: goal, goal: [30, 20, 0.5], segments: null}',
-        'actuator_trigger.kind=relative']))
-    assert len(thesis.formation.broadcast_steps) > 5000          # the issue's 10,041
-    # better than LOS on average, still far from the issue's 0.3 m (README says why)
-    assert _slot_errors(rec).mean() < _slot_errors(thesis).mean()
+    s = summarize(rec)
+    for f, entry in s['formation'].items():
+        assert entry['final_error_m'] < 0.3 and entry['mean_error_m_after_150s'] < 0.3, f
+    # the record's slot is the station, fixed: the goal plus the rotated offset
+    np.testing.assert_allclose(rec.formation.followers['follower_1'].slot[-1],
+                               (28.009215, 13.214959), atol=1e-6)
+
+
+def test_another_stopping_formation_holds_its_stations_within_0_3_m():
+    """Three followers, another goal and other offsets and starts than the preset's."""
+    from auv_sim.results.summary import summarize
+
+    sc = load_scenario('formation_stabilize', [
+        'reference.goal=[-20.0, 40.0, 2.0]',
+        'vehicles.leader.initial_state=[0.0, 0.0, 1.0, 0, 0, 0]',
+        'vehicles.follower_1={initial_state: [-5.0, -3.0, 1.2, 0, 0, 0], offset: [-6.0, 0.0]}',
+        'vehicles.follower_2={initial_state: [4.0, -6.0, 0.5, 0, 0, 0], offset: [-4.0, -6.0]}',
+        'vehicles.follower_3={initial_state: [-3.0, 5.0, 2.0, 0, 0, 0], offset: [-4.0, 6.0]}'])
+    s = summarize(run_scenario(sc))
+    assert len(s['formation']) == 3
+    for f, entry in s['formation'].items():
+        assert entry['final_error_m'] < 0.3 and entry['mean_error_m_after_150s'] < 0.3, f
+    assert s['communication']['leader_velocity']['messages'] <= 600

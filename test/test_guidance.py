@@ -158,12 +158,35 @@ def test_slot_reference_moves_with_the_rigid_slot(seed):
 
 
 def test_follower_guidance_runs_the_slot_kernel():
-    sc = load_scenario('formation_stabilize')
+    sc = load_scenario('formation_etc', ['formation.guidance=slot'])
     g = FollowerGuidance(sc, 'follower_1')
     out = g.step(0, (10.0, 10.0), (15.0, 15.0, 0.7), (0.0, 0.0, 0.0))
     xs, ys = slot_position((15.0, 15.0, 0.7), g.offset)
     np.testing.assert_allclose(out.reference[:3], (xs, ys, 0.7))
     assert out.slot == (xs, ys) and out.leader_velocity == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize('guidance', ['slot', 'los', 'ilos'])
+def test_a_stopping_formation_s_slot_is_its_station_at_the_goal(guidance):
+    """The leader's goal (30, 20, 0.5) and follower_1's offset (-5, -5): the station is
+    (30 - 5 cos 0.5 + 5 sin 0.5, 20 - 5 sin 0.5 - 5 cos 0.5) = (28.009215, 13.214959), by
+    hand, whatever the sonar sees of the leader and whatever it broadcasts."""
+    sc = load_scenario('formation_stabilize', [f'formation.guidance={guidance}'])
+    assert sc.formation_goal == (30.0, 20.0, 0.5)
+    g = FollowerGuidance(sc, 'follower_1')
+    station = (28.009215, 13.214959)
+    for k, (sonar, velocity) in enumerate([((15.0, 15.0, 0.7), (0.0, 0.0, 0.0)),
+                                           ((29.0, 21.0, 0.1), (0.4, -0.1, 0.2))]):
+        out = g.step(k, (10.0, 10.0), sonar, velocity)
+        np.testing.assert_allclose(out.slot, station, atol=1e-6)
+        np.testing.assert_allclose(out.reference.x_d, station[0], atol=1e-6)
+        # the received broadcast is reported, not used: the station does not move
+        assert out.leader_velocity == velocity
+        assert out.reference.u_d == 0.0 and out.reference.r_d == 0.0
+    if guidance == 'slot':
+        assert out.reference.psi_d == pytest.approx(0.5)
+    # a trajectory has no goal: no station
+    assert load_scenario('formation_etc').formation_goal is None
 
 
 # -- communication_trigger.signal: reference (issue 17) ------------------------------------

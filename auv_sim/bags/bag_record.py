@@ -35,7 +35,8 @@ from auv_sim.bags import cdr
 
 from auv_sim import graph_plan
 from auv_sim.results.record import (CHANNELS, FollowerLink, FormationRecord, RunRecord,
-                                    VehicleRecord, slot_from_pose)
+                                    VehicleRecord, slot_behind_true_leader,
+                                    slot_from_pose)
 from auv_sim.validation import AuvEtcError
 
 SCENARIO_FILE = 'scenario.json'
@@ -360,7 +361,7 @@ def _formation_record(scenario, bag, msgs, path, vehicles,
         gs = np.array(gst, dtype=float)
         # noisy sensors: the true slot, from the leader's true state (as the engine)
         slot = (slot_from_pose(vehicles[scenario.leader.name].state, f.offset)
-                if scenario.sensor_noise.enabled else gs[:, 5:7])
+                if slot_behind_true_leader(scenario) else gs[:, 5:7])
         got = int(last[1])
         received[f.name] = got
         if sea:

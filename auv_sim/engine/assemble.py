@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 
 from auv_sim.results.record import (CHANNELS, FollowerLink, FormationRecord, RunRecord,
-                                    VehicleRecord, recorded_steps, slot_from_pose)
+                                    VehicleRecord, recorded_steps,
+                                    slot_behind_true_leader, slot_from_pose)
 from auv_sim.scenario import scenario_to_dict
 from auv_sim.sea.channel import channel_record
 
@@ -77,7 +78,7 @@ def _formation_record(scenario, stages, k_end, steps, upto, state, pose, out, us
     """The broadcasts and every follower's link: slot, leader velocity used, receptions."""
     def slot_of(j):
         # noisy sensors: the true slot (the guidance's own is the follower's reference)
-        if scenario.sensor_noise.enabled:
+        if slot_behind_true_leader(scenario):
             return slot_from_pose(state[0], scenario.followers[j].offset)
         return np.ascontiguousarray(pose[j + 1][:, 0:2])
 

@@ -18,7 +18,7 @@ from operator import itemgetter
 import numpy as np
 
 from auv_sim.results import health
-from auv_sim.results.record import recorded_steps, slot_from_pose
+from auv_sim.results.record import recorded_steps, slot_behind_true_leader, slot_from_pose
 from auv_sim.results.summary import StepStats
 from auv_sim.scenario import scenario_to_dict
 
@@ -61,7 +61,7 @@ class Recorder:
         self.every = every = scenario.record_every
         self.formation = scenario.is_formation
         self.offsets = [f.offset for f in scenario.followers]
-        self.true_slot = scenario.sensor_noise.enabled
+        self.true_slot = slot_behind_true_leader(scenario)
         self.names = [v.name for v in scenario.vehicles]
         self.followers = [v.name for v in scenario.followers]
         nv = len(self.names)

@@ -147,6 +147,15 @@ class RunRecord:
         return recorded_steps(self.steps, self.record_every)
 
 
+def slot_behind_true_leader(scenario) -> bool:
+    """Whether a follower's slot in the record is the one behind the leader's true pose
+    (:func:`slot_from_pose`) rather than the guidance's own: with noisy sensors the
+    guidance's is behind the leader as the sonar sees it. A formation that stops at a goal
+    (:attr:`~auv_sim.scenario.schema.Scenario.formation_goal`) has its slots at the goal,
+    exact whatever the sensors say: the guidance's."""
+    return bool(scenario.sensor_noise.enabled) and scenario.formation_goal is None
+
+
 def slot_from_pose(pose, offset) -> np.ndarray:
     """The slot (112) of a follower behind leader poses: ``(x, y) + R(psi) (L_x, L_y)``.
 

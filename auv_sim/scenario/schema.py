@@ -287,6 +287,16 @@ class Scenario:
         return any(v.is_follower for v in self.vehicles)
 
     @property
+    def formation_goal(self) -> tuple[float, float, float] | None:
+        """The pose (x m, y m, psi rad) a formation stops at: the leader's goal
+        (``reference.kind: goal``) when it has followers, else None. Each follower's slot
+        is then its station there, ``goal + R(psi_g) L`` (:mod:`auv_formation.guidance`),
+        known from the mission as its offset is."""
+        if self.reference.kind != 'goal' or not self.is_formation:
+            return None
+        return tuple(float(x) for x in self.reference.goal)
+
+    @property
     def leader(self) -> VehicleConfig:
         """The leader (formations) or the single AUV."""
         return self.vehicles[0]
