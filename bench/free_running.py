@@ -1,6 +1,6 @@
 """The free-running graph (``auv-etc run --free``) against the engine and lockstep.
 
-Usage: ``python bench/free_running.py [--quick] [--write-doc]``
+Usage: ``python bench/free_running.py [--quick] [--sampling | --large] [--write-doc]``
 
 Runs, each through ``auv-etc run --json`` on a leased domain, one after the other:
 
@@ -8,9 +8,10 @@ Runs, each through ``auv-etc run --json`` on a leased domain, one after the othe
    150 s against the engine's, broadcasts and actuator updates against the engine's,
    published = in bag = received by each follower, the commands later than one step
    (latency > dt) as a share of the steps;
-2. formation_50, 60 s, free at 1x with ``free.odometry_rate: 20`` (and the sonar at
-   20 Hz), a process per node and ``--composed`` (the plant, the recorder, and the other
-   101 nodes in one process): nothing lost, p99 latency, ``graph.cpu_cores``;
+2. ``--large``: formation_50, 60 s, free at 1x with ``free.odometry_rate: 20`` (and the
+   sonar at 20 Hz), a process per node and ``--composed`` (the plant, the recorder, and
+   the other 101 nodes in one process): nothing lost, p99 latency, ``graph.cpu_cores``
+   (the ``free-large`` block);
 3. the highest rate (of 1, 2, 4, 8, 16) at which formation_etc and formation_10 keep the
    late commands within 1 % of the steps (100 s runs);
 4. formation_etc in lockstep, for its real-time factor and its bit-for-bit record;
@@ -185,6 +186,18 @@ def sampling(tmp: Path, duration: float = 200, rate: float = 2.0) -> str:
     return '\n'.join(lines)
 
 
+def large(tmp: Path) -> list[dict]:
+    """formation_50, 60 s, free at 1x with its odometry and sonar at 20 Hz: a process per
+    node, then composed (the plant, the recorder and the other 101 nodes in one)."""
+    f50 = ['duration=60', 'free.odometry_rate=20', 'free.sonar_rate=20']
+    rows = []
+    for composed in ((), ('--composed',)):
+        name = 'formation_50 free 1x, 20 Hz, 60 s' + (', composed' if composed else '')
+        rows.append(row(name, run('formation_50', tmp / f'f50{len(composed)}', f50,
+                                  ['--free', *composed]), None, 6000, samples=1200))
+    return rows
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--quick', action='store_true', help='60 s runs (a smoke run)')
@@ -192,8 +205,19 @@ def main() -> int:
                    help='only the sampling runs (50, 20, 10 Hz odometry)')
     p.add_argument('--write-doc', action='store_true',
                    help='write the table into doc/reference/speed.md')
+    p.add_argument('--large', action='store_true',
+                   help='only formation_50 (a process per node, and composed)')
     args = p.parse_args()
     long, short = (60, 60) if args.quick else (400, 100)
+    if args.large:
+        with tempfile.TemporaryDirectory(prefix='free_running_') as tmp:
+            rows = large(Path(tmp))
+        print(json.dumps(rows, indent=1, default=str), file=sys.stderr)
+        text = table(rows, [])
+        print(text)
+        if args.write_doc:
+            write_block(text, 'free-large', DOC / 'reference' / 'speed.md')
+        return 0
     if args.sampling:
         with tempfile.TemporaryDirectory(prefix='free_running_') as tmp:
             text = sampling(Path(tmp), *((60,) if args.quick else ()))
@@ -213,12 +237,6 @@ def main() -> int:
                 'formation_etc', tmp / f'fe{rate}', over, extra), eng, steps))
         rows.append(row('formation_etc lockstep', run('formation_etc', tmp / 'lock', over),
                         eng, steps))
-        f50 = ['duration=60', 'free.odometry_rate=20', 'free.sonar_rate=20']
-        for composed in ((), ('--composed',)):
-            rows.append(row('formation_50 free 1x, 20 Hz, 60 s' + (', composed' if composed
-                                                                   else ''),
-                            run('formation_50', tmp / f'f50{len(composed)}', f50,
-                                ['--free', *composed]), None, 6000, samples=1200))
         for scenario in ('formation_etc', 'formation_10'):
             rates.append(highest_rate(scenario, tmp, short))
     print(json.dumps({'rows': rows, 'rates': rates}, indent=1, default=str), file=sys.stderr)
