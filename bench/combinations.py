@@ -9,8 +9,10 @@ compensation (none, the observer; at sea the observer on the leader or on every 
 x the navigation filter (none, ekf) x the actuator trigger (relative, dynamic) x what the
 link samples (measured, reference) x the link's trigger (joint, the thesis's static rule,
 or dynamic). At sea the grid also sweeps ``current_compensation.vehicles`` without the
-observer, where it changes nothing: those runs are the cells without the observer again,
-checked equal and left out (:func:`auv_sim.study.combinations.matrix`).
+observer, where it changes nothing: those points are the cells without the observer
+again, and are not run (:func:`auv_sim.study.combinations.one_run_a_cell`; ``auv-etc sweep
+--study`` on the file alone runs them, and :func:`~auv_sim.study.combinations.matrix`
+checks that they agree).
 
 Prints, per base, a table of the cells (the worst follower's mean distance to its slot
 after 150 s, its final distance, the leader-velocity broadcasts, the class by the rule of
@@ -19,15 +21,19 @@ after 150 s, its final distance, the leader-velocity broadcasts, the class by th
 of doc/reference/combinations.md and draws doc/figures/combinations.png; ``--figure PNG``
 draws the heatmap into PNG instead. Every number is computed here, never typed. An
 existing study directory is resumed (nothing reruns); the wall time reported is that of
-the sessions that ran the runs (``DIR/timing.json``).
+the sessions that ran the runs (``DIR/timing.json``), the batched engine's compile (its
+first use after an edit of a compiled source) done first and not counted.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
+from auv_sim.batch import compile_batch
+from auv_sim.scenario import AuvEtcError
 from auv_sim.study import combinations as cm
 from auv_sim.study.spec import BaseTree, load_study
 from auv_sim.study.sweep import prepare, run_study
@@ -41,6 +47,9 @@ FIGURE = FIGURES / 'combinations.png'
 SPECS = Path(__file__).resolve().parent / 'study_specs'
 BASES = ('formation_etc', 'formation_etc_sea', 'formation_stabilize')
 TIMING = 'timing.json'
+FILTER = 'navigation_filter.kind'
+#: Runs a batch.
+BATCH = 4
 #: The factors of a heatmap's rows and of its columns.
 ROW_FACTORS = ('formation.guidance', 'current_compensation', 'navigation_filter.kind')
 COLUMN_FACTORS = ('actuator_trigger.kind', 'communication_trigger.signal',
@@ -65,9 +74,14 @@ def run_studies(out: Path, *, workers: int | None = None) -> dict:
     timing = json.loads(path.read_text()) if path.is_file() else {}
     for base in BASES:
         prepared = prepare(load_study(spec_path(base)), out / base)
+        # the grid's points that repeat a cell (at sea: no observer, either vehicles) run once
+        tasks = cm.one_run_a_cell(prepared.tasks, cm.setting_of(prepared.base.scenario([])))
+        # the filter's runs first (each costs about four of the others), in small batches:
+        # no worker is left with a long batch when the others are done
+        prepared.tasks = sorted(tasks, key=lambda t: dict(t.values).get(FILTER) != 'ekf')
         fresh = not StudyTable(out / base).done()
         t0 = time.perf_counter()
-        result = run_study(prepared, workers=workers, quiet=True)
+        result = run_study(prepared, workers=workers, batch_size=BATCH, quiet=True)
         seconds = time.perf_counter() - t0
         if result['failed']:
             print(f'{base}: failed runs: {result["failed"]}')
@@ -158,6 +172,28 @@ def summary_table(res: dict, timing: dict) -> str:
     return '\n'.join(lines)
 
 
+def factor_table(res: dict) -> str:
+    """Cells that hold of all cells, per level of each factor and base."""
+    keys = ROW_FACTORS + COLUMN_FACTORS
+    names = {'formation.guidance': 'guidance', 'current_compensation': 'compensation',
+             'navigation_filter.kind': 'filter', 'actuator_trigger.kind': 'actuator trigger',
+             'communication_trigger.signal': 'link signal',
+             'communication_trigger.kind': 'link trigger'}
+    lines = ['| factor | level | ' + ' | '.join(res) + ' |',
+             '|---|---|' + '---|' * len(res)]
+    for key in keys:
+        levels = list(dict.fromkeys(level(r.levels, key) for m in res.values()
+                                    for r in m.results))
+        for value in levels:
+            counts = []
+            for m in res.values():
+                cells = [r for r in m.results if level(r.levels, key) == value]
+                held = sum(1 for r in cells if r.status == cm.HOLDS)
+                counts.append(f'{held} / {len(cells)}' if cells else '-')
+            lines.append(f'| {names[key]} | {value} | ' + ' | '.join(counts) + ' |')
+    return '\n'.join(lines)
+
+
 def wall_time(timing: dict) -> tuple[int, float]:
     runs = sum(t['runs'] for t in timing.values())
     return runs, sum(t['seconds'] for t in timing.values())
@@ -165,13 +201,16 @@ def wall_time(timing: dict) -> tuple[int, float]:
 
 def summary_text(res: dict, timing: dict) -> str:
     runs, seconds = wall_time(timing)
+    cells = sum(len(m.results) for m in res.values())
     warned = {b: sum(1 for r in m.results if r.warnings) for b, m in res.items()}
     return '\n'.join([
-        f'{runs} runs (the design points included) in {seconds:.1f} s of wall time on '
-        'this 2-core machine, on the batched engine (`python bench/combinations.py '
-        '--write-doc`).', '',
+        f'{runs} runs ({cells} cells and {runs - cells} design points, the presets as '
+        f'given) in {seconds:.1f} s of wall time on this 2-core machine, on the batched '
+        'engine (`python bench/combinations.py --write-doc`).', '',
         summary_table(res, timing), '',
         'Cells with warnings: ' + ', '.join(f'{b} {n}' for b, n in warned.items()) + '.', '',
+        'Cells that hold, of the cells with each level of a factor:', '',
+        factor_table(res), '',
         '![The combination matrix: the worst follower\'s mean error after 150 s of every '
         f'cell]({"../figures/" + FIGURE.name})'])
 
@@ -264,9 +303,16 @@ def main(argv=None) -> int:
                     help=f'draw the heatmap here (default with --write-doc: {FIGURE})')
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    timing = run_studies(args.out, workers=args.workers)
-    session = time.perf_counter() - t0
-    res = matrices(args.out)
+    compile_batch()          # once, here: the workers load it from the cache, untimed
+    print(f'batched engine compiled or loaded in {time.perf_counter() - t0:.1f} s')
+    t0 = time.perf_counter()
+    try:
+        timing = run_studies(args.out, workers=args.workers)
+        session = time.perf_counter() - t0
+        res = matrices(args.out)
+    except AuvEtcError as err:
+        print(f'combinations: error: {err}', file=sys.stderr)
+        return 2
     for base, m in res.items():
         print(f'\n## {base} ({m.setting}): bound {bound_text(m)}\n')
         print(base_table(base, m))

@@ -11,8 +11,9 @@ leader's link samples (``communication_trigger.signal``) and the link's trigger
 :func:`cell_key`. Whose controllers compensate is a factor only at sea with the observer
 on (:func:`factors`): without a current there is nothing to compensate, and without the
 observer the key changes nothing. A grid study that sweeps it everywhere (the study files
-of ``bench/study_specs/combinations_*.yaml``) therefore runs each cell without the observer
-twice; :func:`matrix` keeps one run a cell and checks that the two agree.
+of ``bench/study_specs/combinations_*.yaml``) therefore has each cell without the observer
+twice: :func:`one_run_a_cell` leaves the second out before anything runs, and
+:func:`matrix` keeps one run a cell of a table that has both and checks that they agree.
 
 The setting of a base (:func:`setting_of`): ``stop`` when the leader stabilizes to a goal,
 ``sea`` when anything is off the ideal (a current, an acoustic link, model mismatch or
@@ -160,6 +161,33 @@ def cells(setting: str) -> list[tuple[tuple[str, str], ...]]:
     for combo in itertools.product(*(levels for _, levels in keys)):
         out.setdefault(cell_key(dict(zip((k for k, _ in keys), combo)), setting), None)
     return list(out)
+
+
+def one_run_a_cell(points, setting: str) -> list:
+    """The first of ``points`` of each cell, in order: a grid study's points (or the tasks
+    of one, :class:`auv_sim.study.runner.Task`) without those that repeat a cell.
+
+    Parameters
+    ----------
+    points : iterable
+        Objects with ``values``, the point's (key, value) pairs; one whose ``values`` are
+        empty (the design point) is kept.
+    setting : str
+
+    Returns
+    -------
+    list
+    """
+    seen, out = set(), []
+    for p in points:
+        if not p.values:
+            out.append(p)
+            continue
+        key = cell_key(dict(p.values), setting)
+        if key not in seen:
+            seen.add(key)
+            out.append(p)
+    return out
 
 
 def thesis_cell(setting: str) -> tuple[tuple[str, str], ...]:
