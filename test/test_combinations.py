@@ -13,7 +13,8 @@ from auv_sim.results.summary import summarize
 from auv_sim.scenario import load_scenario
 from auv_sim.study import combinations as cm
 from auv_sim.study.runner import ENGINES, POINT, Task, flatten, run_tasks
-from auv_sim.study.spec import BaseTree, StudyError, generate_points, load_study
+from auv_sim.study.spec import (BaseTree, StudyError, design_point, generate_points,
+                                load_study)
 
 SPECS = Path(__file__).resolve().parents[1] / 'bench' / 'study_specs'
 BASES = {'formation_etc': 'calm', 'formation_etc_sea': 'sea', 'formation_stabilize': 'stop'}
@@ -149,6 +150,10 @@ def test_each_study_file_covers_every_combination_exactly_once(base):
         assert not twins and cm.VEHICLES not in levels
     assert len(cells) == expected
     assert cm.thesis_cell(setting) in cells
+    # what bench/combinations.py runs: the design point and the first point of each cell
+    kept = cm.one_run_a_cell([design_point()] + points, setting)
+    assert kept[0] == design_point() and kept[1:] == list(first.values())
+    assert [cm.cell_key(dict(p.values), setting) for p in kept[1:]] == cells
 
 
 # ----------------------------------------------------------------------------- the engines
