@@ -95,6 +95,7 @@ from auv_sim.sea.channel import kernels as link_kernels
 from auv_sim.sea.channel import link as ch_link
 from auv_sim.results import health
 from auv_sim.results import kernels as res_kernels
+from auv_sim.results.option_warnings import option_warnings
 from auv_sim.results.record import CHANNELS
 from auv_sim.scenario import Scenario, ScenarioError, scenario_to_dict
 from auv_sim.results.summary import FORMATION_SETTLE_TIME, event_stats
@@ -463,7 +464,8 @@ def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
     if followers:
         late = int(o_late[j])
         # the reachable values as the summary takes them (the loop's are the same floats)
-        demand = health.demand_setup(scenario_to_dict(sc), followers)
+        tree = scenario_to_dict(sc)
+        demand = health.demand_setup(tree, followers)
         out['formation'] = {}
         for i, n in enumerate(followers, start=1):
             x = of[i, loop.O_X:loop.O_X + 6]
@@ -482,7 +484,8 @@ def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
             'triggered': sc.communication_trigger.kind != 'continuous', 'bytes': None}}
         if acoustic:
             out['communication']['channel'] = _channel_summary(sc, j, dl, louts)
-    out['warnings'] = health.demand_warnings(out.get('formation', {}))
+    out['warnings'] = (health.demand_warnings(out.get('formation', {}))
+                       + (option_warnings(tree) if followers else []))
     if final_states:
         out['final_state'] = states
     if ev_flags is not None:

@@ -203,12 +203,17 @@ def summary_text(res: dict, timing: dict) -> str:
     runs, seconds = wall_time(timing)
     cells = sum(len(m.results) for m in res.values())
     warned = {b: sum(1 for r in m.results if r.warnings) for b, m in res.items()}
+    # over the bound and nothing says so: what auv_sim.results.option_warnings must cover
+    silent = {b: sum(1 for r in m.results if r.status == cm.OVER and not r.warnings)
+              for b, m in res.items()}
     return '\n'.join([
         f'{runs} runs ({cells} cells and {runs - cells} design points, the presets as '
         f'given) in {seconds:.1f} s of wall time on this 2-core machine, on the batched '
         'engine (`python bench/combinations.py --write-doc`).', '',
         summary_table(res, timing), '',
-        'Cells with warnings: ' + ', '.join(f'{b} {n}' for b, n in warned.items()) + '.', '',
+        'Cells with warnings: ' + ', '.join(f'{b} {n}' for b, n in warned.items()) + '.',
+        'Cells over the bound without a warning: '
+        + ', '.join(f'{b} {n}' for b, n in silent.items()) + '.', '',
         'Cells that hold, of the cells with each level of a factor:', '',
         factor_table(res), '',
         '![The combination matrix: the worst follower\'s mean error after 150 s of every '

@@ -13,7 +13,7 @@ Runs, each through ``auv-etc run --json`` on a leased domain, one after the othe
    the other 101 nodes in one process): nothing lost, p99 latency, ``graph.cpu_cores``
    (the ``free-large`` block);
 3. the highest rate (of 1, 2, 4, 8, 16) at which formation_etc and formation_10 keep the
-   late commands within 1 % of the steps (100 s runs);
+   late commands within 1 % of the steps (100 s runs), a process per node and composed;
 4. formation_etc in lockstep, for its real-time factor and its bit-for-bit record;
 5. ``--sampling``: formation_etc (200 s) free at 2x with the odometry and sonar at 50,
    20 and 10 Hz (the rates of real navigation) against 100 Hz: the slot errors and the
@@ -110,12 +110,14 @@ def row(name: str, got: dict, eng: dict | None, steps: int, samples: int | None 
     return out
 
 
-def highest_rate(scenario: str, tmp: Path, duration: float, dt: float = 0.01) -> dict:
+def highest_rate(scenario: str, tmp: Path, duration: float, dt: float = 0.01,
+                 composed: bool = False) -> dict:
     steps = round(duration / dt)
     best, tried = None, []
     for rate in RATES:
-        got = run(scenario, tmp / f'{scenario}-rate{rate}', [f'duration={duration}'],
-                  ['--free', '--rate', str(rate)])
+        got = run(scenario, tmp / f'{scenario}-rate{rate}-{int(composed)}',
+                  [f'duration={duration}'],
+                  ['--free', '--rate', str(rate)] + (['--composed'] if composed else []))
         share = late_share(got, steps)
         achieved = got.get('graph', {}).get('rate_achieved')
         tried.append({'rate': rate, 'late_pct': None if share is None else 100 * share,
@@ -125,7 +127,8 @@ def highest_rate(scenario: str, tmp: Path, duration: float, dt: float = 0.01) ->
         if share is None or share > LATE_BOUND or achieved is None or achieved < 0.95 * rate:
             break
         best = rate
-    return {'scenario': scenario, 'highest_rate': best, 'tried': tried}
+    return {'scenario': scenario + (' composed' if composed else ''), 'highest_rate': best,
+            'tried': tried}
 
 
 def _f(value, fmt='{:.2f}'):
@@ -237,8 +240,9 @@ def main() -> int:
                 'formation_etc', tmp / f'fe{rate}', over, extra), eng, steps))
         rows.append(row('formation_etc lockstep', run('formation_etc', tmp / 'lock', over),
                         eng, steps))
-        for scenario in ('formation_etc', 'formation_10'):
-            rates.append(highest_rate(scenario, tmp, short))
+        for composed in (False, True):
+            for scenario in ('formation_etc', 'formation_10'):
+                rates.append(highest_rate(scenario, tmp, short, composed=composed))
     print(json.dumps({'rows': rows, 'rates': rates}, indent=1, default=str), file=sys.stderr)
     text = table(rows, rates)
     print(text)

@@ -48,6 +48,7 @@ import math
 import numpy as np
 
 from auv_sim.results import health
+from auv_sim.results.option_warnings import option_warnings
 from auv_sim.results.record import CHANNELS, RunRecord
 
 #: Start of the averaging window of ``mean_error_m_after_150s`` (s), and of the settled
@@ -294,7 +295,8 @@ def summarize(record: RunRecord) -> dict:
         }}
         if fm.channel is not None:
             out['communication']['channel'] = channel_summary(record)
-    out['warnings'] = health.demand_warnings(out.get('formation', {}))
+    out['warnings'] = (health.demand_warnings(out.get('formation', {}))
+                       + option_warnings((record.meta or {}).get('scenario')))
     return out
 
 
