@@ -474,7 +474,7 @@ def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
                 'mean_error_m_after_150s': _f(of[i, loop.O_LSUM] / late) if late else None,
                 'max_error_m_after_150s': _f(of[i, loop.O_LMAX]) if late else None,
                 'broadcasts_received': int(dl[n][0].size if acoustic else o_com[j, 4]),
-                'slot_demand': health.slot_demand_entry(
+                'slot_demand': None if demand is None else health.slot_demand_entry(
                     int(of[i, loop.O_DN]), of[i, loop.O_DS2], of[i, loop.O_DR], demand[1], dt),
             }
         link = _stats(o_com[j, :4], dt)

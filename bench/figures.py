@@ -62,6 +62,7 @@ PRODUCERS = {
     'beyond_formation_stop.png': Script(('beyond_thesis.py', '--figure', '{target}')),
     'fig19_pareto.png': Script(('study_fig19.py', '--figure', '{target}')),
     'dynamic_pareto.png': Script(('study_dynamic.py', '--figure', '{target}')),
+    'combinations.png': Script(('combinations.py', '--figure', '{target}')),
     'scale.png': Script(('bench_scale.py', '--from-json', str(BENCH / 'scale.json'),
                          '--figure', '{target}')),
 }

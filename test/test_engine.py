@@ -412,9 +412,11 @@ def test_formation_stabilize_holds_its_stations_within_0_3_m_on_one_broadcast(ru
     s = summarize(rec)
     for f, entry in s['formation'].items():
         assert entry['final_error_m'] < 0.3 and entry['mean_error_m_after_150s'] < 0.3, f
-    # the record's slot is the station, fixed: the goal plus the rotated offset
+    # the record's slot is the station, fixed: the goal plus the rotated offset; a fixed
+    # slot demands nothing of its follower
     np.testing.assert_allclose(rec.formation.followers['follower_1'].slot[-1],
                                (28.009215, 13.214959), atol=1e-6)
+    assert all(entry['slot_demand'] is None for entry in s['formation'].values())
 
 
 def test_another_stopping_formation_holds_its_stations_within_0_3_m():

@@ -120,7 +120,7 @@ def test_graph_with_a_discovery_server_matches_engine(runs):
 
 @pytest.mark.parametrize('preset,composed,discovery,participants', [
     ('formation_etc', False, 'simple', 8), ('formation_10', False, 'simple', 24),
-    ('formation_50', False, 'server', 105), ('formation_50', True, 'simple', 104)])
+    ('formation_50', False, 'server', 105), ('formation_50', True, 'simple', 1)])
 def test_auto_discovery_takes_the_server_above_32_processes(tmp_path, preset, composed,
                                                             discovery, participants):
     from auv_sim.graph.launcher import GraphRun
@@ -128,7 +128,12 @@ def test_auto_discovery_takes_the_server_above_32_processes(tmp_path, preset, co
     run = GraphRun(load_scenario(preset, ['duration=0.1']), tmp_path, 130,
                    composed=composed)
     assert run.discovery == discovery
-    assert run.participants == participants      # composed: one process all the same
+    assert run.participants == participants      # composed: one process, one participant
+    if composed:
+        # free and composed: the plant, the recorder and the rest
+        free = GraphRun(load_scenario(preset, ['duration=0.1']), tmp_path / 'free', 130,
+                        composed=True, free=True)
+        assert (free.discovery, free.participants) == ('simple', 3)
 
 
 def _environ_mentioning(text: str) -> list[int]:

@@ -50,9 +50,11 @@ def demand_setup(tree, followers) -> tuple | None:
     (offsets, (u_max, r_max)) or None
         ``offsets`` {follower: (L_x, L_y)} (m), the reachable speed (m/s) and turn rate
         (rad/s) of :func:`auv_sim.results.kernels.reachable`; None when the tree does not
-        say (a record made without a scenario).
+        say (a record made without a scenario), and for a formation that stops at a goal:
+        its slots are the stations there, which do not move, whatever the leader does
+        (:attr:`auv_sim.scenario.schema.Scenario.formation_goal`).
     """
-    if not isinstance(tree, dict):
+    if not isinstance(tree, dict) or (tree.get('reference') or {}).get('kind') == 'goal':
         return None
     try:
         m = tree.get('plant_model') or tree['model']

@@ -28,7 +28,8 @@ the ROS graph and a replayed bag give the same keys. The JSON layout::
      "warnings": [str, ...]}                 # a follower's slot beyond its limits
 
 ``chattering_after_150s`` and ``slot_demand`` are defined in :mod:`auv_sim.results.health`
-(``null`` values: no settled step; ``slot_demand`` null: the record has no scenario).
+(``null`` values: no settled step; ``slot_demand`` null: the record has no scenario, or
+the formation stops at a goal, where the slots are fixed stations).
 
 ``communication.channel`` (acoustic link, :func:`channel_summary`): ``kind``, ``modem``,
 ``bit_rate`` (bit/s), ``air_time_s`` per frame, ``message_bytes`` (encoded broadcast),
