@@ -90,32 +90,11 @@ def build_free_nodes(argv):
 
 def main_free(args) -> int:
     """The computing nodes of a free run in this one process (``auv-etc run --free
-    --composed``), until SIGINT or the launcher's end; each waits for its last
-    acknowledgements before it goes."""
-    from auv_sim.graph import free_node, lifeline
-    from auv_sim.graph.lockstep_node import BAD_PARAMETERS, StopRequested
+    --composed``), until SIGINT or the launcher's end
+    (:func:`auv_sim.graph.lockstep_node.run_nodes`, as each node's executable)."""
+    from auv_sim.graph.lockstep_node import run_nodes
 
-    StopRequested.install()
-    launcher = lifeline.install()
-    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    nodes = []
-    code = 0
-    try:
-        nodes = build_free_nodes(args)
-        free_node.FreeSpinner(nodes, launcher=launcher,
-                              stop=lambda: StopRequested.flag).spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except BAD_PARAMETERS as exc:
-        print(f'error: {type(exc).__name__}: {exc}', file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        for node in nodes:
-            if not node.flush():
-                node.get_logger().warn('not every message was acknowledged in time')
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_nodes(lambda: build_free_nodes(args), args)
 
 
 def main(args=None) -> int:

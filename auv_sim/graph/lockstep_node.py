@@ -464,9 +464,17 @@ def init_ros(args=None) -> None:
 
 def run_node(node_factory, args=None) -> NoReturn:
     """``main`` body shared by the node executables (the Jazzy node shape); ends the
-    process (:func:`exit_process`).
+    process (:func:`exit_process`) with :func:`run_nodes`'s code for the one node
+    ``node_factory()`` makes."""
+    exit_process(run_nodes(lambda: [node_factory()], args))
 
-    Spins until the node is ``finished`` (the plant), SIGINT/SIGTERM/SIGHUP or the
+
+def run_nodes(build, args=None) -> int:
+    """The nodes ``build()`` makes, in this process on one spinner (free mode's
+    :class:`~auv_sim.graph.free_node.FreeSpinner`, else :class:`FastSpinner`); returns the
+    exit code.
+
+    Spins until every node is ``finished`` (the plant), SIGINT/SIGTERM/SIGHUP or the
     launcher's death (:mod:`auv_sim.graph.lifeline`); a node that has done step N then
     waits for its last acknowledgements (:meth:`LockstepNode.flush`) before it goes, so
     that stopping it never loses a message the recorder should get. Exit code 0; 130 when
@@ -475,27 +483,28 @@ def run_node(node_factory, args=None) -> NoReturn:
     StopRequested.install()
     launcher = lifeline.install()
     init_ros(args)
-    node = None
+    nodes = []
     code = 0
     try:
-        node = node_factory()
-        log_scheduling(node, set_process_scheduling(node.scheduling))
-        if node.free:
-            free_node.FreeSpinner([node], launcher=launcher,
+        nodes = list(build())
+        log_scheduling(nodes[0], set_process_scheduling(nodes[0].scheduling))
+        if nodes[0].free:
+            free_node.FreeSpinner(nodes, launcher=launcher,
                                   stop=lambda: StopRequested.flag).spin()
         else:
-            FastSpinner([node], launcher=launcher).spin()
+            FastSpinner(nodes, launcher=launcher).spin()
     except (KeyboardInterrupt, ExternalShutdownException):
-        if node is not None and launcher.gone(now=True):
-            node.get_logger().warning(f'the launcher (pid {launcher.pid}) is gone: stopping')
-        elif node is not None and StopRequested.signum == lifeline.PARENT_DEATH_SIGNAL:
-            node.get_logger().warning('SIGHUP (its parent process died, or the terminal '
-                                      'hung up): stopping')
+        if nodes and launcher.gone(now=True):
+            nodes[0].get_logger().warning(f'the launcher (pid {launcher.pid}) is gone: '
+                                          'stopping')
+        elif nodes and StopRequested.signum == lifeline.PARENT_DEATH_SIGNAL:
+            nodes[0].get_logger().warning('SIGHUP (its parent process died, or the '
+                                          'terminal hung up): stopping')
     except BAD_PARAMETERS as exc:
         print(f'error: {type(exc).__name__}: {exc}', file=sys.stderr, flush=True)
         code = 2
     finally:
-        if node is not None:
+        for node in nodes:
             if node.steps_done:
                 if not node.flush():
                     node.get_logger().warn('not every message was acknowledged in time')
@@ -503,7 +512,7 @@ def run_node(node_factory, args=None) -> NoReturn:
                 code = 130
             node.destroy_node()
         rclpy.try_shutdown()
-    exit_process(code)
+    return code
 
 
 def wall() -> float:
