@@ -341,59 +341,110 @@ def nav_covariance(nav, o: int, dt: float, q_u: float, q_v: float, q_r: float,
 
 
 # A follower's tracker of the leader's pose (auv_formation.guidance, navigation filter on):
-# a Kalman filter on (x_l, y_l, psi_l) driven by the broadcast leader velocity, measured by
-# the sonar. ``trk`` is (x, y, psi) and the 6 entries of its symmetric covariance
-# (P00, P01, P02, P11, P12, P22).
+# a Kalman filter on the leader's (x_l, y_l, psi_l) and a ground drift (b_x, b_y), driven
+# by the broadcast leader velocity, measured by the sonar. Per follower a flat buffer
+# ``trk`` from offset ``o``, as the navigation filter's: the state s (5) = (x, y, psi, b_x,
+# b_y), its covariance P (5 x 5, row-major), then scratch for F and F P (5 x 5 each).
+TRK_N = 5
+TRK_P = 5               # offset of P in a follower's buffer
+TRK_F = 30              # of F
+TRK_T = 55              # of F P
+TRK_SIZE = 80
 
-def tracker_prior() -> tuple:
-    """Before the first sonar sample: the pose unknown (variance 1e4)."""
-    return (0.0, 0.0, 0.0, 1e4, 0.0, 0.0, 1e4, 0.0, 1e4)
+
+def tracker_prior(trk, o: int, drift_std: float) -> None:
+    """Before the first sonar sample: the pose unknown (variance 1e4), the drift 0 with the
+    variance drift_std^2 per component (m/s)."""
+    for i in range(TRK_SIZE):
+        trk[o + i] = 0.0
+    for i in range(3):
+        trk[o + TRK_P + i * 6] = 1e4
+    v = drift_std * drift_std
+    trk[o + TRK_P + 3 * 6] = v
+    trk[o + TRK_P + 4 * 6] = v
 
 
-def tracker_update(trk, x: float, y: float, psi: float, R_x: float, R_y: float,
-                   R_psi: float) -> tuple:
+def _tracker_channel(trk, o: int, m: int, e: float, R: float) -> None:
+    """The scalar Kalman update of channel m (0, 1, 2: x, y, psi) with the innovation e
+    and the variance R: p = P e_m, K = p / (P_mm + R), s += K e, P -= p p^T / (P_mm + R)."""
+    P = o + TRK_P
+    S = trk[P + m * 6] + R
+    for i in range(TRK_N):
+        trk[o + TRK_T + i] = trk[P + i * 5 + m]
+    for i in range(TRK_N):
+        Ki = trk[o + TRK_T + i] / S
+        trk[o + i] += Ki * e
+        for j in range(TRK_N):
+            trk[P + i * 5 + j] -= Ki * trk[o + TRK_T + j]
+
+
+def tracker_update(trk, o: int, x: float, y: float, psi: float, R_x: float, R_y: float,
+                   R_psi: float) -> None:
     """Kalman update with one sonar sample (x, y, psi), channel after channel (R diagonal:
     the joint update), psi's innovation wrapped, then psi wrapped."""
-    s = (trk[0], trk[1], trk[2])
-    p00, p01, p02, p11, p12, p22 = trk[3], trk[4], trk[5], trk[6], trk[7], trk[8]
-    # x
-    S = p00 + R_x
-    k0, k1, k2 = p00 / S, p01 / S, p02 / S
-    e = x - s[0]
-    s = (s[0] + k0 * e, s[1] + k1 * e, s[2] + k2 * e)
-    p00, p01, p02, p11, p12, p22 = (p00 - k0 * p00, p01 - k0 * p01, p02 - k0 * p02,
-                                    p11 - k1 * p01, p12 - k1 * p02, p22 - k2 * p02)
-    # y
-    S = p11 + R_y
-    k0, k1, k2 = p01 / S, p11 / S, p12 / S
-    e = y - s[1]
-    s = (s[0] + k0 * e, s[1] + k1 * e, s[2] + k2 * e)
-    p00, p01, p02, p11, p12, p22 = (p00 - k0 * p01, p01 - k0 * p11, p02 - k0 * p12,
-                                    p11 - k1 * p11, p12 - k1 * p12, p22 - k2 * p12)
-    # psi
-    S = p22 + R_psi
-    k0, k1, k2 = p02 / S, p12 / S, p22 / S
-    e = wrap_angle(psi - s[2])
-    s = (s[0] + k0 * e, s[1] + k1 * e, wrap_angle(s[2] + k2 * e))
-    return (s[0], s[1], s[2], p00 - k0 * p02, p01 - k0 * p12, p02 - k0 * p22,
-            p11 - k1 * p12, p12 - k1 * p22, p22 - k2 * p22)
+    _tracker_channel(trk, o, 0, x - trk[o], R_x)
+    _tracker_channel(trk, o, 1, y - trk[o + 1], R_y)
+    _tracker_channel(trk, o, 2, wrap_angle(psi - trk[o + 2]), R_psi)
+    trk[o + 2] = wrap_angle(trk[o + 2])
 
 
-def tracker_predict(trk, u: float, v: float, r: float, dt: float, q_xy: float,
-                    q_psi: float) -> tuple:
+def tracker_predict(trk, o: int, u: float, v: float, r: float, dt: float, q_xy: float,
+                    q_psi: float, q_b: float) -> None:
     """Kalman prediction over one step with the leader velocity (u, v, r) held (the last
-    broadcast): Euler of the kinematics (38), x += dt (u cos psi - v sin psi),
-    y += dt (u sin psi + v cos psi), psi += dt r; P = F P F^T + dt diag(q_xy, q_xy, q_psi)
-    with F = I + dt d(kinematics)/d(x, y, psi) (a stale broadcast is what q covers)."""
-    x, y, psi = trk[0], trk[1], trk[2]
-    p00, p01, p02, p11, p12, p22 = trk[3], trk[4], trk[5], trk[6], trk[7], trk[8]
+    broadcast) and the drift held: Euler of the kinematics (38) plus the drift,
+
+        x += dt (u cos psi - v sin psi + b_x),  y += dt (u sin psi + v cos psi + b_y),
+        psi += dt r,  b += 0 (a random walk),
+
+    P = F P F^T + dt diag(q_xy, q_xy, q_psi, q_b, q_b), F = I + dt df/ds.
+
+    The drift is what the leader's motion over ground has and the broadcast lacks: a
+    current the leader does not cancel, or its heading crabbed into one while the
+    broadcast says the reference's velocity (``communication_trigger.signal:
+    reference``), a velocity in the reference's frame turned by the leader's heading.
+    Without it a constant drift leaves the tracked pose a steady distance behind the
+    sonar, the larger the smaller q_xy (1.5 m on formation_etc_sea with the reference
+    signal); the drift state takes it out, the standard augmentation of a Kalman filter
+    with a constant (slowly wandering) bias (B. Friedland, "Treatment of bias in
+    recursive filtering", IEEE Trans. Automatic Control 14(4), 1969, pp. 359-367)."""
+    x, y, psi, bx, by = trk[o], trk[o + 1], trk[o + 2], trk[o + 3], trk[o + 4]
     cp, sp = _cos(psi), _sin(psi)
-    f02 = -dt * (u * sp + v * cp)          # F = [[1, 0, f02], [0, 1, f12], [0, 0, 1]]
-    f12 = dt * (u * cp - v * sp)
-    return (x + dt * (u * cp - v * sp), y + dt * (u * sp + v * cp), wrap_angle(psi + dt * r),
-            p00 + 2.0 * f02 * p02 + f02 * f02 * p22 + q_xy * dt,
-            p01 + f02 * p12 + f12 * p02 + f02 * f12 * p22,
-            p02 + f02 * p22,
-            p11 + 2.0 * f12 * p12 + f12 * f12 * p22 + q_xy * dt,
-            p12 + f12 * p22,
-            p22 + q_psi * dt)
+    F, P, T = o + TRK_F, o + TRK_P, o + TRK_T
+    for i in range(25):
+        trk[F + i] = 0.0
+    for i in range(TRK_N):
+        trk[F + i * 6] = 1.0
+    trk[F + 2] = -dt * (u * sp + v * cp)
+    trk[F + 3] = dt
+    trk[F + 7] = dt * (u * cp - v * sp)
+    trk[F + 9] = dt
+    for i in range(TRK_N):                     # T = F P
+        for j in range(TRK_N):
+            acc = 0.0
+            for m in range(TRK_N):
+                acc += trk[F + i * 5 + m] * trk[P + m * 5 + j]
+            trk[T + i * 5 + j] = acc
+    for i in range(TRK_N):                     # P = T F^T, symmetric
+        for j in range(i, TRK_N):
+            acc = 0.0
+            for m in range(TRK_N):
+                acc += trk[T + i * 5 + m] * trk[F + j * 5 + m]
+            trk[P + i * 5 + j] = acc
+            trk[P + j * 5 + i] = acc
+    trk[P] += q_xy * dt
+    trk[P + 6] += q_xy * dt
+    trk[P + 12] += q_psi * dt
+    trk[P + 18] += q_b * dt
+    trk[P + 24] += q_b * dt
+    trk[o] = x + dt * (u * cp - v * sp + bx)
+    trk[o + 1] = y + dt * (u * sp + v * cp + by)
+    trk[o + 2] = wrap_angle(psi + dt * r)
+
+
+def tracker_velocity(trk, o: int, u: float, v: float, r: float) -> tuple:
+    """The leader's velocity over ground as the tracker sees it, in its body frame: the
+    broadcast (u, v, r) plus the drift turned into the tracked heading's frame,
+    (u, v) + R(psi)^T (b_x, b_y); r unchanged."""
+    cp, sp = _cos(trk[o + 2]), _sin(trk[o + 2])
+    bx, by = trk[o + 3], trk[o + 4]
+    return u + cp * bx + sp * by, v - sp * bx + cp * by, r

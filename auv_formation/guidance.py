@@ -94,7 +94,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from auv_control.estimator_kernels import tracker_predict, tracker_prior, tracker_update
+from auv_control.estimator_kernels import (TRK_SIZE, tracker_predict, tracker_prior,
+                                           tracker_update, tracker_velocity)
 from auv_control.reference import Reference
 from auv_formation.kernels import (ilos_heading, slot_and_los, slot_reference,
                                    virtual_structure)
@@ -179,9 +180,13 @@ class FollowerGuidance:
         self.station = scenario.formation_goal
         nf = scenario.navigation_filter
         # navigation filter on: the leader's pose from a Kalman tracker of the sonar
-        self.tracker = tracker_prior() if nf.kind != 'none' else None
+        self.tracker = None
+        if nf.kind != 'none':
+            self.tracker = [0.0] * TRK_SIZE
+            tracker_prior(self.tracker, 0, nf.initial_std)
         self._tracker_R = (nf.sonar[0] ** 2, nf.sonar[1] ** 2, nf.sonar[2] ** 2)
-        self._tracker_q = (nf.leader_process[0] ** 2, nf.leader_process[1] ** 2)
+        self._tracker_q = tuple(q ** 2 for q in nf.leader_process)
+        self._tracker_drift_std = float(nf.initial_std)
         if self.tracker is None:
             self.step_raw = self._guide
         self.y_int = 0.0
@@ -215,14 +220,17 @@ class FollowerGuidance:
         v_l, r_l)``; the first nine are the :class:`.Reference`, (x_fd, y_fd) the slot.
         With the navigation filter on, the leader's pose is the tracker's: updated with
         step k's sonar, then predicted to k + 1 with the leader velocity held over the
-        step (the instance's ``step_raw`` is ``_guide`` itself without it, one call
-        less a step)."""
-        trk = tracker_update(self.tracker, leader_measured_pose[0], leader_measured_pose[1],
-                             leader_measured_pose[2], *self._tracker_R)
+        step and the drift it estimates (:func:`.tracker_predict`); the guidance takes the
+        broadcast plus that drift for the leader's velocity (:func:`.tracker_velocity`:
+        its motion over ground, which the slot's is). The instance's ``step_raw`` is
+        ``_guide`` itself without the filter, one call less a step."""
+        trk = self.tracker
+        tracker_update(trk, 0, leader_measured_pose[0], leader_measured_pose[1],
+                       leader_measured_pose[2], *self._tracker_R)
         out = self._guide(k, own_measured_state, (trk[0], trk[1], trk[2]),
-                          leader_velocity_hat)
+                          tracker_velocity(trk, 0, *leader_velocity_hat))
         u_l, v_l, r_l = leader_velocity_hat
-        self.tracker = tracker_predict(trk, u_l, v_l, r_l, self.dt, *self._tracker_q)
+        tracker_predict(trk, 0, u_l, v_l, r_l, self.dt, *self._tracker_q)
         return out
 
     def _guide(self, k: int, own_measured_state, leader_measured_pose,
@@ -241,7 +249,8 @@ class FollowerGuidance:
         Lx, Ly = self.offset
         if self.kind == 'slot':
             r = slot_reference(xl, yl, pl, own_measured_state[0], own_measured_state[1],
-                               u_l, v_l, r_l, self.v_fd, Lx, Ly, self.b, self.c, self.dt)
+                               u_l, v_l, r_l, self.v_fd, Lx, Ly, self.b, self.c, self.dt,
+                               self.k_D1)
             self.v_fd = r[11]
             self._k_next = k + 1
             return r[:11] + held
@@ -301,7 +310,8 @@ class FollowerGuidance:
         self.advance_to(t_ns)
         args = (tuple(own_measured_state), tuple(leader_measured_pose),
                 tuple(leader_velocity_hat))
-        saved = (self.v_fd, self.y_int, self.tracker)
+        saved = (self.v_fd, self.y_int,
+                 None if self.tracker is None else list(self.tracker))
         self._k_next = t_ns
         r = self.step_raw(t_ns, *args)
         self._pending = (t_ns, saved, args)

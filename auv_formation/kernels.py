@@ -177,9 +177,13 @@ def virtual_structure(u_l: float, v_l: float, r_l: float, v_fd: float, L2: float
     return virtual_sway(u_l * u_l + v_l * v_l + r_l * r_l * L2, r_l, v_fd, b, c, dt)
 
 
+#: Below this slot speed over ground (m/s) its course is undefined: no cross-track term.
+SLOT_MIN_SPEED = 0.01
+
+
 def slot_reference(xl: float, yl: float, pl: float, xf: float, yf: float, u_l: float,
                    v_l: float, r_l: float, v_fd: float, Lx: float, Ly: float, b: float,
-                   c: float, dt: float) -> tuple:
+                   c: float, dt: float, delta: float) -> tuple:
     """The slot as a full reference (``formation.guidance: slot``): a virtual AUV (48)
     that moves with the slot of a rigid formation.
 
@@ -188,7 +192,24 @@ def slot_reference(xl: float, yl: float, pl: float, xf: float, yf: float, u_l: f
     r_l. An AUV at the slot moves at that speed with the sway its own dynamics give:
     u_fd, v_fd and udot_fd, vdot_fd are (122)'s (:func:`virtual_structure` of the slot's
     own velocity, ``|L| = 0``: S = u_s^2 + v_s^2), r_fd = r_l, and its heading is the slot's
-    course less the drift angle: psi_fd = psi_l + atan2(v_s, u_s) - atan2(v_fd, u_fd).
+    course less the drift angle, and the lookahead-based steering law of path following
+    turns it towards the line through the slot along its course:
+
+        chi_s = psi_l + atan2(v_s, u_s),   psi_fd = chi_s - atan2(v_fd, u_fd) - atan(e / Delta),
+        e = -(x_f - x_fd) sin chi_s + (y_f - y_fd) cos chi_s
+
+    (e the follower's cross-track error off that line, m; Delta > 0 the look-ahead
+    distance, m). Without the last term a follower put off the slot's line by a transient,
+    a held broadcast that is not the leader's motion or a current has nothing to bring it
+    back: the chapter-4 law corrects a lateral error only through its excitation, which
+    decays while u_d != 0 (thesis note 5), and on formation_etc with the measured signal
+    the followers stay 2 m aside. The steering law is Fossen's,
+    ``chi_d = chi_p + atan(-e / Delta)`` (T. I. Fossen, *Handbook of Marine Craft
+    Hydrodynamics and Motion Control*, Wiley 2011, sec. 10.3.2, "lookahead-based
+    steering"; M. Breivik and T. I. Fossen, "Path following of straight lines and circles
+    for marine surface vessels", Proc. 6th IFAC CAMS, 2004), the path here being the
+    slot's line, which moves and turns with the leader. Below :data:`SLOT_MIN_SPEED` the
+    course is undefined and the term is left out.
     When the leader stops and says so (u_l = v_l = r_l = 0), S = 0, v_fd decays to 0 and
     the reference is the slot's fixed pose with the leader's heading: the chapter-4
     controller's point stabilization, which LOS and the virtual structure (113)-(122)
@@ -210,6 +231,9 @@ def slot_reference(xl: float, yl: float, pl: float, xf: float, yf: float, u_l: f
         Plant coefficients of (40).
     dt : float
         Step, s.
+    delta : float
+        Look-ahead distance of the cross-track term, m (> 0; the scenario's
+        ``formation.los.k_D1``).
 
     Returns
     -------
@@ -222,5 +246,9 @@ def slot_reference(xl: float, yl: float, pl: float, xf: float, yf: float, u_l: f
     v_s = v_l + r_l * Lx
     # (122) with S = u_s^2 + v_s^2 exactly: the point followed is the slot itself (L2 = 0)
     u_fd, vdot_fd, udot_fd, v_next = virtual_structure(u_s, v_s, r_l, v_fd, 0.0, b, c, dt)
-    psi_fd = pl + _atan2(v_s, u_s) - _atan2(v_fd, u_fd)
+    chi = pl + _atan2(v_s, u_s)
+    psi_fd = chi - _atan2(v_fd, u_fd)
+    if u_s * u_s + v_s * v_s >= SLOT_MIN_SPEED * SLOT_MIN_SPEED:
+        e = -_sin(chi) * (xf - x_fd) + _cos(chi) * (yf - y_fd)
+        psi_fd -= _atan(e / delta)
     return (x_fd, y_fd, psi_fd, u_fd, v_fd, r_l, udot_fd, vdot_fd, 0.0, e_x, e_y, v_next)

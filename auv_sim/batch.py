@@ -95,7 +95,6 @@ from auv_sim.sea.channel import kernels as link_kernels
 from auv_sim.sea.channel import link as ch_link
 from auv_sim.results import health
 from auv_sim.results import kernels as res_kernels
-from auv_sim.results.option_warnings import option_warnings
 from auv_sim.results.record import CHANNELS
 from auv_sim.scenario import Scenario, ScenarioError, scenario_to_dict
 from auv_sim.results.summary import FORMATION_SETTLE_TIME, event_stats
@@ -126,7 +125,8 @@ _KERNELS = (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay, ctrl_kernels.g_transi
             est_kernels.water_state, est_kernels.water_reference,
             est_kernels.nav_prior, est_kernels.nav_update, est_kernels.nav_jacobian,
             est_kernels.nav_mean, est_kernels.nav_covariance, est_kernels.tracker_prior,
-            est_kernels.tracker_update, est_kernels.tracker_predict,
+            est_kernels._tracker_channel, est_kernels.tracker_update,
+            est_kernels.tracker_predict, est_kernels.tracker_velocity,
             guid_kernels.slot_errors, guid_kernels.los_delta, guid_kernels.slot_and_los,
             guid_kernels.ilos_rate, guid_kernels.ilos_heading,
             guid_kernels.virtual_structure, guid_kernels.slot_reference, model.saturate,
@@ -484,8 +484,7 @@ def _result(sc, j, o_ev, o_com, o_sat, o_f, o_late, o_div, ev_flags, bc_flags,
             'triggered': sc.communication_trigger.kind != 'continuous', 'bytes': None}}
         if acoustic:
             out['communication']['channel'] = _channel_summary(sc, j, dl, louts)
-    out['warnings'] = (health.demand_warnings(out.get('formation', {}))
-                       + (option_warnings(tree) if followers else []))
+    out['warnings'] = health.demand_warnings(out.get('formation', {}))
     if final_states:
         out['final_state'] = states
     if ev_flags is not None:

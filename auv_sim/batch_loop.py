@@ -138,8 +138,9 @@ F_OBS = 90          # current observer: a, b, c, tau1_max, R, q_nu, q_c, min_spe
                     # initial_std (auv_control.current_observer.CurrentObserver)
 F_NAV = 100         # navigation filter: odometry variances (6), q_u, q_v, q_r, q_c,
                     # initial_std, the controller's a, b, c, d, kappa, the tracker's
-                    # sonar variances (3) and q_xy, q_psi (auv_control.navigation)
-NF = 121
+                    # sonar variances (3), q_xy, q_psi, q_b and the drift's initial
+                    # sigma (auv_control.navigation)
+NF = 123
 # per run and vehicle float outputs
 (O_MT1, O_MT2, O_MC1, O_MC2, O_EX, O_EY, O_EP, O_XD, O_YD, O_LSUM, O_LMAX) = range(11)
 O_X = 11            # final state, 6
@@ -355,16 +356,15 @@ def observer_state(comp, f, V):
 @_stage
 def navigation_state(on, f, V):
     """nav (V * NAV_SIZE): every vehicle's filter buffer
-    (:func:`~auv_control.estimator_kernels.nav_prior`); trk (V, 9): every follower's tracker
-    of the leader (:func:`~auv_control.estimator_kernels.tracker_prior`)."""
+    (:func:`~auv_control.estimator_kernels.nav_prior`); trk (V * TRK_SIZE): every
+    follower's tracker of the leader
+    (:func:`~auv_control.estimator_kernels.tracker_prior`)."""
     nav = np.zeros(V * est_kernels.NAV_SIZE)
-    trk = np.zeros((V, 9))
+    trk = np.zeros(V * est_kernels.TRK_SIZE)
     if on:
-        prior = est_kernels.tracker_prior()
         for i in range(V):
             est_kernels.nav_prior(nav, i * est_kernels.NAV_SIZE, f[F_NAV + 10])
-            for m in range(9):
-                trk[i, m] = prior[m]
+            est_kernels.tracker_prior(trk, i * est_kernels.TRK_SIZE, f[F_NAV + 22])
     return nav, trk
 
 
@@ -571,7 +571,7 @@ def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f, station
     :func:`~auv_formation.kernels.ilos_heading` (``y_int`` its state) and the virtual
     structure. g (V, NG): the guidance constants; psi_d round-tripped as the reference
     message carries it. With the navigation filter the leader's pose is the
-    follower's tracker's (``trk[i]``: updated with the sonar, predicted with the held
+    follower's tracker's (``trk`` from i TRK_SIZE: updated with the sonar, predicted with the held
     leader velocity after the guidance; :class:`auv_formation.guidance.FollowerGuidance`).
     ``station`` 1: the formation stops at its goal (``goal``, the leader's reference row,
     x, y, psi first), which replaces the leader's pose, and its velocity is 0.
@@ -579,23 +579,23 @@ def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f, station
     for i in range(1, nv):
         xl, yl, pl = son[i, 0], son[i, 1], son[i, 2]
         if navigating:
-            t = est_kernels.tracker_update(
-                (trk[i, 0], trk[i, 1], trk[i, 2], trk[i, 3], trk[i, 4], trk[i, 5], trk[i, 6],
-                 trk[i, 7], trk[i, 8]), xl, yl, pl, f[F_NAV + 16], f[F_NAV + 17],
-                f[F_NAV + 18])
-            xl, yl, pl = t[0], t[1], t[2]
-            t = est_kernels.tracker_predict(t, hv[i, 0], hv[i, 1], hv[i, 2], g[i, 7],
-                                             f[F_NAV + 19], f[F_NAV + 20])
-            for m in range(9):
-                trk[i, m] = t[m]
-        u_l, v_l, r_l = hv[i, 0], hv[i, 1], hv[i, 2]
+            o_t = i * est_kernels.TRK_SIZE
+            est_kernels.tracker_update(trk, o_t, xl, yl, pl, f[F_NAV + 16], f[F_NAV + 17],
+                                       f[F_NAV + 18])
+            xl, yl, pl = trk[o_t], trk[o_t + 1], trk[o_t + 2]
+            u_l, v_l, r_l = est_kernels.tracker_velocity(trk, o_t, hv[i, 0], hv[i, 1],
+                                                         hv[i, 2])
+            est_kernels.tracker_predict(trk, o_t, hv[i, 0], hv[i, 1], hv[i, 2], g[i, 7],
+                                        f[F_NAV + 19], f[F_NAV + 20], f[F_NAV + 21])
+        else:
+            u_l, v_l, r_l = hv[i, 0], hv[i, 1], hv[i, 2]
         if station:
             xl, yl, pl = goal[0], goal[1], goal[2]
             u_l = v_l = r_l = 0.0
         if kind == 1:
             s = guid_kernels.slot_reference(
                 xl, yl, pl, y[i, 0], y[i, 1], u_l, v_l, r_l, v_fd[i], g[i, 0], g[i, 1],
-                g[i, 5], g[i, 6], g[i, 7])
+                g[i, 5], g[i, 6], g[i, 7], g[i, 2])
             x_fd, y_fd, psi_fd, u_fd, udot_fd, vdot_fd, v_next = (s[0], s[1], s[2], s[3],
                                                                    s[6], s[7], s[11])
         else:

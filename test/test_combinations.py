@@ -226,12 +226,13 @@ def test_the_study_rows_are_the_in_process_engines(base, levels, duration):
 
 def test_the_calm_base_at_its_length_the_thesis_law_sets_the_bound():
     """400 s, as the study runs: the thesis's law on formation_etc and the slot guidance
-    on the measured velocity (which does not hold on a trajectory, doc/reference/results.md)."""
+    on the measured velocity (which holds with its cross-track term, and beats the
+    thesis's law)."""
     duration = load_scenario('formation_etc').duration
     thesis = {**cm.THESIS_LAW}
     slot = {**thesis, 'formation.guidance': 'slot'}
-    (law, _), (bad, _) = (_study_row('formation_etc', lv, duration) for lv in (thesis, slot))
-    e_thesis, e_slot = cm.worst_follower(law), cm.worst_follower(bad)
+    (law, _), (row, _) = (_study_row('formation_etc', lv, duration) for lv in (thesis, slot))
+    e_thesis, e_slot = cm.worst_follower(law), cm.worst_follower(row)
     want = summarize(run_scenario(load_scenario('formation_etc', [
         f'{k}={v}' for k, v in thesis.items()])))
     assert e_thesis == pytest.approx(max(f['mean_error_m_after_150s']
@@ -239,4 +240,48 @@ def test_the_calm_base_at_its_length_the_thesis_law_sets_the_bound():
     bound = cm.error_bound('calm', thesis_error=e_thesis)
     assert bound == max(0.35, 1.25 * e_thesis)
     assert cm.classify(e_thesis, bound) == cm.HOLDS
-    assert e_slot > bound and cm.classify(e_slot, bound) == cm.OVER
+    assert e_slot < e_thesis and cm.classify(e_slot, bound) == cm.HOLDS
+
+
+#: Cells of every family that was over its bound before the slot guidance's cross-track
+#: term and the leader tracker's drift (the worst cell of each, and one of each
+#: compensation): (setting, preset, overrides, the error they had, m).
+ONCE_OVER = [
+    ('calm', 'formation_etc', ['formation.guidance=slot'], 3.94),
+    ('sea', 'formation_etc_sea', ['formation.guidance=slot'], 24.3),
+    ('sea', 'formation_etc_sea', ['formation.guidance=slot',
+                                  'communication_trigger.signal=reference'], 1.5),
+    ('sea', 'formation_etc_sea', ['formation.guidance=slot',
+                                  'current_compensation.kind=observer',
+                                  'current_compensation.vehicles=all'], 9.9),
+    ('sea', 'formation_etc_sea', ['navigation_filter.kind=ekf',
+                                  'communication_trigger.signal=reference'], 1.52),
+    ('sea', 'formation_etc_sea', ['navigation_filter.kind=ekf', 'formation.guidance=ilos',
+                                  'communication_trigger.signal=reference',
+                                  'current_compensation.kind=observer',
+                                  'current_compensation.vehicles=all'], 0.79),
+    ('sea', 'formation_etc_sea', ['navigation_filter.kind=ekf', 'formation.guidance=slot',
+                                  'communication_trigger.signal=reference',
+                                  'current_compensation.kind=observer'], 0.59),
+]
+
+
+def _worst(summary) -> float:
+    return max(f['mean_error_m_after_150s'] for f in summary['formation'].values())
+
+
+def test_the_cells_once_over_their_bound_hold():
+    from auv_sim.batch import run_batch
+
+    def cell(preset, overrides):
+        # the matrix's actuator trigger is one of its factors: relative, where the
+        # presets formation_etc and _sea have continuous
+        return load_scenario(preset, ['actuator_trigger.kind=relative'] + overrides)
+    thesis = {'calm': cell('formation_etc', []), 'sea': cell('formation_etc_sea', [])}
+    results = run_batch(list(thesis.values()) + [cell(p, o) for _, p, o, _ in ONCE_OVER])
+    bounds = {s: cm.error_bound(s, thesis_error=_worst(r)) for s, r in zip(thesis, results)}
+    for (setting, preset, overrides, before), got in zip(ONCE_OVER, results[2:]):
+        error = _worst(got)
+        label = f'{preset} {overrides}: {error:.3f} m (was {before} m)'
+        assert error <= bounds[setting] < before, label
+        assert got['warnings'] == [], label

@@ -108,11 +108,14 @@ def test_step_raw_is_step_flattened(formation):
 
 
 # -- formation.guidance: slot (issue 17) ---------------------------------------------------
-def _slot_ref(leader_pose, follower_xy, velocity, v_fd, offset, dt=0.01):
+def _slot_ref(leader_pose, follower_xy, velocity, v_fd, offset, dt=0.01, delta=3.0):
     from auv_formation.kernels import slot_reference
 
     b, c = 0.561, 0.604
-    return slot_reference(*leader_pose, *follower_xy, *velocity, v_fd, *offset, b, c, dt)
+    if follower_xy is None:                # on the slot: no cross-track term
+        follower_xy = slot_position(leader_pose, offset)
+    return slot_reference(*leader_pose, *follower_xy, *velocity, v_fd, *offset, b, c, dt,
+                          delta)
 
 
 @pytest.mark.parametrize('psi_l', [0.0, 0.7, -2.5])
@@ -129,21 +132,50 @@ def test_slot_reference_of_a_stopped_leader_is_a_fixed_pose(psi_l):
 
 def test_slot_reference_on_a_straight_line_is_the_leaders_motion():
     leader, offset = (1.0, 2.0, 0.3), (-5.0, -5.0)
-    r = _slot_ref(leader, (0.0, 0.0), (1.5, 0.0, 0.0), 0.0, offset)
+    r = _slot_ref(leader, None, (1.5, 0.0, 0.0), 0.0, offset)
     np.testing.assert_allclose(r[2:9], (0.3, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0), atol=1e-15)
+
+
+@pytest.mark.parametrize('along', [0.0, -4.0, 7.5])
+@pytest.mark.parametrize('delta', [3.0, 1.5])
+def test_slot_reference_steers_back_to_the_slot_s_line(along, delta):
+    """Lookahead-based steering on the slot's line, by hand: leader at (10, 0) heading
+    pi/2 at 1 m/s, offset (0, -4) (4 m to its right), so the slot is (14, 0) and moves
+    along +y (chi_s = pi/2). A follower at (14 + 3, along) is e = -(17 - 14) sin(pi/2)
+    = -3 m off the line, whatever its along-track place: psi_fd = pi/2 - atan(-3 / Delta)
+    (pi/2 + pi/4 for Delta = 3: it turns left, towards the line)."""
+    r = _slot_ref((10.0, 0.0, math.pi / 2), (17.0, along), (1.0, 0.0, 0.0), 0.0,
+                  (0.0, -4.0), delta=delta)
+    np.testing.assert_allclose(r[:2], (14.0, 0.0), atol=1e-12)
+    np.testing.assert_allclose(r[2], math.pi / 2 + math.atan(3.0 / delta), rtol=1e-14)
+    np.testing.assert_allclose(r[3:6], (1.0, 0.0, 0.0), atol=1e-15)
+
+
+def test_slot_reference_of_a_slot_at_rest_has_no_cross_track_term():
+    """Below SLOT_MIN_SPEED the course is undefined: the leader's heading, however far
+    off the follower is."""
+    from auv_formation.kernels import SLOT_MIN_SPEED
+
+    slow = 0.99 * SLOT_MIN_SPEED
+    r = _slot_ref((0.0, 0.0, 0.4), (20.0, -30.0), (slow, 0.0, 0.0), 0.0, (-5.0, 5.0))
+    assert r[2] == 0.4
+    r = _slot_ref((0.0, 0.0, 0.4), (20.0, -30.0), (1.01 * SLOT_MIN_SPEED, 0.0, 0.0), 0.0,
+                  (-5.0, 5.0))
+    assert abs(r[2] - 0.4) > 0.5
 
 
 @pytest.mark.parametrize('seed', range(5))
 def test_slot_reference_moves_with_the_rigid_slot(seed):
     """Whatever the sway v_fd, the reference's world velocity R(psi_fd) (u_fd, v_fd) is
     the rigid slot's, R(psi_l) (u_l - r_l L_y, v_l + r_l L_x): same speed (S exact, not
-    (122)'s approximation) and course (the heading takes the drift angle off)."""
+    (122)'s approximation) and course (the heading takes the drift angle off), for a
+    follower on the slot's line."""
     rng = np.random.default_rng(seed)
     u_l, v_l, r_l = rng.uniform(0.2, 2.0), rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1)
     offset = tuple(rng.uniform(-50, 50, 2))
     psi_l = rng.uniform(-3, 3)
     v_fd = rng.uniform(-0.2, 0.2)
-    r = _slot_ref((0.0, 0.0, psi_l), (3.0, 4.0), (u_l, v_l, r_l), v_fd, offset)
+    r = _slot_ref((0.0, 0.0, psi_l), None, (u_l, v_l, r_l), v_fd, offset)
     psi_fd, u_fd = r[2], r[3]
     assert r[4] == v_fd and r[5] == r_l and r[8] == 0.0
 

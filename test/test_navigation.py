@@ -130,34 +130,77 @@ def test_the_mean_prediction_is_the_plants_step():
     assert tuple(nav[:6]) == x and tuple(nav[6:8]) == (0.1, -0.15)
 
 
+def _tracker(s, P):
+    from auv_control.estimator_kernels import TRK_P, TRK_SIZE
+
+    trk = [0.0] * TRK_SIZE
+    trk[:5] = list(s)
+    trk[TRK_P:TRK_P + 25] = P.ravel().tolist()
+    return trk
+
+
+def _unpack(trk):
+    from auv_control.estimator_kernels import TRK_P
+
+    return np.array(trk[:5]), np.array(trk[TRK_P:TRK_P + 25]).reshape(5, 5)
+
+
 def test_the_tracker_is_a_kalman_filter():
     gen = np.random.default_rng(5)
-    L = gen.normal(size=(3, 3))
-    P = L @ L.T + 0.1 * np.eye(3)
-    s = np.array([3.0, -2.0, 0.8])
-    trk = tuple(s) + (P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2])
-
-    def unpack(t):
-        p = t[3:]
-        return np.array(t[:3]), np.array([[p[0], p[1], p[2]], [p[1], p[3], p[4]],
-                                          [p[2], p[4], p[5]]])
-    # update: the joint update with R diagonal
+    L = gen.normal(size=(5, 5))
+    P = L @ L.T + 0.1 * np.eye(5)
+    s = np.array([3.0, -2.0, 0.8, 0.05, -0.1])
+    # update: the joint update with R diagonal, the sonar seeing (x, y, psi)
+    trk = _tracker(s, P)
     y = np.array([3.2, -2.1, 0.75])
+    H = np.eye(5)[:3]
     R = np.diag([0.25, 0.16, 0.0004])
-    K = P @ np.linalg.inv(P + R)
-    s1, P1 = unpack(tracker_update(trk, *y, 0.25, 0.16, 0.0004))
-    np.testing.assert_allclose(s1, s + K @ (y - s), rtol=1e-12)
-    np.testing.assert_allclose(P1, P - K @ P, rtol=1e-10, atol=1e-13)
-    # prediction: Euler of the kinematics, F P F^T + Q
-    u, v, r, dt, q_xy, q_psi = 1.0, 0.1, 0.02, 0.01, 1e-4, 1e-6
-    s2, P2 = unpack(tracker_predict(trk, u, v, r, dt, q_xy, q_psi))
+    K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+    tracker_update(trk, 0, *y, 0.25, 0.16, 0.0004)
+    s1, P1 = _unpack(trk)
+    np.testing.assert_allclose(s1, s + K @ (y - H @ s), rtol=1e-12)
+    np.testing.assert_allclose(P1, P - K @ H @ P, rtol=1e-10, atol=1e-13)
+    # prediction: Euler of the kinematics plus the drift, F P F^T + Q
+    trk = _tracker(s, P)
+    u, v, r, dt, q_xy, q_psi, q_b = 1.0, 0.1, 0.02, 0.01, 1e-4, 1e-6, 1e-5
+    tracker_predict(trk, 0, u, v, r, dt, q_xy, q_psi, q_b)
+    s2, P2 = _unpack(trk)
     c, sn = math.cos(0.8), math.sin(0.8)
-    F = np.array([[1, 0, -dt * (u * sn + v * c)], [0, 1, dt * (u * c - v * sn)], [0, 0, 1]])
-    np.testing.assert_allclose(s2, s + dt * np.array([u * c - v * sn, u * sn + v * c, r]),
-                               rtol=1e-14)
-    np.testing.assert_allclose(P2, F @ P @ F.T + dt * np.diag([q_xy, q_xy, q_psi]),
+    F = np.eye(5)
+    F[0, 2], F[1, 2] = -dt * (u * sn + v * c), dt * (u * c - v * sn)
+    F[0, 3] = F[1, 4] = dt
+    np.testing.assert_allclose(
+        s2, s + dt * np.array([u * c - v * sn + 0.05, u * sn + v * c - 0.1, r, 0, 0]),
+        rtol=1e-14)
+    np.testing.assert_allclose(P2, F @ P @ F.T + dt * np.diag([q_xy, q_xy, q_psi, q_b, q_b]),
                                rtol=1e-12)
-    assert tracker_prior()[:3] == (0.0, 0.0, 0.0)
+    prior = [1.0] * len(trk)
+    tracker_prior(prior, 0, 0.5)
+    s0, P0 = _unpack(prior)
+    assert s0.tolist() == [0.0] * 5
+    np.testing.assert_array_equal(P0, np.diag([1e4, 1e4, 1e4, 0.25, 0.25]))
+
+
+def test_the_tracker_takes_out_a_constant_drift():
+    """A leader at 1 m/s along its heading 0 that drifts 0.2 m/s across it (its heading
+    crabbed, or a current), seen by an exact sonar every 0.05 s. The tracker's drift
+    converges to (0, 0.2) m/s, and the velocity it hands the guidance is the motion over
+    ground in the leader's frame, (1, 0.2, 0) (tracker_velocity), and the predicted pose
+    is where the leader is at the next step."""
+    from auv_control.estimator_kernels import tracker_velocity
+
+    dt, R = 0.05, 1e-6
+    trk = [0.0] * len(_tracker(np.zeros(5), np.eye(5)))
+    tracker_prior(trk, 0, 0.5)
+    for k in range(4000):                           # 200 s
+        t = k * dt
+        tracker_update(trk, 0, 1.0 * t, 0.2 * t, 0.0, R, R, R)
+        tracker_predict(trk, 0, 1.0, 0.0, 0.0, dt, 1e-4, 2.5e-7, 1e-4)
+    np.testing.assert_allclose(trk[3:5], (0.0, 0.2), atol=1e-6)
+    np.testing.assert_allclose(tracker_velocity(trk, 0, 1.0, 0.0, 0.0), (1.0, 0.2, 0.0),
+                               atol=1e-6)
+    # the predicted pose is where the leader is at the next step, to the micrometre
+    np.testing.assert_allclose(trk[:2], (1.0 * 4000 * dt, 0.2 * 4000 * dt), atol=1e-6)
 
 
 def _chi2_bounds(n: int, z: float = 2.576) -> tuple[float, float]:

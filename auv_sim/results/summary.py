@@ -49,7 +49,6 @@ import math
 import numpy as np
 
 from auv_sim.results import health
-from auv_sim.results.option_warnings import option_warnings
 from auv_sim.results.record import CHANNELS, RunRecord
 
 #: Start of the averaging window of ``mean_error_m_after_150s`` (s), and of the settled
@@ -296,8 +295,7 @@ def summarize(record: RunRecord) -> dict:
         }}
         if fm.channel is not None:
             out['communication']['channel'] = channel_summary(record)
-    out['warnings'] = (health.demand_warnings(out.get('formation', {}))
-                       + option_warnings((record.meta or {}).get('scenario')))
+    out['warnings'] = health.demand_warnings(out.get('formation', {}))
     return out
 
 

@@ -468,7 +468,8 @@ KEYS: tuple[ScenarioKey, ...] = (
     ScenarioKey('navigation_filter.current_walk', 'float', 'm/s/√s', '',
                 'The current\'s random walk the filter assumes.'),
     ScenarioKey('navigation_filter.initial_std', 'float', 'm/s', '',
-                'Sigma of the current before the first measurement.'),
+                'Sigma of the current before the first measurement (and of the '
+                'tracked leader\'s drift).'),
     ScenarioKey('navigation_filter.sonar', _M, '', '',
                 'Sigmas the follower\'s tracker of the leader\'s pose assumes for its sonar.'),
     *(ScenarioKey(f'navigation_filter.sonar.{k}', 'float', unit, '',
@@ -480,6 +481,11 @@ KEYS: tuple[ScenarioKey, ...] = (
                 'Random walk of the leader\'s position.'),
     ScenarioKey('navigation_filter.leader_process.heading', 'float', 'rad/√s', '',
                 'Random walk of the leader\'s heading.'),
+    ScenarioKey('navigation_filter.leader_process.drift', 'float', 'm/s/√s', 'Friedland 1969',
+                'Random walk of the leader\'s drift over ground from the broadcast '
+                'velocity (a current, a crabbed heading).',
+                absent='1e-4 with `communication_trigger.signal: measured`, 0.01 with '
+                '`reference` (`auv_sim.scenario.schema.DRIFT_WALK`)'),
 )
 
 #: Keys the loader takes from each file before validation (the validators never see them).

@@ -191,6 +191,13 @@ class CurrentCompensationConfig:
 #: ``navigation_filter.kind``: none (the odometry as measured) or an extended Kalman filter
 #: per vehicle (:mod:`auv_control.navigation`).
 FILTER_KINDS = ('none', 'ekf')
+#: The default random walk of the tracked leader's drift, m/s per sqrt(s), by what the link
+#: samples (``communication_trigger.signal``): the reference's velocity is not the leader's
+#: motion over ground (in a current its heading crabs, so the drift swings by 0.3 m/s round
+#: formation_etc_sea's circle), the measured one is, and a drift free to move lets the
+#: sonar's noise through (twice the followers' actuator updates on
+#: formation_etc_sea_compensated at 0.001).
+DRIFT_WALK = {'measured': 1e-4, 'reference': 0.01}
 
 
 @dataclass(frozen=True)
@@ -223,7 +230,9 @@ class NavigationFilterConfig:
     (:func:`auv_control.estimator_kernels.tracker_update`): sonar: the sigmas it assumes for
     (x m, y m, psi rad) (a channel left out: the sensor noise's, or 1e-3);
     leader_process: how fast the leader may leave the last broadcast's motion, position
-    m per sqrt(s) and heading rad per sqrt(s) (> 0).
+    m per sqrt(s), heading rad per sqrt(s) and the drift of its motion over ground from the
+    broadcast's, m/s per sqrt(s) (> 0; the drift's sigma before the first sample is
+    initial_std).
     """
 
     kind: str = 'none'
@@ -232,7 +241,7 @@ class NavigationFilterConfig:
     current_walk: float = 1e-3
     initial_std: float = 0.5
     sonar: tuple[float, float, float] = (1e-3,) * 3
-    leader_process: tuple[float, float] = (0.01, 0.0005)
+    leader_process: tuple[float, float, float] = (0.01, 0.0005, DRIFT_WALK['measured'])
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from dataclasses import fields, replace
 
 from auv_sim.sea.channel import ChannelConfig
 from auv_sim.sea.current import CurrentConfig
-from auv_sim.scenario.schema import (COMPENSATED_VEHICLES, COMPENSATION_KINDS,
+from auv_sim.scenario.schema import (COMPENSATED_VEHICLES, COMPENSATION_KINDS, DRIFT_WALK,
                                      ActuatorTriggerConfig, CommunicationTriggerConfig,
                                      CurrentCompensationConfig, FILTER_KINDS,
                                      GUIDANCE_KINDS, GainsConfig, IlosConfig,
@@ -284,12 +284,15 @@ def _free(ctx: KeyContext, tree, dt: float) -> FreeConfig:
     return FreeConfig(**rates)
 
 
-def _navigation_filter(ctx: KeyContext, tree, sensor_noise) -> NavigationFilterConfig:
+def _navigation_filter(ctx: KeyContext, tree, sensor_noise,
+                       signal: str = 'measured') -> NavigationFilterConfig:
     """``navigation_filter:`` (:class:`NavigationFilterConfig`); the odometry sigmas it
-    does not give are the sensor noise's (1e-3 where that is 0)."""
+    does not give are the sensor noise's (1e-3 where that is 0), the drift's walk
+    :data:`DRIFT_WALK` of the link's signal."""
     d = NavigationFilterConfig()
+    walk = DRIFT_WALK[signal]
     if tree is None:
-        return d
+        return replace(d, leader_process=d.leader_process[:2] + (walk,))
     # the sensor noise's sigmas where the filter runs (off, the defaults: a scenario's
     # tree then says nothing it did not say)
     kind = tree.get('kind', d.kind) if isinstance(tree, dict) else d.kind
@@ -303,7 +306,7 @@ def _navigation_filter(ctx: KeyContext, tree, sensor_noise) -> NavigationFilterC
     son = check_mapping(ctx, 'navigation_filter.sonar', t.get('sonar') or {},
                         ('x', 'y', 'psi'))
     lp = check_mapping(ctx, 'navigation_filter.leader_process', t.get('leader_process') or {},
-                       ('position', 'heading'))
+                       ('position', 'heading', 'drift'))
     odo = check_mapping(ctx, 'navigation_filter.odometry', t.get('odometry') or {},
                         ODOMETRY_CHANNELS)
     acc = check_mapping(ctx, 'navigation_filter.acceleration_noise',
@@ -327,9 +330,9 @@ def _navigation_filter(ctx: KeyContext, tree, sensor_noise) -> NavigationFilterC
                                  low=0.0, low_open=True)
                     for i, k in enumerate(('x', 'y', 'psi'))),
         leader_process=tuple(check_number(ctx, f'navigation_filter.leader_process.{k}',
-                                          lp.get(k, d.leader_process[i]), low=0.0,
-                                          low_open=True)
-                             for i, k in enumerate(('position', 'heading'))))
+                                          lp.get(k, (d.leader_process[:2] + (walk,))[i]),
+                                          low=0.0, low_open=True)
+                             for i, k in enumerate(('position', 'heading', 'drift'))))
 
 
 def _channel(ctx: KeyContext, tree):
@@ -472,7 +475,8 @@ def _validate(tree, ctx: KeyContext, default_name: str) -> Scenario:
     if compensation.kind != 'none' and compensation.vehicles != 'leader' and not is_formation:
         ctx.fail('current_compensation.vehicles', compensation.vehicles,
                  'a single AUV is the leader: use vehicles: leader')
-    navigation = _navigation_filter(ctx, tree.get('navigation_filter'), sensor_noise)
+    navigation = _navigation_filter(ctx, tree.get('navigation_filter'), sensor_noise,
+                                    communication.signal)
     markers = check_number(ctx, 'markers_period', tree.get('markers_period', 0.5), low=0.0)
     free = _free(ctx, tree.get('free'), dt)
     return Scenario(free=free, current_compensation=compensation, navigation_filter=navigation,
