@@ -344,12 +344,11 @@ def nav_covariance(nav, o: int, dt: float, q_u: float, q_v: float, q_r: float,
 # a Kalman filter on the leader's (x_l, y_l, psi_l) and a ground drift (b_x, b_y), driven
 # by the broadcast leader velocity, measured by the sonar. Per follower a flat buffer
 # ``trk`` from offset ``o``, as the navigation filter's: the state s (5) = (x, y, psi, b_x,
-# b_y), its covariance P (5 x 5, row-major), then scratch for F and F P (5 x 5 each).
+# b_y), its covariance P (5 x 5, row-major), then scratch for the update's column (5).
 TRK_N = 5
 TRK_P = 5               # offset of P in a follower's buffer
-TRK_F = 30              # of F
-TRK_T = 55              # of F P
-TRK_SIZE = 80
+TRK_T = 30              # of the scratch column
+TRK_SIZE = 35
 
 
 def tracker_prior(trk, o: int, drift_std: float) -> None:
@@ -409,30 +408,33 @@ def tracker_predict(trk, o: int, u: float, v: float, r: float, dt: float, q_xy: 
     recursive filtering", IEEE Trans. Automatic Control 14(4), 1969, pp. 359-367)."""
     x, y, psi, bx, by = trk[o], trk[o + 1], trk[o + 2], trk[o + 3], trk[o + 4]
     cp, sp = _cos(psi), _sin(psi)
-    F, P, T = o + TRK_F, o + TRK_P, o + TRK_T
-    for i in range(25):
-        trk[F + i] = 0.0
-    for i in range(TRK_N):
-        trk[F + i * 6] = 1.0
-    trk[F + 2] = -dt * (u * sp + v * cp)
-    trk[F + 3] = dt
-    trk[F + 7] = dt * (u * cp - v * sp)
-    trk[F + 9] = dt
-    for i in range(TRK_N):                     # T = F P
-        for j in range(TRK_N):
-            acc = 0.0
-            for m in range(TRK_N):
-                acc += trk[F + i * 5 + m] * trk[P + m * 5 + j]
-            trk[T + i * 5 + j] = acc
-    for i in range(TRK_N):                     # P = T F^T, symmetric
-        for j in range(i, TRK_N):
-            acc = 0.0
-            for m in range(TRK_N):
-                acc += trk[T + i * 5 + m] * trk[F + j * 5 + m]
-            trk[P + i * 5 + j] = acc
-            trk[P + j * 5 + i] = acc
-    trk[P] += q_xy * dt
-    trk[P + 6] += q_xy * dt
+    # F = I + E, E's only entries (0, 2) = f02, (0, 3) = dt, (1, 2) = f12, (1, 4) = dt:
+    # F P F^T = P + E P + P E^T + E P E^T touches rows and columns 0 and 1 only, with
+    # a_j = (E P)_0j = f02 P_2j + dt P_3j and b_j = (E P)_1j = f12 P_2j + dt P_4j
+    f02 = -dt * (u * sp + v * cp)
+    f12 = dt * (u * cp - v * sp)
+    P = o + TRK_P
+    a0 = f02 * trk[P + 10] + dt * trk[P + 15]
+    a1 = f02 * trk[P + 11] + dt * trk[P + 16]
+    a2 = f02 * trk[P + 12] + dt * trk[P + 17]
+    a3 = f02 * trk[P + 13] + dt * trk[P + 18]
+    a4 = f02 * trk[P + 14] + dt * trk[P + 19]
+    b1 = f12 * trk[P + 11] + dt * trk[P + 21]
+    b2 = f12 * trk[P + 12] + dt * trk[P + 22]
+    b3 = f12 * trk[P + 13] + dt * trk[P + 23]
+    b4 = f12 * trk[P + 14] + dt * trk[P + 24]
+    # b0 = (E P)_10 = (P E^T)_01 (P symmetric)
+    b0 = f12 * trk[P + 10] + dt * trk[P + 20]
+    p00 = trk[P] + 2.0 * a0 + f02 * a2 + dt * a3 + q_xy * dt
+    p01 = trk[P + 1] + a1 + b0 + f12 * a2 + dt * a4
+    p11 = trk[P + 6] + 2.0 * b1 + f12 * b2 + dt * b4 + q_xy * dt
+    trk[P], trk[P + 1], trk[P + 5], trk[P + 6] = p00, p01, p01, p11
+    p02, p03, p04 = trk[P + 2] + a2, trk[P + 3] + a3, trk[P + 4] + a4
+    p12, p13, p14 = trk[P + 7] + b2, trk[P + 8] + b3, trk[P + 9] + b4
+    trk[P + 2], trk[P + 3], trk[P + 4] = p02, p03, p04
+    trk[P + 10], trk[P + 15], trk[P + 20] = p02, p03, p04
+    trk[P + 7], trk[P + 8], trk[P + 9] = p12, p13, p14
+    trk[P + 11], trk[P + 16], trk[P + 21] = p12, p13, p14
     trk[P + 12] += q_psi * dt
     trk[P + 18] += q_b * dt
     trk[P + 24] += q_b * dt
