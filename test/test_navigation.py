@@ -21,10 +21,8 @@ from auv_control.estimator_kernels import (NAV_SIZE, nav_covariance, nav_jacobia
                                            tracker_prior, tracker_update)
 from auv_control.kernels import wrap_angle
 from auv_control.navigation import NavigationFilter
-from auv_sim.engine import run_scenario
 from auv_sim.model import (VehicleParams, model_rhs_with_current,
                            rk4_plant_step_with_current)
-from auv_sim.results.summary import summarize
 from auv_sim.scenario import load_scenario
 from auv_sim.scenario.schema import ModelConfig, NavigationFilterConfig
 
@@ -264,21 +262,28 @@ def test_filter_off_changes_nothing():
 
 # ---------------------------------------------------------------- the goal at sea
 
-def _costs(preset, overrides=()):
-    rec = run_scenario(load_scenario(preset, list(overrides)))
-    s = summarize(rec)
-    updates = {n: sum(len(e) for e in v.events.values()) for n, v in rec.vehicles.items()}
-    errors = {f: s['formation'][f]['mean_error_m_after_150s'] for f in rec.formation.followers}
-    return s['communication']['leader_velocity']['messages'], updates, errors
+def _costs(*runs):
+    """Per (preset, overrides): broadcasts, every vehicle's actuator updates, every
+    follower's mean error after 150 s, on the batched engine (the in-process engine's to
+    the last bit, test_batch)."""
+    from auv_sim.batch import run_batch
+
+    out = []
+    for s in run_batch([load_scenario(p, list(o)) for p, o in runs]):
+        updates = {n: sum(c['count'] for c in v['actuator_updates'].values())
+                   for n, v in s['vehicles'].items()}
+        errors = {f: v['mean_error_m_after_150s'] for f, v in s['formation'].items()}
+        out.append((s['communication']['leader_velocity']['messages'], updates, errors))
+    return out
 
 
 def test_formation_etc_sea_compensated_meets_the_noise_goal():
     # with the actuator trigger on: offers and every vehicle's updates at most twice the
     # noise-free run's, formation errors no larger than formation_etc_sea's without the
     # filter (the same triggers)
-    ideal = _costs('formation_etc', ['actuator_trigger.kind=relative'])
-    raw = _costs('formation_etc_sea', ['actuator_trigger.kind=relative'])
-    remedied = _costs('formation_etc_sea_compensated')
+    ideal, raw, remedied = _costs(('formation_etc', ['actuator_trigger.kind=relative']),
+                                  ('formation_etc_sea', ['actuator_trigger.kind=relative']),
+                                  ('formation_etc_sea_compensated', []))
     assert remedied[0] <= 2 * ideal[0] < raw[0]
     for name, n in remedied[1].items():
         assert n <= 2 * ideal[1][name] < raw[1][name], name
