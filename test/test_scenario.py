@@ -265,6 +265,23 @@ def test_plant_model_forms_resolve_to_absolute_coefficients(overrides, expected)
     assert scenario_from_dict(yaml.safe_load(yaml.safe_dump(tree)), source=s.source) == s
 
 
+@pytest.mark.parametrize('overrides, drift', [
+    ([], 1e-4),
+    (['communication_trigger.signal=reference'], 0.01),
+    (['communication_trigger.signal=reference', 'navigation_filter.leader_process.drift=0.003'],
+     0.003),
+])
+def test_the_tracker_s_drift_follows_the_signal_and_round_trips(overrides, drift):
+    """The drift's walk defaults by what the link samples (DRIFT_WALK); a value given
+    survives the dict the graph's nodes are started with."""
+    s = load_scenario('formation_etc_sea', ['navigation_filter.kind=ekf'] + overrides)
+    assert s.navigation_filter.leader_process == (0.01, 0.0005, drift)
+    tree = scenario_to_dict(s)
+    assert tree['navigation_filter']['leader_process']['drift'] == drift
+    again = scenario_from_dict(yaml.safe_load(yaml.safe_dump(tree)), source=s.source)
+    assert again == s
+
+
 def test_sea_sections_round_trip_and_come_from_a_base(tmp_path):
     (tmp_path / 'sea.yaml').write_text(textwrap.dedent('''\
         base: formation_etc

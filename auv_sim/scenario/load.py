@@ -106,7 +106,8 @@ def _filter_to_dict(f) -> dict:
                                            map(float, f.acceleration_noise))),
             'current_walk': float(f.current_walk), 'initial_std': float(f.initial_std),
             'sonar': dict(zip(('x', 'y', 'psi'), map(float, f.sonar))),
-            'leader_process': dict(zip(('position', 'heading'), map(float, f.leader_process)))}
+            'leader_process': dict(zip(('position', 'heading', 'drift'),
+                                       map(float, f.leader_process)))}
 
 
 def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
