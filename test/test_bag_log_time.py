@@ -169,7 +169,8 @@ def test_replay_with_clock_delivers_at_the_arrival_time(run, rosprocs, tmp_path)
     msgs = _messages(out / 'bag', topics)
     n = sum(len(v) for v in msgs.values())
     got_file = tmp_path / 'got.json'
-    args = ['--out', str(got_file), '--timeout', '120', '--idle', '8']
+    # idle: the replay's clock ticks at 200 Hz until it ends, so 3 s of silence is its end
+    args = ['--out', str(got_file), '--timeout', '120', '--idle', '3']
     for t in topics:
         args += ['--topic', f'{t}=geometry_msgs/msg/TwistStamped']
     args += ['--topic', '/clock=rosgraph_msgs/msg/Clock']

@@ -1,7 +1,7 @@
 """The ROS 2 graph (real processes, own leased domain per run) against the in-process engine.
 
-Every preset runs shortened (``duration=10``) through ``auv-etc run``; formation_etc also
-runs full length (400 s, 40 001 steps). Graph and engine must give equal trigger and
+Every preset runs shortened (``duration=10``) through ``auv-etc run``; the full length
+(400 s, 40 001 steps) is ``bench/full_length.py``'s. Graph and engine must give equal trigger and
 broadcast counts (the very same event steps) and final states within 1e-6; the number of
 leader-velocity messages must be the same as published, as received by each follower and
 as found in the bag; two runs at once must each give what one gives alone.
@@ -282,13 +282,6 @@ def test_two_concurrent_runs_give_what_one_gives_alone(runs, tmp_path):
                 np.testing.assert_array_equal(rec.vehicles[name].events[ch], v.events[ch])
         assert result['graph']['leader_velocity_counts'] == alone['graph'][
             'leader_velocity_counts']
-
-
-def test_full_length_formation_etc(tmp_path):
-    out = tmp_path / 'run'
-    summary = graphrun.run('formation_etc', out, timeout=900)
-    compare(load_scenario('formation_etc'), out / 'bag')
-    assert summary['graph']['bag_bytes'] > 0
 
 
 def test_bag_read_with_a_shorter_scenario_gives_steps_0_to_n(runs):

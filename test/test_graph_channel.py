@@ -5,8 +5,9 @@ velocity, the same random losses, the same counters and summary, bit for bit.
 The graph runs the broadcaster -> ``/formation/leader_velocity`` -> channel node ->
 ``/<f>/acoustic/leader_velocity`` -> guidance path; the engine the very same
 :class:`auv_sim.sea.channel.AcousticLink` in-process. One short run per loss model (Bernoulli
-through separate processes, Gilbert-Elliott composed in one), formation_etc_sea for 10 s,
-and the preset ``formation_etc_acoustic`` full length (400 s, composed).
+through separate processes, Gilbert-Elliott composed in one), formation_etc_sea for 10 s;
+the preset ``formation_etc_acoustic`` full length (400 s, composed) is
+``bench/full_length.py``'s.
 """
 from __future__ import annotations
 
@@ -100,7 +101,7 @@ def test_graph_channel_matches_engine(tmp_path, overrides, composed):
 
 
 def test_sea_preset_graph_matches_engine(tmp_path):
-    # formation_etc_acoustic runs full length below
+    # formation_etc_acoustic runs full length in bench/full_length.py
     out = tmp_path / 'run'
     summary = graphrun.run('formation_etc_sea', out, 'duration=10')
     compare(load_scenario('formation_etc_sea', ['duration=10']), out / 'bag', summary,
@@ -128,16 +129,3 @@ def test_acoustic_plan_puts_the_channel_between_broadcaster_and_followers():
     assert [n.name for n in graph_plan.graph_nodes(load_scenario('formation_etc'))] == [
         'recorder', 'leader_controller', 'follower_1_controller', 'follower_2_controller',
         'leader_broadcaster', 'follower_1_guidance', 'follower_2_guidance', 'plant']
-
-
-def test_full_length_formation_etc_acoustic(tmp_path):
-    """The preset (Micro-Modem rate 0, 10 % loss), 400 s through the graph: composed (every
-    node in one process, DDS between them as between processes), which takes a third of
-    the time of one process a node; the tests above run the channel node as a process."""
-    out = tmp_path / 'run'
-    summary = graphrun.run('formation_etc_acoustic', out, extra=['--composed'], timeout=900)
-    compare(load_scenario('formation_etc_acoustic'), out / 'bag', summary)
-    ch = summary['communication']['channel']
-    # one 3.2 s frame at a time: at most 400 / 3.2 = 125 frames could go out in 400 s
-    assert ch['sent'] <= 125 and ch['air_time_s'] == pytest.approx(3.2)
-    assert ch['busy_fraction'] == pytest.approx(ch['sent'] * 3.2 / 400.0)

@@ -30,10 +30,10 @@ import pytest
 import graphrun
 from test_node_free import client  # noqa: F401 - the parameter-services fixture
 
-#: The free formation's run: 170 s (the error is averaged over 150..170 s) at 2x, which
-#: this 2-core machine keeps up with (formation_etc takes about half a core at 1x; at
-#: 4x it falls behind: bench/free_running.py measures how far).
-DURATION, RATE = 170, 2.0
+#: The free formation's run: 170 s (the error is averaged over 150..170 s) at 3x, which
+#: this 2-core machine keeps up with (formation_etc takes 0.3 cores at 1x; at 4x, 0.9
+#: cores and 0.6 % of the steps late: bench/free_running.py measures it).
+DURATION, RATE = 170, 3.0
 
 
 def _engine(scenario: str, *overrides: str) -> dict:
@@ -128,8 +128,9 @@ def test_a_gain_set_while_the_run_goes_is_logged_in_the_bag(rosprocs, client, tm
     from rclpy.parameter import Parameter
 
     out = tmp_path / 'run'
+    # 30 s at 3x: the set lands a few seconds in, while the run goes
     proc = graphrun.start('track_etc', out, 'duration=30', extra=[
-        '--free', '--domain-id', str(rosprocs.domain_id)])
+        '--free', '--rate', '3', '--domain-id', str(rosprocs.domain_id)])
     try:
         result = client('auv_controller', 'set_parameters',
                         [Parameter('gains.k_u', value=4.5)]).results[0]
