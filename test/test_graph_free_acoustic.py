@@ -54,8 +54,12 @@ def test_the_channel_counts_as_the_engine(acoustic_run):
 
 
 def test_every_delivery_is_a_sent_frame_after_its_air_time(acoustic_run):
+    from auv_sim.scenario import load_scenario
+    from auv_sim.sea.channel.encoding import dccl_index, dccl_value
+
     out, got, _ = acoustic_run
     counts = got['communication']['channel']['delivered']
+    u = load_scenario(SCENARIO).channel.encoding.u
     with open_bag(out / 'bag') as bag:
         twist = bag.decoder('/formation/leader_velocity')
         sent = {}
@@ -69,8 +73,11 @@ def test_every_delivery_is_a_sent_frame_after_its_air_time(acoustic_run):
             for log_time, m in delivered:
                 stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
                 assert stamp in sent, (f, stamp)
-                # the frame's encoding quantises the velocity (a few mm/s at most)
-                assert abs(m.twist.linear.x - sent[stamp]) < 0.01
+                # the frame's encoding clamps the velocity to its field and quantises it
+                # (a leader reversing at start-up goes below u's -3 m/s)
+                want = dccl_value(dccl_index(sent[stamp], u.min, u.max, u.resolution),
+                                  u.min, u.resolution)
+                assert m.twist.linear.x == pytest.approx(want, abs=1e-9), (f, stamp)
                 assert (log_time - stamp) * 1e-9 >= AIR_TIME - 1e-6, (f, log_time, stamp)
             # the guidance's last status: every delivery received ('received', first field
             # after step)

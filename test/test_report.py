@@ -404,6 +404,56 @@ def test_recorder_killed_in_a_graph_run_still_gives_the_summary(graph_run, tmp_p
     _close(engine['vehicles'], d['vehicles'], tol=1e-6)
 
 
+def test_damage_between_a_status_and_its_command_ends_the_recovered_steps_before_it(
+        graph_run, tmp_path):
+    """The cut can fall between a controller's status of step k and a command of k (the
+    recorder writes them as they arrive): the bag then holds every per-step topic of k
+    but not that command. Made here by hand: the messages of the run up to the last
+    thruster command in its first 60 %, that command left out, as the bag of a run
+    stopped there. The recovered steps end before its step, where the controllers' event
+    counts are the commands in the bag, and equal the engine's run of that length."""
+    import shutil
+
+    from auv_sim.bags.bag import BagWriter, open_bag
+
+    run_dir, _ = graph_run
+    cut = tmp_path / 'run'
+    cut.mkdir()
+    shutil.copy(run_dir / 'scenario.json', cut / 'scenario.json')
+    with open_bag(run_dir / 'bag') as bag:
+        topics = dict(bag.topics)
+        msgs = list(bag.messages())
+    head = msgs[: int(len(msgs) * 0.6)]
+    # the last step whose every per-step topic is in the head: what the recovery gave
+    # before it checked the commands
+    every_step = {t for t in topics if t.endswith('/odom') or (
+        t.startswith('/sim/') and t.endswith('/status') and 'recorder' not in t)}
+    last = {t: 0 for t in every_step}
+    for topic, t, _ in head:
+        if topic in every_step:
+            last[topic] = max(last[topic], t)
+    k_full = min(last.values()) // 10_000_000
+    step = lambda t: (t + 5_000_000) // 10_000_000  # noqa: E731
+    dropped = max(i for i, (topic, t, _) in enumerate(head)
+                  if '/thruster/' in topic and step(t) <= k_full)
+    k_dropped = step(head[dropped][1])
+    assert 0 < k_dropped <= k_full
+    with BagWriter(cut / 'bag', chunk_size=65536) as w:
+        ids = {name: w.add_topic(name, info.msgtype,
+                                 offered_qos_profiles=info.offered_qos_profiles,
+                                 type_hash=info.type_hash, msgdef=info.msgdef)
+               for name, info in topics.items()}
+        for i, (topic, t, data) in enumerate(head):
+            if i != dropped:
+                w.write(ids[topic], t, data)
+    # a whole bag of a run stopped early: the report's recovered path
+    d = report_json(cut / 'bag')
+    k_last = d['steps']
+    assert 0 < k_last < k_dropped, (k_last, k_dropped)
+    engine = sim_json(*ENGINE_SETS, f'duration={k_last * 0.01:.2f}')
+    _close(engine['vehicles'], d['vehicles'], tol=1e-6)
+
+
 def test_recorder_killed_before_any_chunk_was_written(rosprocs, tmp_path):
     """Killed right at the start: the file holds the MCAP header (mcap's Writer puts schemas
     and channels into the open chunk). Killed after 50 steps with a 4 MiB chunk still open:

@@ -307,14 +307,36 @@ def _every_step_topics(bag, scenario) -> list[str]:
 
 
 def _recovered_steps(bag, scenario, rows) -> int | None:
-    """Last step k for which every per-step topic of the run is in the (damaged) bag."""
+    """Last step k for which every per-step topic of the run is in the (damaged) bag, and
+    every actuator command up to k: a command is published only on its event, so the
+    damage can fall between a step's status and its command; each controller's status
+    counts its events (``tau_u_events``, ``tau_r_events``), and k is the last step whose
+    counts are the commands the bag holds up to it."""
+    from bisect import bisect_right
+
     from auv_sim import graph_plan
 
     every_step = _every_step_topics(bag, scenario)
     if any(t not in bag.topics or not rows.get(t) for t in every_step):
         return None
+    dt_ns = graph_plan.dt_ns(scenario)
     last = [max(log_ns for log_ns, _ in rows[t]) for t in every_step]
-    return int(min(last) // graph_plan.dt_ns(scenario))
+    k = int(min(last) // dt_ns)
+    counted = [graph_plan.CONTROLLER_STATUS.index(f) for f in ('tau_u_events',
+                                                                'tau_r_events')]
+    checks = []
+    for v in scenario.vehicles:
+        ctrl = graph_plan.status_topic(graph_plan.plan_node_name('controller', v.name))
+        status = {int(pos[0]): pos for _, pos in rows.get(ctrl, ())}
+        for suffix, idx in zip(('surge_force', 'yaw_moment'), counted):
+            topic = f'/{v.name}/thruster/{suffix}'
+            if topic in bag.topics:          # not left out of the recording
+                steps = sorted((t + dt_ns // 2) // dt_ns for _, t in rows.get(topic, ()))
+                checks.append((status, idx, steps))
+    while k >= 0 and not all(k in status and bisect_right(steps, k) == int(status[k][idx])
+                             for status, idx, steps in checks):
+        k -= 1
+    return k
 
 
 def _record(path: Path, scenario, bag, notes: list, rows):
