@@ -227,6 +227,23 @@ NAV_T = 136             # of F P
 NAV_SIZE = 200
 
 
+def kalman_channel(buf, o: int, n: int, p: int, t: int, m: int, e: float, R: float) -> None:
+    """The scalar Kalman update of state m with the innovation e and the variance R, on a
+    flat buffer from offset o: the state (n) first, its covariance P (n x n, row-major)
+    from o + p, scratch for a column (n) from o + t. With the column p = P e_m (before
+    the update), S = P_mm + R, K = p / S: s += K e, P -= p p^T / S. The navigation
+    filter's (:func:`nav_update`) and the leader tracker's (:func:`tracker_update`)."""
+    P = o + p
+    S = buf[P + m * (n + 1)] + R
+    for i in range(n):
+        buf[o + t + i] = buf[P + i * n + m]
+    for i in range(n):
+        Ki = buf[o + t + i] / S
+        buf[o + i] += Ki * e
+        for j in range(n):
+            buf[P + i * n + j] -= Ki * buf[o + t + j]
+
+
 def nav_prior(nav, o: int, initial_std: float) -> None:
     """The filter before the first measurement: every state 0, the pose and velocity
     unknown (variance 1e4: the first update takes the odometry), the current with the
@@ -245,18 +262,10 @@ def nav_update(nav, o: int, m: int, y: float, R: float) -> None:
     with variance R: with the column p = P e_m, S = P_mm + R, K = p / S,
     s += K (y - s_m) (psi's innovation wrapped to (-pi, pi], then psi wrapped), P -= p p^T / S.
     The six channels one after the other are the joint update with R diagonal."""
-    P = o + NAV_P
     e = y - nav[o + m]
     if m == 2:
         e = wrap_angle(e)
-    S = nav[P + m * 9] + R
-    for i in range(NAV_N):
-        nav[o + NAV_T + i] = nav[P + i * 8 + m]          # the column p (before the update)
-    for i in range(NAV_N):
-        Ki = nav[o + NAV_T + i] / S
-        nav[o + i] += Ki * e
-        for j in range(NAV_N):
-            nav[P + i * 8 + j] -= Ki * nav[o + NAV_T + j]
+    kalman_channel(nav, o, NAV_N, NAV_P, NAV_T, m, e, R)
     if m == 2:
         nav[o + 2] = wrap_angle(nav[o + 2])
 
@@ -363,27 +372,13 @@ def tracker_prior(trk, o: int, drift_std: float) -> None:
     trk[o + TRK_P + 4 * 6] = v
 
 
-def _tracker_channel(trk, o: int, m: int, e: float, R: float) -> None:
-    """The scalar Kalman update of channel m (0, 1, 2: x, y, psi) with the innovation e
-    and the variance R: p = P e_m, K = p / (P_mm + R), s += K e, P -= p p^T / (P_mm + R)."""
-    P = o + TRK_P
-    S = trk[P + m * 6] + R
-    for i in range(TRK_N):
-        trk[o + TRK_T + i] = trk[P + i * 5 + m]
-    for i in range(TRK_N):
-        Ki = trk[o + TRK_T + i] / S
-        trk[o + i] += Ki * e
-        for j in range(TRK_N):
-            trk[P + i * 5 + j] -= Ki * trk[o + TRK_T + j]
-
-
 def tracker_update(trk, o: int, x: float, y: float, psi: float, R_x: float, R_y: float,
                    R_psi: float) -> None:
     """Kalman update with one sonar sample (x, y, psi), channel after channel (R diagonal:
     the joint update), psi's innovation wrapped, then psi wrapped."""
-    _tracker_channel(trk, o, 0, x - trk[o], R_x)
-    _tracker_channel(trk, o, 1, y - trk[o + 1], R_y)
-    _tracker_channel(trk, o, 2, wrap_angle(psi - trk[o + 2]), R_psi)
+    kalman_channel(trk, o, TRK_N, TRK_P, TRK_T, 0, x - trk[o], R_x)
+    kalman_channel(trk, o, TRK_N, TRK_P, TRK_T, 1, y - trk[o + 1], R_y)
+    kalman_channel(trk, o, TRK_N, TRK_P, TRK_T, 2, wrap_angle(psi - trk[o + 2]), R_psi)
     trk[o + 2] = wrap_angle(trk[o + 2])
 
 

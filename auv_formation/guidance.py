@@ -186,7 +186,6 @@ class FollowerGuidance:
             tracker_prior(self.tracker, 0, nf.initial_std)
         self._tracker_R = (nf.sonar[0] ** 2, nf.sonar[1] ** 2, nf.sonar[2] ** 2)
         self._tracker_q = tuple(q ** 2 for q in nf.leader_process)
-        self._tracker_drift_std = float(nf.initial_std)
         if self.tracker is None:
             self.step_raw = self._guide
         self.y_int = 0.0

@@ -138,9 +138,9 @@ F_OBS = 90          # current observer: a, b, c, tau1_max, R, q_nu, q_c, min_spe
                     # initial_std (auv_control.current_observer.CurrentObserver)
 F_NAV = 100         # navigation filter: odometry variances (6), q_u, q_v, q_r, q_c,
                     # initial_std, the controller's a, b, c, d, kappa, the tracker's
-                    # sonar variances (3), q_xy, q_psi, q_b and the drift's initial
-                    # sigma (auv_control.navigation)
-NF = 123
+                    # sonar variances (3), q_xy, q_psi, q_b (auv_control.navigation;
+                    # initial_std is also the tracked drift's initial sigma)
+NF = 122
 # per run and vehicle float outputs
 (O_MT1, O_MT2, O_MC1, O_MC2, O_EX, O_EY, O_EP, O_XD, O_YD, O_LSUM, O_LMAX) = range(11)
 O_X = 11            # final state, 6
@@ -364,7 +364,7 @@ def navigation_state(on, f, V):
     if on:
         for i in range(V):
             est_kernels.nav_prior(nav, i * est_kernels.NAV_SIZE, f[F_NAV + 10])
-            est_kernels.tracker_prior(trk, i * est_kernels.TRK_SIZE, f[F_NAV + 22])
+            est_kernels.tracker_prior(trk, i * est_kernels.TRK_SIZE, f[F_NAV + 10])
     return nav, trk
 
 
@@ -571,8 +571,9 @@ def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f, station
     :func:`~auv_formation.kernels.ilos_heading` (``y_int`` its state) and the virtual
     structure. g (V, NG): the guidance constants; psi_d round-tripped as the reference
     message carries it. With the navigation filter the leader's pose is the
-    follower's tracker's (``trk`` from i TRK_SIZE: updated with the sonar, predicted with the held
-    leader velocity after the guidance; :class:`auv_formation.guidance.FollowerGuidance`).
+    follower's tracker's (``trk`` from i TRK_SIZE: updated with the sonar, predicted with
+    the held leader velocity after the guidance, its drift added to that velocity;
+    :class:`auv_formation.guidance.FollowerGuidance`).
     ``station`` 1: the formation stops at its goal (``goal``, the leader's reference row,
     x, y, psi first), which replaces the leader's pose, and its velocity is 0.
     """

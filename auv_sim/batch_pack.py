@@ -246,10 +246,9 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
         nf = sc.navigation_filter
         ints[loop.I_NAV] = 1
         tr = guids[0] if guids else None
-        flts[loop.F_NAV:loop.F_NAV + 23] = (
+        flts[loop.F_NAV:loop.F_NAV + 22] = (
             nav.R + nav.q + (nf.initial_std,) + nav.coeffs
-            + (tr._tracker_R + tr._tracker_q + (tr._tracker_drift_std,) if tr is not None
-               else (0.0,) * 7))
+            + (tr._tracker_R + tr._tracker_q if tr is not None else (0.0,) * 6))
     if sc.current_compensation.kind != 'none':
         obs = CurrentObserver(sc.current_compensation, sc.model.a, sc.model.b, sc.model.c,
                               sc.limits.surge_force_limit, sc.dt)

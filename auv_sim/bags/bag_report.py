@@ -315,6 +315,7 @@ def _recovered_steps(bag, scenario, rows) -> int | None:
     from bisect import bisect_right
 
     from auv_sim import graph_plan
+    from auv_sim.bags.bag_record import _stamps
 
     every_step = _every_step_topics(bag, scenario)
     if any(t not in bag.topics or not rows.get(t) for t in every_step):
@@ -331,7 +332,7 @@ def _recovered_steps(bag, scenario, rows) -> int | None:
         for suffix, idx in zip(('surge_force', 'yaw_moment'), counted):
             topic = f'/{v.name}/thruster/{suffix}'
             if topic in bag.topics:          # not left out of the recording
-                steps = sorted((t + dt_ns // 2) // dt_ns for _, t in rows.get(topic, ()))
+                steps = sorted(_stamps(rows, topic, dt_ns))
                 checks.append((status, idx, steps))
     while k >= 0 and not all(k in status and bisect_right(steps, k) == int(status[k][idx])
                              for status, idx, steps in checks):
