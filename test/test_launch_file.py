@@ -384,7 +384,9 @@ def _run_as_launch_does(nodes, handlers, env, unset, context, log_dir, timeout=1
                     procs[n.name].wait()
             assert on_exit[n.name](types.SimpleNamespace(returncode=procs[n.name].returncode),
                                    context) is None
-        assert not escalated, f'needed SIGTERM: {escalated}'
+        assert not escalated, f'needed SIGTERM: {escalated}\n' + '\n'.join(
+            f'--- {name}.log:\n' + (log_dir / f'{name}.log').read_text(errors='replace')[-3000:]
+            for name in escalated)
         return {name: p.returncode for name, p in procs.items()}, emitted[0].event.reason
     finally:
         for p in procs.values():

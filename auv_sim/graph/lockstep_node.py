@@ -29,7 +29,6 @@ import rclpy.signals
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerGuardCondition
@@ -316,11 +315,31 @@ class LockstepNode(Node):
 
     def flush(self, timeout: float = ACK_TIMEOUT) -> bool:
         """Wait until every matched subscriber (the recorder) acknowledged every message
-        this node published. True when all did within ``timeout``."""
-        ok = True
-        for pub, _ in self._pubs:
-            ok = pub.wait_for_all_acked(rclpy.duration.Duration(seconds=timeout)) and ok
-        return ok
+        this node published, ``timeout`` s at most in all (:func:`wait_for_acknowledgements`).
+        True when all did; else a warning names the topics that were not."""
+        left = wait_for_acknowledgements([pub for pub, _ in self._pubs], timeout)
+        if left:
+            self.get_logger().warn(f'not every message was acknowledged within {timeout:g} s: '
+                                   + ', '.join(left))
+        return not left
+
+
+def wait_for_acknowledgements(publishers, timeout: float) -> list[str]:
+    """Wait until every reliable subscriber matched to each of ``publishers`` acknowledged
+    every message, ``timeout`` s at most for them all; returns the topics that were not.
+
+    One deadline for all: a reader whose process is gone without saying so (killed, or its
+    participant's last announcement lost) stays matched for good, as the lease is infinite
+    (config/fastdds_localhost.xml), and a timeout per publisher then added up: a guidance
+    node with two such publishers waited 2 x 10 s after SIGINT, as long as launch gives a
+    node before it sends SIGTERM (STOP_TIMEOUT)."""
+    deadline = time.monotonic() + timeout
+    left = []
+    for pub in publishers:
+        wait = rclpy.duration.Duration(seconds=max(0.0, deadline - time.monotonic()))
+        if not pub.wait_for_all_acked(wait):
+            left.append(pub.topic_name)
+    return left
 
 
 class StopRequested:
@@ -506,8 +525,7 @@ def run_nodes(build, args=None) -> int:
     finally:
         for node in nodes:
             if node.steps_done:
-                if not node.flush():
-                    node.get_logger().warn('not every message was acknowledged in time')
+                node.flush()
             elif code == 0:
                 code = 130
             node.destroy_node()

@@ -292,8 +292,7 @@ class PlantNode(LockstepNode):
                 self.t_end = time.perf_counter()
                 self.get_logger().info(f'step {n} done; waiting for acknowledgements')
                 self.finish()
-                if not self.flush():
-                    self.get_logger().warn('not every message was acknowledged in time')
+                self.flush()
                 self.finished = True
                 self.write_progress(final=True)
                 self.get_logger().info('finished')
@@ -485,8 +484,7 @@ class PlantNode(LockstepNode):
                 f'step {n} done: {lat["count"]} commands, latency p50 {_ms(lat["p50"])} '
                 f'p99 {_ms(lat["p99"])} max {_ms(lat["max"])}, {lat["late"]} later than '
                 f'dt; waiting for acknowledgements')
-            if not self.flush():
-                self.get_logger().warn('not every message was acknowledged in time')
+            self.flush()
             self.finished = True
             self.write_progress(final=True)
             self.get_logger().info('finished')

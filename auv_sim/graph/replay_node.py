@@ -186,12 +186,16 @@ class ReplayNode(Node):
         return sent
 
     def flush(self, timeout: float = 5.0) -> None:
-        """Wait until reliable subscribers acknowledged everything (best effort)."""
-        for pub in list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else []):
-            try:
-                pub.wait_for_all_acked(Duration(seconds=timeout))
-            except Exception:  # noqa: BLE001 - not supported by every rmw
-                pass
+        """Wait until reliable subscribers acknowledged everything, ``timeout`` s at most in
+        all (best effort)."""
+        from auv_sim.graph.lockstep_node import wait_for_acknowledgements
+
+        try:
+            wait_for_acknowledgements(
+                list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else []),
+                timeout)
+        except Exception:  # noqa: BLE001 - not supported by every rmw
+            pass
 
 
 def run(playlist: Playlist, opts: ReplayOptions, domain_id: int) -> int:
