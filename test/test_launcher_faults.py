@@ -295,43 +295,47 @@ def test_stalled_recorder_holds_the_plant_back_and_loses_nothing(tmp_path):
                                   engine.formation.broadcast_steps)
 
 
-#: A node of every other kind, and its scenario: each is stopped 6 s in
-#: test_stalled_node_resumes_and_the_run_equals_the_engine.
-STALLED_NODES = [('formation_etc', 'plant'), ('formation_etc', 'follower_1_controller'),
-                 ('formation_etc', 'leader_broadcaster'),
-                 ('formation_etc', 'follower_2_guidance'),
-                 ('formation_etc_acoustic', 'acoustic_channel')]
+#: A node of every other kind than the recorder, in the order they are stopped in
+#: test_stalled_nodes_resume_and_the_run_equals_the_engine, each for STALL_S s.
+STALLED_NODES = ['plant', 'follower_1_controller', 'leader_broadcaster', 'follower_2_guidance',
+                 'acoustic_channel']
+#: Longer than Fast DDS's default shared-memory health check needs to condemn a stopped
+#: listener's port (a watchdog pass every 1 s, a 1 s timeout), with a margin: the stop
+#: of test_shm_stall.py.
+STALL_S = 4.0
 
 
-@pytest.mark.parametrize('scenario_name,node', STALLED_NODES,
-                         ids=[n for _, n in STALLED_NODES])
-def test_stalled_node_resumes_and_the_run_equals_the_engine(tmp_path, scenario_name, node):
-    """Any node frozen (SIGSTOP) for 6 s mid-run (a debugger, Ctrl-Z, swapping): the
-    graph waits for it and goes on when it continues; exit 0, the bag complete with
-    every step, the summary equal to the engine's. Before the profile's
-    healthy_check_timeout_ms the node's shared-memory ports were condemned and
-    regenerated during the stop (test_shm_stall.py), and a stream could be lost."""
+def test_stalled_nodes_resume_and_the_run_equals_the_engine(tmp_path):
+    """Each kind of node frozen (SIGSTOP) for STALL_S s mid-run (a debugger, Ctrl-Z,
+    swapping), one after the other in one run of formation_etc_acoustic: the graph waits
+    for it and goes on when it continues; exit 0, the bag complete with every step, the
+    summary equal to the engine's. Before the profile's healthy_check_timeout_ms the
+    node's shared-memory ports were condemned and regenerated during the stop
+    (test_shm_stall.py), and a stream could be lost."""
     from auv_sim.engine import run_scenario
     from auv_sim.scenario import load_scenario
     from auv_sim.results.summary import summarize
     from auv_sim.study.runner import flatten
 
+    scenario_name = 'formation_etc_acoustic'
     out = tmp_path / 'run'
-    overrides = ('duration=20',)     # the stop at step 300 lands mid-run on a fast machine
+    # the stops at steps 300, 600, ... land mid-run on a fast machine
+    overrides = ('duration=20',)
     proc = graphrun.start(scenario_name, out, *overrides)
     pid = None
     try:
-        wait_for_steps(out, proc, 300)
-        pid = node_pid(out, node)
-        os.kill(pid, signal.SIGSTOP)
-        stopped_at = _progress_step(out)
-        time.sleep(6.0)
-        assert proc.poll() is None, 'the launcher ended while the node was stopped'
-        # nothing can advance the lockstep without the node: the plant holds (the
-        # recorder and the plant's progress file may lag it by a step or so)
-        assert _progress_step(out) <= stopped_at + 2, 'the graph went on without the node'
-        os.kill(pid, signal.SIGCONT)
-        pid = None
+        for i, node in enumerate(STALLED_NODES):
+            wait_for_steps(out, proc, 300 * (i + 1))
+            pid = node_pid(out, node)
+            os.kill(pid, signal.SIGSTOP)
+            stopped_at = _progress_step(out)
+            time.sleep(STALL_S)
+            assert proc.poll() is None, f'the launcher ended while {node} was stopped'
+            # nothing can advance the lockstep without the node: the plant holds (the
+            # recorder and the plant's progress file may lag it by a step or so)
+            assert _progress_step(out) <= stopped_at + 2, f'the graph went on without {node}'
+            os.kill(pid, signal.SIGCONT)
+            pid = None
         summary = graphrun.finish(proc, timeout=300)
     finally:
         if pid is not None:
