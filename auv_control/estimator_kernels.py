@@ -445,3 +445,66 @@ def tracker_velocity(trk, o: int, u: float, v: float, r: float) -> tuple:
     cp, sp = _cos(trk[o + 2]), _sin(trk[o + 2])
     bx, by = trk[o + 3], trk[o + 4]
     return u + cp * bx + sp * by, v - sp * bx + cp * by, r
+
+
+# The tracker's history, for the broadcast's age: a broadcast carries the time its
+# velocity was sampled (its time tag), and over an acoustic link it arrives seconds later.
+# The tracker predicted the leader over those seconds with the velocity it held then; the
+# new one is the leader's from its sample time on. So each step's tracker (before its
+# update), the sonar sample it took and the step's dt are kept in a ring of H slots per
+# follower, ``hist`` from offset ``h``, TRK_HS floats a slot: (time, x, y, psi, dt, then
+# the tracker's state and covariance, TRK_T floats); and a delivery re-runs the filter
+# from its sample time with the new velocity (:func:`tracker_replay`).
+TRK_HS = 5 + TRK_T
+
+
+def tracker_record(hist, h: int, H: int, n: int, trk, o: int, t: float, x: float, y: float,
+                   psi: float, dt: float) -> None:
+    """Keep step n (the n-th recorded, at time ``t`` in the caller's unit: the step, or
+    ns) in slot n mod H: the sonar sample (x, y, psi) its update takes, the dt its
+    prediction spans, and the tracker before the update."""
+    b = h + (n % H) * TRK_HS
+    hist[b] = t
+    hist[b + 1] = x
+    hist[b + 2] = y
+    hist[b + 3] = psi
+    hist[b + 4] = dt
+    for i in range(TRK_T):
+        hist[b + 5 + i] = trk[o + i]
+
+
+def tracker_replay(trk, o: int, hist, h: int, H: int, n: int, t_s: float, u: float,
+                   v: float, r: float, R_x: float, R_y: float, R_psi: float, q_xy: float,
+                   q_psi: float, q_b: float) -> int:
+    """Re-run the tracker from the first kept step at or after ``t_s`` (the sample time
+    of a leader velocity (u, v, r) that has just arrived) to now, with that velocity
+    instead of the one it held: each step's update with the sonar sample it took, then
+    its prediction (:func:`tracker_update`, :func:`tracker_predict`), the corrected
+    tracker written back into the slots for a later delivery. ``n`` steps are kept (the
+    newest is step n - 1), and the H - 1 newest are replayed at most: the free-running
+    driver redoes a step after the next sample has come (with its dt measured), and by
+    then step n's slot, the oldest's, has been written (:meth:`.FollowerGuidance.step_at`);
+    a sample older than those is replayed from the oldest. Returns the number of steps
+    replayed (0: none kept at or after ``t_s``).
+
+    This is the exact treatment of data that arrives late, the filter recalculated from
+    the stored state at its time (T. D. Larsen, N. A. Andersen, O. Ravn, N. K. Poulsen,
+    "Incorporation of time delayed measurements in a discrete-time Kalman filter",
+    Proc. 37th IEEE CDC, 1998, pp. 3972-3977, the "recalculation" they start from); here
+    what arrives late is the filter's input, the leader's velocity."""
+    first = n - H + 1 if n >= H else 0
+    j = n
+    while j > first and hist[h + ((j - 1) % H) * TRK_HS] >= t_s:
+        j -= 1
+    if j == n:
+        return 0
+    b = h + (j % H) * TRK_HS
+    for i in range(TRK_T):
+        trk[o + i] = hist[b + 5 + i]
+    for m in range(j, n):
+        b = h + (m % H) * TRK_HS
+        for i in range(TRK_T):
+            hist[b + 5 + i] = trk[o + i]
+        tracker_update(trk, o, hist[b + 1], hist[b + 2], hist[b + 3], R_x, R_y, R_psi)
+        tracker_predict(trk, o, u, v, r, hist[b + 4], q_xy, q_psi, q_b)
+    return n - j

@@ -92,10 +92,13 @@ engine).
 """
 from __future__ import annotations
 
+import math
+from array import array
 from typing import NamedTuple
 
-from auv_control.estimator_kernels import (TRK_SIZE, tracker_predict, tracker_prior,
-                                           tracker_update, tracker_velocity)
+from auv_control.estimator_kernels import (TRK_HS, TRK_SIZE, tracker_predict, tracker_prior,
+                                           tracker_record, tracker_replay, tracker_update,
+                                           tracker_velocity)
 from auv_control.reference import Reference
 from auv_formation.kernels import (ilos_heading, slot_and_los, slot_reference,
                                    virtual_structure)
@@ -104,6 +107,27 @@ from auv_sim.validation import AuvEtcError
 
 class GuidanceError(AuvEtcError):
     """Invalid follower set-up."""
+
+
+def tracker_history(scenario) -> int:
+    """Steps the followers' leader tracker keeps for the broadcast's age
+    (:func:`auv_control.estimator_kernels.tracker_replay`): as far back as a broadcast's
+    sample time can be known, the ideal link's one step (and the step now), an acoustic
+    link's time tag's span (``2**time_tag_bits * time_tag_resolution``, 25.6 s by
+    default), at most the run's; 0 without the navigation filter, with
+    ``navigation_filter.broadcast_age: arrival`` (the default: a broadcast is taken from
+    its arrival), or over a link whose frames carry no time tag (their age is not known)."""
+    nf = scenario.navigation_filter
+    if nf.kind == 'none' or nf.broadcast_age == 'arrival' or not scenario.is_formation:
+        return 0
+    channel = scenario.channel
+    if channel.kind == 'ideal':
+        return 2
+    enc = channel.encoding
+    if enc.time_tag_bits == 0:
+        return 0
+    span = (2 ** enc.time_tag_bits) * enc.time_tag_resolution
+    return min(math.ceil(span / scenario.dt), scenario.steps) + 2
 
 
 class GuidanceOutput(NamedTuple):
@@ -186,6 +210,12 @@ class FollowerGuidance:
             tracker_prior(self.tracker, 0, nf.initial_std)
         self._tracker_R = (nf.sonar[0] ** 2, nf.sonar[1] ** 2, nf.sonar[2] ** 2)
         self._tracker_q = tuple(q ** 2 for q in nf.leader_process)
+        # the tracker's history for the broadcast's age: H steps, n kept so far, and the
+        # sample time of the velocity it was last replayed with
+        self._H = tracker_history(scenario) if self.tracker is not None else 0
+        self._hist = array('d', bytes(8 * self._H * TRK_HS)) if self._H else None
+        self._hn = 0
+        self._velocity_sample = -1
         if self.tracker is None:
             self.step_raw = self._guide
         self.y_int = 0.0
@@ -194,7 +224,8 @@ class FollowerGuidance:
         self._pending = None
 
     def step(self, k: int, own_measured_state, leader_measured_pose,
-             leader_velocity_hat=(0.0, 0.0, 0.0)) -> GuidanceOutput:
+             leader_velocity_hat=(0.0, 0.0, 0.0), leader_velocity_sample=None
+             ) -> GuidanceOutput:
         """Guidance of step k, then v_fd (and y_int) advance to step k + 1.
 
         Parameters
@@ -207,13 +238,18 @@ class FollowerGuidance:
             Leader (x, y, psi) from the sonar at step k.
         leader_velocity_hat : (float, float, float)
             Last received broadcast (u_l, v_l, r_l); (0, 0, 0) before the first.
+        leader_velocity_sample : int, optional
+            The step it was sampled at (its time tag; free-running: ns since time zero),
+            -1 or None before the first. With the navigation filter, a newer one than the
+            last re-runs the leader tracker from that step with it (:meth:`step_raw`).
         """
-        r = self.step_raw(k, own_measured_state, leader_measured_pose, leader_velocity_hat)
+        r = self.step_raw(k, own_measured_state, leader_measured_pose, leader_velocity_hat,
+                          leader_velocity_sample)
         ref = Reference(*r[:9])
         return GuidanceOutput(ref, (r[0], r[1]), (r[9], r[10]), r[11:14])
 
     def step_raw(self, k: int, own_measured_state, leader_measured_pose,
-                 leader_velocity_hat=(0.0, 0.0, 0.0)) -> tuple:
+                 leader_velocity_hat=(0.0, 0.0, 0.0), leader_velocity_sample=None) -> tuple:
         """:meth:`step` returning one flat tuple (the engine's fast path):
         ``(x_fd, y_fd, psi_fd, u_fd, v_fd, r_fd, udot_fd, vdot_fd, rdot_fd, e_x, e_y, u_l,
         v_l, r_l)``; the first nine are the :class:`.Reference`, (x_fd, y_fd) the slot.
@@ -222,8 +258,27 @@ class FollowerGuidance:
         step and the drift it estimates (:func:`.tracker_predict`); the guidance takes the
         broadcast plus that drift for the leader's velocity (:func:`.tracker_velocity`:
         its motion over ground, which the slot's is). The instance's ``step_raw`` is
-        ``_guide`` itself without the filter, one call less a step."""
+        ``_guide`` itself without the filter, one call less a step.
+
+        The broadcast's age: a velocity sampled at an earlier step than the one the tracker
+        last took (``leader_velocity_sample``) is the leader's from that step on, where the
+        tracker predicted with the velocity it held then. So the tracker keeps every
+        step's state, sonar sample and dt back as far as a sample time can be known
+        (:func:`tracker_history`), and re-runs them from the sample's step with the new
+        velocity before this step's update (:func:`.tracker_replay`); over the ideal link
+        that is the one step a broadcast takes."""
         trk = self.tracker
+        hist = self._hist
+        if hist is not None:
+            if leader_velocity_sample is not None and \
+                    leader_velocity_sample > self._velocity_sample:
+                self._velocity_sample = leader_velocity_sample
+                tracker_replay(trk, 0, hist, 0, self._H, self._hn, leader_velocity_sample,
+                               leader_velocity_hat[0], leader_velocity_hat[1],
+                               leader_velocity_hat[2], *self._tracker_R, *self._tracker_q)
+            tracker_record(hist, 0, self._H, self._hn, trk, 0, k, leader_measured_pose[0],
+                           leader_measured_pose[1], leader_measured_pose[2], self.dt)
+            self._hn += 1
         tracker_update(trk, 0, leader_measured_pose[0], leader_measured_pose[1],
                        leader_measured_pose[2], *self._tracker_R)
         out = self._guide(k, own_measured_state, (trk[0], trk[1], trk[2]),
@@ -233,8 +288,9 @@ class FollowerGuidance:
         return out
 
     def _guide(self, k: int, own_measured_state, leader_measured_pose,
-               leader_velocity_hat=(0.0, 0.0, 0.0)) -> tuple:
-        """The guidance of step k from the leader pose given."""
+               leader_velocity_hat=(0.0, 0.0, 0.0), leader_velocity_sample=None) -> tuple:
+        """The guidance of step k from the leader pose given (``leader_velocity_sample``:
+        :meth:`step_raw`'s, unused here)."""
         if k != self._k_next:
             raise GuidanceError(f'{self.name}: expected step {self._k_next}, got {k}')
         xl, yl, pl = leader_measured_pose
@@ -295,22 +351,27 @@ class FollowerGuidance:
         self._pending = None
         dt = (t_ns - t_prev) / 1e9
         if dt != self.dt:
-            self.v_fd, self.y_int, self.tracker = saved
+            self.v_fd, self.y_int, self.tracker, self._hn, self._velocity_sample = saved
             self.dt = dt
             self._k_next = t_prev
             self.step_raw(t_prev, *args)
 
     def step_at(self, t_ns: int, own_measured_state, leader_measured_pose,
-                leader_velocity_hat=(0.0, 0.0, 0.0)) -> GuidanceOutput:
-        """:meth:`step` for the sample at ``t_ns`` ns since time zero (free-running)."""
+                leader_velocity_hat=(0.0, 0.0, 0.0), leader_velocity_sample=None
+                ) -> GuidanceOutput:
+        """:meth:`step` for the sample at ``t_ns`` ns since time zero (free-running);
+        ``leader_velocity_sample``: the broadcast's sample time, ns since time zero."""
         if not self.sampled:
             raise GuidanceError(f'{self.name}: step_at needs FollowerGuidance(..., '
                                 f'sampled=True)')
         self.advance_to(t_ns)
         args = (tuple(own_measured_state), tuple(leader_measured_pose),
-                tuple(leader_velocity_hat))
+                tuple(leader_velocity_hat), leader_velocity_sample)
+        # a replay's rewrite of the history is undone by running it again: it starts
+        # from the kept state at the sample, which it does not change
         saved = (self.v_fd, self.y_int,
-                 None if self.tracker is None else list(self.tracker))
+                 None if self.tracker is None else list(self.tracker), self._hn,
+                 self._velocity_sample)
         self._k_next = t_ns
         r = self.step_raw(t_ns, *args)
         self._pending = (t_ns, saved, args)

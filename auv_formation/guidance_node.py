@@ -74,7 +74,8 @@ class GuidanceNode(LockstepNode):
         self.odom = {}
         self.sonar = {}
         self.bcounts = {}         # broadcaster step -> cumulative broadcasts
-        self.broadcasts = []      # (u, v, r) in the order received (= sampling order)
+        # (sample step, (u, v, r)) in the order received (ideal: = sampling order)
+        self.broadcasts = []
         self.k = 0
         if self.free:
             self._init_free(f)
@@ -109,6 +110,7 @@ class GuidanceNode(LockstepNode):
         self.runtime = scenario_params.RuntimeParameters(self, self.scenario, self.role, f)
         self.sonar_latest = None
         self.visible = (0.0, 0.0, 0.0)
+        self.visible_stamp = None   # its header stamp, ns (None: none yet)
         self.received = 0
         self.without_sonar = 0
         self._first = None          # (sample, odometry) that came before any fix
@@ -132,6 +134,7 @@ class GuidanceNode(LockstepNode):
         if ns > self.held_sample:    # the newest sample wins, as in lockstep
             self.held_sample = ns
             self.visible = (d[2], d[3], d[7])
+            self.visible_stamp = ns
 
     def _free_sonar_cb(self, data) -> None:
         _sec, _nsec, x, y, _z, qx, qy, qz, qw = self._sonar_decode(data)
@@ -144,6 +147,7 @@ class GuidanceNode(LockstepNode):
     def _free_broadcast_cb(self, data) -> None:
         d = self._twist_decode(data)
         self.visible = (d[2], d[3], d[7])
+        self.visible_stamp = d[0] * 1_000_000_000 + d[1]
         self.received += 1
 
     def _free_odom_cb(self, data) -> None:
@@ -168,7 +172,13 @@ class GuidanceNode(LockstepNode):
             self.guidance.advance_to(sample.t_ns)
             self.guidance.retune(new)
         visible = self.visible
-        g = self.guidance.step_at(sample.t_ns, (d[2], d[3]), self.sonar_latest, visible)
+        # the broadcast's sample time on the guidance's clock (its stamp is the leader
+        # odometry's it answers)
+        zero = self.clock.time_zero_ns
+        t_s = None if self.visible_stamp is None or zero is None \
+            else self.visible_stamp - zero
+        g = self.guidance.step_at(sample.t_ns, (d[2], d[3]), self.sonar_latest, visible,
+                                  t_s)
         self._publish(g, (sec, nsec), free_node.step_of(sample, self.dt_ns),
                       float(self.received), visible)
 
@@ -185,7 +195,7 @@ class GuidanceNode(LockstepNode):
 
     def _broadcast_cb(self, data) -> None:
         d = self._twist_decode(data)
-        self.broadcasts.append((d[2], d[3], d[7]))
+        self.broadcasts.append((step_of(d[0], d[1], self.dt_ns), (d[2], d[3], d[7])))
         self.poll()
 
     def _delivery_cb(self, data) -> None:
@@ -199,17 +209,17 @@ class GuidanceNode(LockstepNode):
         self.poll()
 
     def _visible(self, count: int):
-        """The leader velocity used with ``count`` broadcasts (ideal) or deliveries
-        (acoustic) in."""
+        """(sample step, leader velocity) used with ``count`` broadcasts (ideal) or
+        deliveries (acoustic) in; (-1, (0, 0, 0)) before the first."""
         if not self.acoustic:
-            return self.broadcasts[count - 1] if count else (0.0, 0.0, 0.0)
+            return self.broadcasts[count - 1] if count else (-1, (0.0, 0.0, 0.0))
         # the newest sample wins (a delivery may, in principle, overtake another)
         held = self.held
         for sample, value in self.broadcasts[self.n_used:count]:
             if sample > held[0]:
                 held = (sample, value)
         self.held, self.n_used = held, count
-        return held[1]
+        return held
 
     def wait_for(self):
         # the plant sends this follower's odometry, then its sonar; the broadcaster's
@@ -239,11 +249,11 @@ class GuidanceNode(LockstepNode):
             received = bcounts.get(k)
             if received is None or len(self.broadcasts) < received:
                 return
-        visible = self._visible(visible_count)
+        sampled, visible = self._visible(visible_count)
         own = self.odom.pop(k)
         sonar = self.sonar.pop(k)
         bcounts.pop(k - 1 - lag, None)
-        g = self.guidance.step(k, own, sonar, visible)
+        g = self.guidance.step(k, own, sonar, visible, sampled)
         self._publish(g, stamp_of(k, self.dt_ns), k, float(received), visible)
         self.step_done(k)
 

@@ -127,6 +127,7 @@ _KERNELS = (ctrl_kernels.wrap_angle, ctrl_kernels.h_decay, ctrl_kernels.g_transi
             est_kernels.nav_mean, est_kernels.nav_covariance, est_kernels.tracker_prior,
             est_kernels.tracker_update,
             est_kernels.tracker_predict, est_kernels.tracker_velocity,
+            est_kernels.tracker_record, est_kernels.tracker_replay,
             guid_kernels.slot_errors, guid_kernels.los_delta, guid_kernels.slot_and_los,
             guid_kernels.ilos_rate, guid_kernels.ilos_heading,
             guid_kernels.virtual_structure, guid_kernels.slot_reference, model.saturate,

@@ -118,7 +118,8 @@ I_CSIG = 15         # communication_trigger.signal: SIGNALS
 I_COMP = 16         # current_compensation: COMP_VEHICLES (0: none)
 I_NAV = 17          # navigation_filter: 0 none, 1 ekf
 I_STATION = 18      # 1: the formation stops at the leader's goal (Scenario.formation_goal)
-NI = 19
+I_HIST = 19         # steps the leader trackers keep for the broadcast's age (0: none)
+NI = 20
 # layout of a run's float parameter row
 (F_DT, F_A, F_B, F_C, F_D, F_KAPPA, F_T1M, F_T2M, F_KH, F_PDT) = range(10)
 F_AC = 10           # actuator trigger (97): C0, C1, D0, D1
@@ -220,7 +221,9 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
          y_int) = vehicle_state(x0[r])
         eta = np.full((x0.shape[1], 2), act[10])      # dynamic actuator trigger's eta
         obs = observer_state(ints[r, I_COMP], f, x0.shape[1])
-        nav, trk = navigation_state(ints[r, I_NAV], f, x0.shape[1])
+        nav, trk, hist, hn, t_used = navigation_state(ints[r, I_NAV], f, x0.shape[1],
+                                                      ints[r, I_HIST])
+        n_hist = ints[r, I_HIST]
         navigating = ints[r, I_NAV] == 1
         bc, wire, gm = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, False), (0.0, 0.0, 0.0, 0.0)
         ceta = (com[8], com[8], com[8])               # dynamic link trigger's eta (u, v, r)
@@ -253,9 +256,9 @@ def simulate(ints, flts, x0, guid, refs, gens, fmap, u_tab, settle, keep,
                                   plant[7], chan, si, sf, fs, fr, pend, ge, cnt, ev, evf,
                                   fx, fy, fz, lc, enc, u_r)
                 else:
-                    wire = ideal_link(fired, nv, bc, wire, hv)
-                guide(nv, y, son, hv, v_fd, y_int, g_r, ref, ints[r, I_GUIDE], navigating,
-                      trk, f, station, goal_r)
+                    wire = ideal_link(k, fired, nv, bc, wire, hv, h_sample)
+                guide(k, nv, y, son, hv, h_sample, v_fd, y_int, g_r, ref, ints[r, I_GUIDE],
+                      navigating, trk, hist, n_hist, hn, t_used, f, station, goal_r)
             control(k, nv, y, table, ref, cs, cmd, held, eta, ctl, act, o_ev_r, evf_r, keep,
                     ints[r, I_COMP], obs, f, navigating, nav)
             record(k, n, nv, x, ref, cmd, held, g_r, true_slot, settle, ctl[0], plant[5],
@@ -354,18 +357,22 @@ def observer_state(comp, f, V):
 
 
 @_stage
-def navigation_state(on, f, V):
+def navigation_state(on, f, V, H):
     """nav (V * NAV_SIZE): every vehicle's filter buffer
     (:func:`~auv_control.estimator_kernels.nav_prior`); trk (V * TRK_SIZE): every
     follower's tracker of the leader
-    (:func:`~auv_control.estimator_kernels.tracker_prior`)."""
+    (:func:`~auv_control.estimator_kernels.tracker_prior`); hist (V * H * TRK_HS): each
+    tracker's history of H steps (:func:`~auv_control.estimator_kernels.tracker_record`),
+    hn (V,) the steps kept, t_used (V,) the sample step of the velocity it last replayed
+    with (-1: none)."""
     nav = np.zeros(V * est_kernels.NAV_SIZE)
     trk = np.zeros(V * est_kernels.TRK_SIZE)
+    hist = np.zeros(V * H * est_kernels.TRK_HS)
     if on:
         for i in range(V):
             est_kernels.nav_prior(nav, i * est_kernels.NAV_SIZE, f[F_NAV + 10])
             est_kernels.tracker_prior(trk, i * est_kernels.TRK_SIZE, f[F_NAV + 10])
-    return nav, trk
+    return nav, trk, hist, np.zeros(V, np.int64), np.full(V, -1, np.int64)
 
 
 @_stage
@@ -504,15 +511,17 @@ def broadcast(k, n, vel, bc, ceta, com, o_com, r):
 
 
 @_stage
-def ideal_link(fired, nv, bc, wire, hv):
+def ideal_link(k, fired, nv, bc, wire, hv, h_sample):
     """2'. The ideal link: a delay line, what the broadcaster sent at step k (``bc``, if it
-    fired) arrives in every follower's ``hv`` at step k + 1.
+    fired) arrives in every follower's ``hv`` at step k + 1 (its sample step k in
+    ``h_sample``).
 
     ``wire`` = (u, v, r, in flight); returns it after step k.
     """
     for i in range(1, nv):
         if wire[3]:
             hv[i, 0], hv[i, 1], hv[i, 2] = wire[0], wire[1], wire[2]
+            h_sample[i] = k - 1
     if fired:
         return bc[0], bc[1], bc[2], True
     return wire[0], wire[1], wire[2], False
@@ -560,7 +569,8 @@ def acoustic_link(k, fired, x, bc, hv, h_sample, fmap_r, o_dl, o_ndl_r, pdt, cha
 
 
 @_stage
-def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f, station, goal):
+def guide(k, nv, y, son, hv, h_sample, v_fd, y_int, g, ref, kind, navigating, trk, hist, H,
+          hn, t_used, f, station, goal):
     """3. Follower guidance: ``ref[i]`` of every follower at step k, ``v_fd`` (and
     ``y_int``) to k + 1.
 
@@ -573,7 +583,10 @@ def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f, station
     message carries it. With the navigation filter the leader's pose is the
     follower's tracker's (``trk`` from i TRK_SIZE: updated with the sonar, predicted with
     the held leader velocity after the guidance, its drift added to that velocity;
-    :class:`auv_formation.guidance.FollowerGuidance`).
+    :class:`auv_formation.guidance.FollowerGuidance`); with ``H`` steps of history
+    (``hist``), a velocity sampled later than the one it last took (``h_sample`` against
+    ``t_used``) first re-runs it from that sample step
+    (:func:`~auv_control.estimator_kernels.tracker_replay`).
     ``station`` 1: the formation stops at its goal (``goal``, the leader's reference row,
     x, y, psi first), which replaces the leader's pose, and its velocity is 0.
     """
@@ -581,6 +594,17 @@ def guide(nv, y, son, hv, v_fd, y_int, g, ref, kind, navigating, trk, f, station
         xl, yl, pl = son[i, 0], son[i, 1], son[i, 2]
         if navigating:
             o_t = i * est_kernels.TRK_SIZE
+            if H > 0:
+                o_h = i * H * est_kernels.TRK_HS
+                if h_sample[i] > t_used[i]:
+                    t_used[i] = h_sample[i]
+                    est_kernels.tracker_replay(
+                        trk, o_t, hist, o_h, H, hn[i], h_sample[i], hv[i, 0], hv[i, 1],
+                        hv[i, 2], f[F_NAV + 16], f[F_NAV + 17], f[F_NAV + 18],
+                        f[F_NAV + 19], f[F_NAV + 20], f[F_NAV + 21])
+                est_kernels.tracker_record(hist, o_h, H, hn[i], trk, o_t, k, xl, yl, pl,
+                                           g[i, 7])
+                hn[i] += 1
             est_kernels.tracker_update(trk, o_t, xl, yl, pl, f[F_NAV + 16], f[F_NAV + 17],
                                        f[F_NAV + 18])
             xl, yl, pl = trk[o_t], trk[o_t + 1], trk[o_t + 2]

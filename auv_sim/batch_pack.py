@@ -16,7 +16,7 @@ import numpy as np
 
 from auv_control.controller import VehicleController
 from auv_control.reference import ScheduledReference
-from auv_formation.guidance import FollowerGuidance
+from auv_formation.guidance import FollowerGuidance, tracker_history
 from auv_control.current_observer import CurrentObserver
 from auv_sim import batch_loop as loop
 from auv_sim.model import VehicleParams
@@ -245,6 +245,7 @@ def pack_run(sc: Scenario, V: int, ref_index: int) -> tuple:
     if nav is not None:
         nf = sc.navigation_filter
         ints[loop.I_NAV] = 1
+        ints[loop.I_HIST] = tracker_history(sc)
         tr = guids[0] if guids else None
         flts[loop.F_NAV:loop.F_NAV + 22] = (
             nav.R + nav.q + (nf.initial_std,) + nav.coeffs

@@ -8,11 +8,13 @@ goal) on the study runner's batched engine: the guidance (los, ilos, slot) x the
 compensation (none, the observer; at sea the observer on the leader or on every vehicle)
 x the navigation filter (none, ekf) x the actuator trigger (relative, dynamic) x what the
 link samples (measured, reference) x the link's trigger (joint, the thesis's static rule,
-or dynamic). At sea the grid also sweeps ``current_compensation.vehicles`` without the
-observer, where it changes nothing: those points are the cells without the observer
-again, and are not run (:func:`auv_sim.study.combinations.one_run_a_cell`; ``auv-etc sweep
---study`` on the file alone runs them, and :func:`~auv_sim.study.combinations.matrix`
-checks that they agree).
+or dynamic); at sea the filter's followers take a broadcast from its arrival or from its
+sample time (``navigation_filter.broadcast_age``). At sea the grid also sweeps
+``current_compensation.vehicles`` without the observer and the broadcast's age without
+the filter, where they change nothing: those points are other cells again, and are not
+run (:func:`auv_sim.study.combinations.one_run_a_cell`; ``auv-etc sweep --study`` on the
+file alone runs them, and :func:`~auv_sim.study.combinations.matrix` checks that they
+agree).
 
 Prints, per base, a table of the cells (the worst follower's mean distance to its slot
 after 150 s, its final distance, the leader-velocity broadcasts, the class by the rule of
@@ -51,7 +53,7 @@ FILTER = 'navigation_filter.kind'
 #: Runs a batch.
 BATCH = 4
 #: The factors of a heatmap's rows and of its columns.
-ROW_FACTORS = ('formation.guidance', 'current_compensation', 'navigation_filter.kind')
+ROW_FACTORS = ('formation.guidance', 'current_compensation', 'navigation_filter')
 COLUMN_FACTORS = ('actuator_trigger.kind', 'communication_trigger.signal',
                   'communication_trigger.kind')
 #: Colour bins of the heatmap, m: the 0.35 and 0.5 m bounds are edges.
@@ -74,7 +76,8 @@ def run_studies(out: Path, *, workers: int | None = None) -> dict:
     timing = json.loads(path.read_text()) if path.is_file() else {}
     for base in BASES:
         prepared = prepare(load_study(spec_path(base)), out / base)
-        # the grid's points that repeat a cell (at sea: no observer, either vehicles) run once
+        # the grid's points that repeat a cell (at sea: no observer, either vehicles; no
+        # filter, either age) run once
         tasks = cm.one_run_a_cell(prepared.tasks, cm.setting_of(prepared.base.scenario([])))
         # the filter's runs first (each costs about four of the others), in small batches:
         # no worker is left with a long batch when the others are done
@@ -114,8 +117,16 @@ def compensation(levels: dict) -> str:
     return f"observer: {levels.get(cm.VEHICLES, 'leader')}"
 
 
+def filtering(levels: dict) -> str:
+    if levels['navigation_filter.kind'] == 'none':
+        return 'none'
+    return 'ekf' if levels.get(cm.AGE, 'arrival') == 'arrival' else 'ekf: sample time'
+
+
 def level(levels: dict, key: str) -> str:
-    return compensation(levels) if key == 'current_compensation' else levels[key]
+    if key == 'current_compensation':
+        return compensation(levels)
+    return filtering(levels) if key == 'navigation_filter' else levels[key]
 
 
 def _m(x) -> str:
@@ -143,7 +154,7 @@ def base_table(base: str, m: cm.Matrix) -> str:
         status = r.status + ("; the thesis's law" if r.cell == thesis else '')
         lines.append(
             f"| {lv['formation.guidance']} | {compensation(lv)} | "
-            f"{lv['navigation_filter.kind']} | {lv['actuator_trigger.kind']} | "
+            f"{filtering(lv)} | {lv['actuator_trigger.kind']} | "
             f"{lv['communication_trigger.signal']} | {lv['communication_trigger.kind']} | "
             f"{_m(r.error)} | {_m(r.final_error)} | "
             f"{'-' if r.messages is None else r.messages} | {status} | "
@@ -176,7 +187,7 @@ def factor_table(res: dict) -> str:
     """Cells that hold of all cells, per level of each factor and base."""
     keys = ROW_FACTORS + COLUMN_FACTORS
     names = {'formation.guidance': 'guidance', 'current_compensation': 'compensation',
-             'navigation_filter.kind': 'filter', 'actuator_trigger.kind': 'actuator trigger',
+             'navigation_filter': 'filter', 'actuator_trigger.kind': 'actuator trigger',
              'communication_trigger.signal': 'link signal',
              'communication_trigger.kind': 'link trigger'}
     lines = ['| factor | level | ' + ' | '.join(res) + ' |',

@@ -226,6 +226,12 @@ def test_current_compensation_bit_for_bit(preset, overrides):
     ('formation_etc', ['navigation_filter.kind=ekf', 'formation.guidance=slot']),
     ('track_etc', ['navigation_filter.kind=ekf', NOISE, CURRENT_GM,
                    'plant_model.scale=1.05']),
+    # the trackers re-run over each broadcast's age: one step over the ideal link, seconds
+    # over the acoustic one
+    ('formation_etc', ['navigation_filter.kind=ekf', 'navigation_filter.broadcast_age=sample',
+                       NOISE]),
+    ('formation_etc_sea', ['navigation_filter.kind=ekf',
+                           'navigation_filter.broadcast_age=sample']),
 ])
 def test_navigation_filter_bit_for_bit(preset, overrides):
     # the vehicles' extended Kalman filters and the followers' trackers of the leader are

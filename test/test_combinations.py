@@ -106,6 +106,28 @@ def test_matrix_classifies_every_cell_against_the_thesis_law_of_its_base():
     assert [r.cell for r in m.results] == cm.cells('calm')
 
 
+@pytest.mark.parametrize('setting, values, cell', [
+    # at sea, the broadcast's age is a factor with the filter on, and without it the cell
+    # is at the first level ('arrival') whatever the point says
+    ('sea', {cm.AGE: 'sample', 'navigation_filter.kind': 'ekf'},
+     {'navigation_filter.kind': 'ekf', cm.AGE: 'sample'}),
+    ('sea', {cm.AGE: 'sample', 'navigation_filter.kind': 'none'},
+     {'navigation_filter.kind': 'none'}),
+    ('sea', {'navigation_filter.kind': 'ekf'}, {'navigation_filter.kind': 'ekf',
+                                                cm.AGE: 'arrival'}),
+    # in calm water and with a stopping leader it is no factor at all
+    ('calm', {cm.AGE: 'sample', 'navigation_filter.kind': 'ekf'},
+     {'navigation_filter.kind': 'ekf'}),
+    ('stop', {cm.AGE: 'sample', 'navigation_filter.kind': 'ekf'},
+     {'navigation_filter.kind': 'ekf'}),
+])
+def test_the_broadcast_s_age_is_a_factor_at_sea_with_the_filter_on(setting, values, cell):
+    rest = {k: v for k, v in cm.THESIS_LAW.items() if k != 'navigation_filter.kind'}
+    got = dict(cm.cell_key({**rest, **values}, setting))
+    assert {k: got[k] for k in got if k.startswith('navigation_filter')} == cell
+    assert len(cm.cells(setting)) == {'sea': 216, 'calm': 96, 'stop': 96}[setting]
+
+
 def test_matrix_keeps_one_run_a_cell_and_refuses_two_that_disagree():
     rows = _rows('sea', lambda lv: 0.3)
     # the same cell swept twice (the vehicles key without the observer): kept once
@@ -133,21 +155,28 @@ def test_each_study_file_covers_every_combination_exactly_once(base):
     cells = cm.cells(setting)
     assert set(keys) == set(cells) and len(set(cells)) == len(cells)
     # every grid point is its own cell, but at sea: there the vehicles key is swept
-    # without the observer too, and those points are the cells without it again
+    # without the observer too, and the broadcast's age without the filter, and those
+    # points are the cells at the key's first level again
     first = {}
     for p, k in zip(points, keys):
         first.setdefault(k, p)
     twins = [p for p, k in zip(points, keys) if first[k] is not p]
     levels = {k: v for k, v in cm.factors(setting)}
-    expected = math.prod(len(v) for v in levels.values())
     if setting == 'sea':
-        no_observer = expected // 2 // 2                    # kind none, either vehicles
-        expected -= no_observer
-        assert len(twins) == no_observer
-        assert all(dict(p.values)['current_compensation.kind'] == 'none'
-                   and dict(p.values)[cm.VEHICLES] == 'all' for p in twins)
+        # a conditional factor and the one it needs make len(needs) - 1 + len(its) levels
+        needed = {needs for needs, _ in cm.CONDITIONAL.values()}
+        expected = math.prod(len(v) for k, v in levels.items()
+                             if k not in cm.CONDITIONAL and k not in needed)
+        for key, (needs, _) in cm.CONDITIONAL.items():
+            expected *= len(levels[needs]) - 1 + len(levels[key])
+        assert len(twins) == len(points) - expected == 384 - 216
+        for p in twins:
+            v = dict(p.values)
+            assert any(v[needs] != level and v[key] != levels[key][0]
+                       for key, (needs, level) in cm.CONDITIONAL.items()), v
     else:
-        assert not twins and cm.VEHICLES not in levels
+        expected = math.prod(len(v) for v in levels.values())
+        assert not twins and not set(cm.CONDITIONAL) & set(levels)
     assert len(cells) == expected
     assert cm.thesis_cell(setting) in cells
     # what bench/combinations.py runs: the design point and the first point of each cell
@@ -166,12 +195,12 @@ SAMPLED = [
                        'communication_trigger.kind': 'joint'}, 155.0),
     ('formation_etc_sea', {'formation.guidance': 'ilos', 'current_compensation.kind': 'observer',
                            cm.VEHICLES: 'all', 'navigation_filter.kind': 'ekf',
-                           'actuator_trigger.kind': 'dynamic',
+                           cm.AGE: 'sample', 'actuator_trigger.kind': 'dynamic',
                            'communication_trigger.signal': 'reference',
                            'communication_trigger.kind': 'dynamic'}, 20.0),
     ('formation_etc_sea', {'formation.guidance': 'slot', 'current_compensation.kind': 'none',
                            cm.VEHICLES: 'leader', 'navigation_filter.kind': 'none',
-                           'actuator_trigger.kind': 'relative',
+                           cm.AGE: 'arrival', 'actuator_trigger.kind': 'relative',
                            'communication_trigger.signal': 'measured',
                            'communication_trigger.kind': 'dynamic'}, 20.0),
     ('formation_stabilize', {'formation.guidance': 'slot',

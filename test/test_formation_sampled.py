@@ -1,6 +1,7 @@
 """The free-running drivers of the follower guidance and the leader broadcaster
 (FollowerGuidance.step_at, LeaderBroadcaster.step_at): on the step grid the lockstep ones
-bit for bit; with jittered stamps, the redo equals the driver told each dt ahead."""
+bit for bit; with jittered stamps, the redo equals the driver told each dt ahead (the
+leader tracker's re-run over a broadcast's age too)."""
 import numpy as np
 import pytest
 
@@ -15,6 +16,8 @@ OPTIONS = {
     'ilos': ['formation.guidance=ilos'],
     'slot': ['formation.guidance=slot'],
     'tracker': ['navigation_filter.kind=ekf'],
+    # the tracker re-run over each broadcast's age (its sample time is a step back)
+    'sample age': ['navigation_filter.kind=ekf', 'navigation_filter.broadcast_age=sample'],
     'dynamic': ['communication_trigger.kind=dynamic', 'communication_trigger.theta=0.5'],
     'reference': ['communication_trigger.signal=reference'],
     'periodic': ['communication_trigger.kind=periodic'],
@@ -41,7 +44,7 @@ def _drive(sc, inputs, stamps=None, ahead=False):
     free = stamps is not None
     b = LeaderBroadcaster(sc, sampled=free)
     g = FollowerGuidance(sc, 'follower_1', sampled=free)
-    visible, out = (0.0, 0.0, 0.0), []
+    visible, sampled, out = (0.0, 0.0, 0.0), -1, []
     for k, (lead, own, sonar) in enumerate(inputs):
         if free:
             if ahead and k + 1 < len(stamps):
@@ -52,13 +55,13 @@ def _drive(sc, inputs, stamps=None, ahead=False):
                 g.advance_to(stamps[k])
                 g.dt = dt
             sent = b.step_at(stamps[k], lead)
-            r = g.step_at(stamps[k], own, sonar, visible)
+            r = g.step_at(stamps[k], own, sonar, visible, sampled)
         else:
             sent = b.step(k, lead)
-            r = g.step(k, own, sonar, visible)
+            r = g.step(k, own, sonar, visible, sampled)
         out.append((sent, r))
         if sent is not None:
-            visible = sent
+            visible, sampled = sent, stamps[k] if free else k
     return b, g, out
 
 

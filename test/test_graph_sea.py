@@ -80,6 +80,23 @@ def test_graph_equals_engine_in_a_current_with_mismatch_and_noise(tmp_path):
         assert np.abs(odom[:, 1] - ev.state[:, 0]).max() > 0.1     # noise of sigma 0.1 m
 
 
+def test_graph_equals_engine_with_the_tracker_re_run_over_each_broadcast_s_age(tmp_path):
+    # the guidance nodes take each delivery's sample step from its stamp and re-run their
+    # tracker of the leader from it, as the engine does: the same run bit for bit
+    overrides = NAVIGATED + ('navigation_filter.broadcast_age=sample',)
+    out = tmp_path / 'run'
+    graphrun.run('formation_etc_sea_compensated', out, *overrides)
+    engine = run_scenario(load_scenario('formation_etc_sea_compensated', list(overrides)))
+    assert_same_run(record_from_bag(out / 'bag'), engine)
+    # it was re-run: a delivery came seconds after its sample, and the references are
+    # not those of the tracker that takes each broadcast from its arrival
+    link = engine.formation.followers['follower_1']
+    assert len(link.delivery_steps) and (link.delivery_steps - link.received_steps).min() > 100
+    arrival = run_scenario(load_scenario('formation_etc_sea_compensated', list(NAVIGATED)))
+    assert not np.array_equal(arrival.vehicles['follower_1'].reference,
+                              engine.vehicles['follower_1'].reference)
+
+
 def assert_same_run(graph, engine) -> None:
     """The graph's record (from its bag) is the engine's bit for bit: true states (x, y,
     u, v, r; psi through the quaternion), references, held and continuous commands,

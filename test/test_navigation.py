@@ -201,6 +201,72 @@ def test_the_tracker_takes_out_a_constant_drift():
     np.testing.assert_allclose(trk[:2], (1.0 * 4000 * dt, 0.2 * 4000 * dt), atol=1e-6)
 
 
+def _tracked(steps, switch, *, replay_at=None, H=50, dt=0.1, R=1e12):
+    """A tracker over ``steps`` steps of a sonar that sees the leader at rest at the
+    origin, heading 0, predicted with u = 1 m/s until step ``switch`` and 2 m/s from it;
+    with ``replay_at``: u = 2 is only known at step replay_at, as sampled at ``switch``
+    (kept in a history of H steps, replayed then). Returns (tracker, history, steps
+    replayed)."""
+    from auv_control.estimator_kernels import TRK_HS, tracker_record, tracker_replay
+
+    trk = [0.0] * len(_tracker(np.zeros(5), np.eye(5)))
+    tracker_prior(trk, 0, 0.5)
+    hist, replayed = [0.0] * (H * TRK_HS), None
+    for k in range(steps):
+        if replay_at is not None and k == replay_at:
+            replayed = tracker_replay(trk, 0, hist, 0, H, k, switch, 2.0, 0.0, 0.0,
+                                      R, R, R, 1e-4, 1e-6, 1e-6)
+        tracker_record(hist, 0, H, k, trk, 0, k, 0.0, 0.0, 0.0, dt)
+        tracker_update(trk, 0, 0.0, 0.0, 0.0, R, R, R)
+        known = k >= (switch if replay_at is None else replay_at)
+        tracker_predict(trk, 0, 2.0 if known else 1.0, 0.0, 0.0, dt, 1e-4, 1e-6, 1e-6)
+    return trk, hist, replayed
+
+
+def test_a_replay_over_the_broadcast_s_age_is_the_tracker_that_knew_it_at_its_sample():
+    """A velocity sampled at step 10 that arrives at step 30 (2 s at dt = 0.1 s): re-run
+    from step 10, the tracker is bit for bit the one that took it at step 10, and
+    differs from the one that took it at its arrival. By hand, with a sonar so poor
+    (R = 1e12 m^2) that its updates move nothing: x gains dt (2 - 1) a step over the 20
+    steps of the age, 2 m."""
+    known, _, _ = _tracked(40, 10)
+    late, _, _ = _tracked(40, 30)
+    replayed, _, n = _tracked(40, 10, replay_at=30)
+    assert n == 20
+    assert replayed[:30] == known[:30]
+    assert replayed[:30] != late[:30]
+    np.testing.assert_allclose(replayed[0] - late[0], 20 * 0.1 * (2.0 - 1.0), rtol=1e-6)
+
+
+def test_a_replay_keeps_the_newest_h_minus_1_steps_and_none_after_the_sample():
+    from auv_control.estimator_kernels import tracker_replay
+
+    # a sample older than the history: replayed from the oldest step it can hold (H - 1)
+    _, _, n = _tracked(40, 5, replay_at=30, H=10)
+    assert n == 9
+    # a sample at or after the newest kept step's time: nothing to re-run but that step
+    trk, hist, _ = _tracked(30, 29)
+    before = list(trk)
+    assert tracker_replay(trk, 0, hist, 0, 50, 30, 30, 2.0, 0.0, 0.0,
+                          1.0, 1.0, 1.0, 1e-4, 1e-6, 1e-6) == 0
+    assert trk == before
+
+
+@pytest.mark.parametrize('age, H', [('arrival', 0), ('sample', 2)])
+def test_the_history_the_tracker_keeps(age, H):
+    from auv_formation.guidance import tracker_history
+
+    ekf = ['navigation_filter.kind=ekf', f'navigation_filter.broadcast_age={age}']
+    assert tracker_history(load_scenario('formation_etc', ekf)) == H
+    # an acoustic link: its time tag's span, 2^8 x 0.1 s at dt = 0.01 s, and two
+    sea = load_scenario('formation_etc_sea', ekf)
+    assert tracker_history(sea) == (0 if age == 'arrival' else 2560 + 2)
+    assert tracker_history(load_scenario('formation_etc_sea', ekf + [
+        'channel.encoding.time_tag_bits=0'])) == 0
+    assert tracker_history(load_scenario('formation_etc_sea', [
+        f'navigation_filter.broadcast_age={age}'])) == 0
+
+
 def _chi2_bounds(n: int, z: float = 2.576) -> tuple[float, float]:
     """Two-sided 99 % bounds of a chi-square with n degrees of freedom (Wilson-Hilferty)."""
     h = 2.0 / (9.0 * n)

@@ -109,6 +109,10 @@ class Stages:
         self.broadcast_values = []
         self.received = []
         self._visible = [AT_REST] * nf
+        #: per follower, the sample step of the velocity it holds (-1: none yet), and that
+        #: of the velocity visible at the coming step over the ideal link
+        self.visible_samples = [-1] * nf
+        self._sent_samples = [-1] * nf
         self.link = (AcousticLink(scenario.channel, self.followers,
                                   rng=np.random.default_rng(scenario.channel.seed))
                      if formation and scenario.channel.kind != 'ideal' else None)
@@ -197,11 +201,13 @@ class Stages:
         if self.link is not None:
             return self._through_link(k, x, sent)
         visible = self._visible
+        self.visible_samples = self._sent_samples
         if sent is not None:
             self.broadcast_values.append(sent)
             if k < self.N:
                 self.received.append(k)
             self._visible = [sent] * len(self.followers)
+            self._sent_samples = [k] * len(self.followers)
         return visible
 
     def _through_link(self, k: int, x, sent) -> list:
@@ -225,6 +231,7 @@ class Stages:
                 held[fi] = tuple(d.velocity.tolist())
                 self.held_changes[f].append((k, held[fi]))
         self._visible = held
+        self.visible_samples = self._held_sample
         return held
 
     def guide(self, k: int, measured, sonar, visible) -> list:
@@ -239,7 +246,9 @@ class Stages:
         sonar : list of tuple of 3 float
             Per follower, the leader's measured pose.
         visible : list of tuple of 3 float or None
-            Per follower, the last broadcast it may use.
+            Per follower, the last broadcast it may use (its sample step in
+            ``visible_samples``, set by :meth:`broadcast`: what a tracker that takes a
+            broadcast from its sample time re-runs from).
 
         Returns
         -------
@@ -253,8 +262,9 @@ class Stages:
         """
         rt = roundtrip_yaw
         refs = [self._leader_reference(k)]
+        samples = self.visible_samples
         for i, step in self._guide_index:
-            r = step(k, measured[i], sonar[i - 1], visible[i - 1])
+            r = step(k, measured[i], sonar[i - 1], visible[i - 1], samples[i - 1])
             refs.append((r[0], r[1], rt(r[2]), r[3], r[4], r[5], r[6], r[7], r[8]))
         return refs
 

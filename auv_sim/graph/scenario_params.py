@@ -37,7 +37,8 @@ ROLE_KEYS = {
     'controller': ('dt', 'model', 'limits', 'gains', 'actuator_trigger',
                    'current_compensation', 'navigation_filter', 'reference'),
     'guidance': ('dt', 'model', 'formation', 'navigation_filter.sonar',
-                 'navigation_filter.leader_process', 'communication_trigger.signal',
+                 'navigation_filter.leader_process', 'navigation_filter.broadcast_age',
+                 'communication_trigger.signal',
                  'offset'),
     'broadcaster': ('dt', 'model', 'communication_trigger', 'reference'),
 }

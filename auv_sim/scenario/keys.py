@@ -46,8 +46,8 @@ import yaml
 from auv_sim import validation
 from auv_sim.scenario.files import apply_override, preset_names
 from auv_sim.scenario.load import MergedTree, load_scenario, scenario_from_dict, scenario_to_dict
-from auv_sim.scenario.schema import (COMPENSATED_VEHICLES, COMPENSATION_KINDS, FILTER_KINDS,
-                                     GUIDANCE_KINDS, SIGNALS)
+from auv_sim.scenario.schema import (BROADCAST_AGES, COMPENSATED_VEHICLES, COMPENSATION_KINDS,
+                                     FILTER_KINDS, GUIDANCE_KINDS, SIGNALS)
 from auv_sim.scenario.sections import _ACTUATOR_KINDS, _COMM_KINDS, _REFERENCE_KINDS
 from auv_sim.scenario.shapes import SHAPES
 from auv_sim.sea.channel.config import _LOSS_KEYS, MODEM_PRESETS, LossConfig
@@ -486,6 +486,11 @@ KEYS: tuple[ScenarioKey, ...] = (
                 'velocity (a current, a crabbed heading).',
                 absent='1e-4 with `communication_trigger.signal: measured`, 0.01 with '
                 '`reference` (`auv_sim.scenario.schema.DRIFT_WALK`)'),
+    ScenarioKey('navigation_filter.broadcast_age', _one_of(BROADCAST_AGES), '',
+                'Larsen et al. 1998',
+                '`arrival`: the tracker of the leader takes a broadcast\'s velocity from its '
+                'arrival on; `sample`: from its sample time (its time tag), the tracker '
+                're-run over the broadcast\'s age with it.'),
 )
 
 #: Keys the loader takes from each file before validation (the validators never see them).

@@ -107,7 +107,8 @@ def _filter_to_dict(f) -> dict:
             'current_walk': float(f.current_walk), 'initial_std': float(f.initial_std),
             'sonar': dict(zip(('x', 'y', 'psi'), map(float, f.sonar))),
             'leader_process': dict(zip(('position', 'heading', 'drift'),
-                                       map(float, f.leader_process)))}
+                                       map(float, f.leader_process))),
+            'broadcast_age': f.broadcast_age}
 
 
 def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:

@@ -191,6 +191,10 @@ class CurrentCompensationConfig:
 #: ``navigation_filter.kind``: none (the odometry as measured) or an extended Kalman filter
 #: per vehicle (:mod:`auv_control.navigation`).
 FILTER_KINDS = ('none', 'ekf')
+#: ``navigation_filter.broadcast_age``: from when the followers' tracker of the leader
+#: takes a broadcast's velocity, its arrival (the thesis's held value) or its sample time
+#: (the tracker re-run since, :func:`auv_control.estimator_kernels.tracker_replay`).
+BROADCAST_AGES = ('arrival', 'sample')
 #: The default random walk of the tracked leader's drift, m/s per sqrt(s), by what the link
 #: samples (``communication_trigger.signal``): the reference's velocity is not the leader's
 #: motion over ground (in a current its heading crabs, so the drift swings by 0.3 m/s round
@@ -232,7 +236,9 @@ class NavigationFilterConfig:
     leader_process: how fast the leader may leave the last broadcast's motion, position
     m per sqrt(s), heading rad per sqrt(s) and the drift of its motion over ground from the
     broadcast's, m/s per sqrt(s) (> 0; the drift's sigma before the first sample is
-    initial_std).
+    initial_std); broadcast_age: BROADCAST_AGES, whether the tracker takes a broadcast's
+    velocity from its arrival or from its sample time (its time tag), re-running itself
+    over the broadcast's age.
     """
 
     kind: str = 'none'
@@ -242,6 +248,7 @@ class NavigationFilterConfig:
     initial_std: float = 0.5
     sonar: tuple[float, float, float] = (1e-3,) * 3
     leader_process: tuple[float, float, float] = (0.01, 0.0005, DRIFT_WALK['measured'])
+    broadcast_age: str = 'arrival'
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from auv_sim.sea.channel import ChannelConfig
 from auv_sim.sea.current import CurrentConfig
 from auv_sim.scenario.schema import (COMPENSATED_VEHICLES, COMPENSATION_KINDS, DRIFT_WALK,
                                      ActuatorTriggerConfig, CommunicationTriggerConfig,
-                                     CurrentCompensationConfig, FILTER_KINDS,
+                                     BROADCAST_AGES, CurrentCompensationConfig, FILTER_KINDS,
                                      GUIDANCE_KINDS, GainsConfig, IlosConfig,
                                      FreeConfig, LimitsConfig, LosConfig, NavigationFilterConfig,
                                      ModelConfig, ReferenceConfig, SIGNALS, Scenario,
@@ -302,7 +302,7 @@ def _navigation_filter(ctx: KeyContext, tree, sensor_noise,
         sonar = tuple(s if s > 0.0 else 1e-3 for s in sensor_noise.sonar_std)
     t = check_mapping(ctx, 'navigation_filter', tree,
                       ('kind', 'odometry', 'acceleration_noise', 'current_walk',
-                       'initial_std', 'sonar', 'leader_process'))
+                       'initial_std', 'sonar', 'leader_process', 'broadcast_age'))
     son = check_mapping(ctx, 'navigation_filter.sonar', t.get('sonar') or {},
                         ('x', 'y', 'psi'))
     lp = check_mapping(ctx, 'navigation_filter.leader_process', t.get('leader_process') or {},
@@ -332,7 +332,9 @@ def _navigation_filter(ctx: KeyContext, tree, sensor_noise,
         leader_process=tuple(check_number(ctx, f'navigation_filter.leader_process.{k}',
                                           lp.get(k, (d.leader_process[:2] + (walk,))[i]),
                                           low=0.0, low_open=True)
-                             for i, k in enumerate(('position', 'heading', 'drift'))))
+                             for i, k in enumerate(('position', 'heading', 'drift'))),
+        broadcast_age=check_string(ctx, 'navigation_filter.broadcast_age',
+                                   t.get('broadcast_age', d.broadcast_age), BROADCAST_AGES))
 
 
 def _channel(ctx: KeyContext, tree):

@@ -4,14 +4,17 @@ and the rule that says whether a combination holds.
 The factors (:data:`FACTORS`: scenario keys and their levels) are the guidance
 (``formation.guidance``), the current compensation (``current_compensation.kind`` and,
 with the observer at sea, ``current_compensation.vehicles``), the navigation filter
-(``navigation_filter.kind``), the actuator trigger (``actuator_trigger.kind``), what the
+(``navigation_filter.kind`` and, with the filter at sea, ``navigation_filter.broadcast_age``),
+the actuator trigger (``actuator_trigger.kind``), what the
 leader's link samples (``communication_trigger.signal``) and the link's trigger
 (``communication_trigger.kind``: ``joint`` is the thesis's static rule (124)-(126),
 ``dynamic`` Girard's). A *cell* is one combination: the (key, level) pairs of
 :func:`cell_key`. Whose controllers compensate is a factor only at sea with the observer
 on (:func:`factors`): without a current there is nothing to compensate, and without the
-observer the key changes nothing. A grid study that sweeps it everywhere (the study files
-of ``bench/study_specs/combinations_*.yaml``) therefore has each cell without the observer
+observer the key changes nothing; so is the broadcast's age with the filter on (over the
+ideal link a broadcast is one step old, and without the filter the key changes nothing).
+A grid study that sweeps such a key everywhere (the study files of
+``bench/study_specs/combinations_*.yaml``) therefore has each cell without its level
 twice: :func:`one_run_a_cell` leaves the second out before anything runs, and
 :func:`matrix` keeps one run a cell of a table that has both and checks that they agree.
 
@@ -49,12 +52,20 @@ FACTORS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ('current_compensation.kind', ('none', 'observer')),
     ('current_compensation.vehicles', ('leader', 'all')),
     ('navigation_filter.kind', ('none', 'ekf')),
+    ('navigation_filter.broadcast_age', ('arrival', 'sample')),
     ('actuator_trigger.kind', ('relative', 'dynamic')),
     ('communication_trigger.signal', ('measured', 'reference')),
     ('communication_trigger.kind', ('joint', 'dynamic')),
 )
 #: The factor that exists only at sea with the observer on.
 VEHICLES = 'current_compensation.vehicles'
+#: The factor that exists only at sea with the navigation filter on: over the ideal link
+#: a broadcast is one step old, and a formation that stops does not look at the leader.
+AGE = 'navigation_filter.broadcast_age'
+#: The factors that exist only at sea, each with the (key, level) it needs; elsewhere, or
+#: without that level, a cell is at the factor's first level.
+CONDITIONAL = {VEHICLES: ('current_compensation.kind', 'observer'),
+               AGE: ('navigation_filter.kind', 'ekf')}
 #: The thesis's own law: its cell on every base.
 THESIS_LAW = {'formation.guidance': 'los', 'current_compensation.kind': 'none',
               'navigation_filter.kind': 'none', 'actuator_trigger.kind': 'relative',
@@ -102,8 +113,9 @@ def _check_setting(setting: str) -> None:
 
 
 def factors(setting: str) -> tuple[tuple[str, tuple[str, ...]], ...]:
-    """The factors swept on a base of ``setting``: :data:`FACTORS`, whose controllers
-    compensate (:data:`VEHICLES`) only at sea.
+    """The factors swept on a base of ``setting``: :data:`FACTORS`, the
+    :data:`CONDITIONAL` ones (whose controllers compensate, the broadcast's age) only at
+    sea.
 
     Raises
     ------
@@ -111,7 +123,7 @@ def factors(setting: str) -> tuple[tuple[str, tuple[str, ...]], ...]:
         ``setting`` is not one of :data:`SETTINGS`.
     """
     _check_setting(setting)
-    return tuple(f for f in FACTORS if f[0] != VEHICLES or setting == 'sea')
+    return tuple(f for f in FACTORS if f[0] not in CONDITIONAL or setting == 'sea')
 
 
 def cell_key(values, setting: str) -> tuple[tuple[str, str], ...]:
@@ -121,15 +133,16 @@ def cell_key(values, setting: str) -> tuple[tuple[str, str], ...]:
     ----------
     values : mapping
         Scenario key -> value of the point (a study point's ``values``); every factor of
-        ``setting`` except :data:`VEHICLES` must be there (it defaults to ``'leader'``).
+        ``setting`` except the :data:`CONDITIONAL` ones must be there (they default to
+        their first level).
     setting : str
         The base's setting.
 
     Returns
     -------
     tuple of (str, str)
-        :data:`VEHICLES` only at sea with the observer on: two points that differ in it
-        elsewhere are the same cell.
+        A :data:`CONDITIONAL` factor only at sea with the level it needs: two points that
+        differ in it elsewhere are the same cell.
 
     Raises
     ------
@@ -138,10 +151,11 @@ def cell_key(values, setting: str) -> tuple[tuple[str, str], ...]:
     """
     out = []
     for key, levels in factors(setting):
-        if key == VEHICLES:
-            if values.get('current_compensation.kind') != 'observer':
+        if key in CONDITIONAL:
+            needs, level = CONDITIONAL[key]
+            if values.get(needs) != level:
                 continue
-            value = values.get(key, 'leader')
+            value = values.get(key, levels[0])
         elif key not in values:
             raise StudyError(f'factor {key!r} is not swept (values: {sorted(values)})')
         else:

@@ -13,6 +13,9 @@ grid:
   # that sweep this key are the same run twice (bench/combinations.py keeps one, checked)
   current_compensation.vehicles: [leader, all]
   navigation_filter.kind: [none, ekf]
+  # from when the filter's followers take a broadcast: a factor with the filter only (the
+  # runs without it that sweep this key are the same run twice, as above)
+  navigation_filter.broadcast_age: [arrival, sample]
   actuator_trigger.kind: [relative, dynamic]
   communication_trigger.signal: [measured, reference]
   communication_trigger.kind: [joint, dynamic]     # joint: the static rule (124)-(126)
