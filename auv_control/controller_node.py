@@ -93,6 +93,11 @@ class ControllerNode(LockstepNode):
         time_zero, topic, scale = self._free_params
         self.clock = free_node.sample_clock(self, self.scenario.dt, time_zero)
         name = self.get_name()
+        if self.is_follower and self.controller.navigation is not None:
+            from auv_sim.graph.launch_plan import FREE_FILTERED_FORMATION
+
+            raise GraphConfigError(f'node {name}: mode free: ' + FREE_FILTERED_FORMATION.format(
+                kind=self.scenario.navigation_filter.kind))
         if len(scale) != 2 or not all(s > 0.0 for s in scale):
             raise GraphConfigError(f'node {name}: parameter wrench_scale={scale!r}: two '
                                    f'numbers > 0 (m11 kg, m33 kg m^2)')

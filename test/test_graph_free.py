@@ -151,6 +151,9 @@ def test_a_gain_set_while_the_run_goes_is_logged_in_the_bag(rosprocs, client, tm
     (['--rate', '2'], ['--rate', 'needs --free']),
     (['--free', '--rate', '0'], ['--rate', '> 0']),
     (['--free', '--set', 'free.odometry_rate=30'], ['free.odometry_rate', '1/(n dt)']),
+    # a follower's filter needs its reference between two samples: refused, not a crash
+    (['--free', '--set', 'navigation_filter.kind=ekf'],
+     ['navigation_filter.kind=ekf', 'not free-running yet']),
 ])
 def test_bad_free_runs_exit_2_before_anything_starts(tmp_path, args, words):
     proc = subprocess.run([sys.executable, '-m', 'auv_sim.cli', 'run', 'formation_etc',

@@ -68,7 +68,9 @@ def test_the_params_yaml_names_declared_parameters_only():
 
 @pytest.mark.parametrize('bad, needle', [(('rate', '0'), 'rate'),
                                          (('rate', 'fast'), 'rate'),
-                                         (('set', 'free.odometry_rate=30'), 'odometry_rate')])
+                                         (('set', 'free.odometry_rate=30'), 'odometry_rate'),
+                                         (('set', 'navigation_filter.kind=ekf'),
+                                          'not free-running yet')])
 def test_bad_arguments_fail_before_any_node(monkeypatch, tmp_path, bad, needle):
     from auv_sim.validation import AuvEtcError
 

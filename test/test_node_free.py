@@ -8,7 +8,6 @@ rclpy's parameter client, the one ros2cli's ``ros2 param`` is built on.
 """
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -31,11 +30,13 @@ def test_the_controller_declares_every_key_it_reads():
 
 
 @pytest.fixture
-def client(rosprocs):
+def client(rosprocs, monkeypatch):
     import rclpy
     from rclpy.parameter_client import AsyncParameterClient
 
-    os.environ['ROS_DOMAIN_ID'] = str(rosprocs.domain_id)
+    # for this test alone: a domain left in the environment after its lease is gone
+    # would be taken for the process's own by the launch tests' environment changes
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(rosprocs.domain_id))
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=rosprocs.domain_id)
     node = rclpy.create_node('param_test_client', context=context)

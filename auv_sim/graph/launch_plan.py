@@ -169,10 +169,20 @@ def free_parameters(scenario, extra: dict, *, rate: float) -> dict[str, dict]:
     return extra
 
 
+#: Why a free-running formation cannot filter its followers' odometry (yet).
+FREE_FILTERED_FORMATION = (
+    'navigation_filter.kind={kind} in a formation: not free-running yet (a follower\'s '
+    'controller would update its filter with the next sample before its guidance\'s '
+    'reference of the last one came back, which the filter\'s prediction needs in '
+    'between); the lockstep graph (without --free) and the engines run it')
+
+
 def free_problem(scenario, *, rate: float | None) -> str:
     """Why ``auv-etc run --free`` cannot run this (empty: it can)."""
     if rate is not None and not (rate > 0 and rate < float('inf')):
         return f'--rate must be a real-time factor > 0, got {rate:g}'
+    if scenario.is_formation and scenario.navigation_filter.kind != 'none':
+        return FREE_FILTERED_FORMATION.format(kind=scenario.navigation_filter.kind)
     return ''
 
 
@@ -364,6 +374,9 @@ def make_plan(scenario: str, *, overrides: str = '', out: str = '',
     free_running = _flag('free', free)
     factor = _rate(rate)
     sc = load_scenario(scenario, overrides.split())
+    problem = free_problem(sc, rate=None) if free_running else ''
+    if problem:
+        raise LaunchPlanError(f'launch argument free:=true: {problem}')
     run_dir = Path(out or Path('runs') / f'{sc.name}-{time.strftime("%Y%m%d-%H%M%S")}')
     run_dir = run_dir.resolve()
     bag_dir = run_dir / RUN_BAG
