@@ -212,7 +212,7 @@ class FollowerGuidance:
         self._tracker_q = tuple(q ** 2 for q in nf.leader_process)
         # the tracker's history for the broadcast's age: H steps, n kept so far, and the
         # sample time of the velocity it was last replayed with
-        self._H = tracker_history(scenario) if self.tracker is not None else 0
+        self._H = tracker_history(scenario)
         self._hist = array('d', bytes(8 * self._H * TRK_HS)) if self._H else None
         self._hn = 0
         self._velocity_sample = -1

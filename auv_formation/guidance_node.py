@@ -110,7 +110,7 @@ class GuidanceNode(LockstepNode):
         self.runtime = scenario_params.RuntimeParameters(self, self.scenario, self.role, f)
         self.sonar_latest = None
         self.visible = (0.0, 0.0, 0.0)
-        self.visible_stamp = None   # its header stamp, ns (None: none yet)
+        self.visible_stamp = -1     # its header stamp, ns (-1: none yet)
         self.received = 0
         self.without_sonar = 0
         self._first = None          # (sample, odometry) that came before any fix
@@ -120,7 +120,6 @@ class GuidanceNode(LockstepNode):
         self.plan_sub(f'/{f}/sonar/leader_pose', PoseStamped, self._free_sonar_cb, qos)
         if graph_plan.acoustic(self.scenario):
             # what reached this follower over the modem, as it arrives
-            self.held_sample = -1
             self.plan_sub(graph_plan.acoustic_topic(f), TwistStamped,
                           self._free_delivery_cb, free_node.HELD_QOS)
         else:
@@ -131,8 +130,7 @@ class GuidanceNode(LockstepNode):
         d = self._twist_decode(data)
         self.received += 1
         ns = d[0] * 1_000_000_000 + d[1]
-        if ns > self.held_sample:    # the newest sample wins, as in lockstep
-            self.held_sample = ns
+        if ns > self.visible_stamp:    # the newest sample wins, as in lockstep
             self.visible = (d[2], d[3], d[7])
             self.visible_stamp = ns
 
@@ -175,7 +173,7 @@ class GuidanceNode(LockstepNode):
         # the broadcast's sample time on the guidance's clock (its stamp is the leader
         # odometry's it answers)
         zero = self.clock.time_zero_ns
-        t_s = None if self.visible_stamp is None or zero is None \
+        t_s = None if self.visible_stamp < 0 or zero is None \
             else self.visible_stamp - zero
         g = self.guidance.step_at(sample.t_ns, (d[2], d[3]), self.sonar_latest, visible,
                                   t_s)
